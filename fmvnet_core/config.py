@@ -1,0 +1,184 @@
+"""Typed views of the files in ``config/``: class maps, normalisation and sensor profiles.
+
+Every fact about a dataset or a sensor lives once, in a YAML file under ``config/``; this
+module only reads and validates those files.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+CONFIG_ENV = "FMVNET_CONFIG_DIR"
+
+
+class ConfigError(ValueError):
+    """A configuration file is missing or says something impossible."""
+
+
+def config_dir() -> Path:
+    """Where the ``config/`` folder is: ``$FMVNET_CONFIG_DIR``, the source tree, or the install.
+
+    A source checkout and an editable install find it beside the packages; ``pip install``
+    and ``colcon build`` both put it under ``<prefix>/share/fmvnet_ros/config``.
+    """
+    candidates = []
+    if os.environ.get(CONFIG_ENV):
+        candidates.append(Path(os.environ[CONFIG_ENV]))
+    candidates.append(Path(__file__).resolve().parent.parent / "config")
+    candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / "config")
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "fmvnet_ros" / "config")
+    for candidate in candidates:
+        if (candidate / "sensors.yaml").is_file():
+            return candidate
+    raise ConfigError(
+        "cannot find fmvnet's config/ folder (looked in: "
+        + ", ".join(str(c) for c in candidates)
+        + f"); set {CONFIG_ENV}"
+    )
+
+
+def _load_yaml(path: Path) -> dict:
+    try:
+        with path.open() as f:
+            data = yaml.safe_load(f)
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: no such config file") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """Range-image geometry of one LiDAR model."""
+
+    name: str
+    num_rings: int
+    width: int
+    fov_up_deg: float
+    fov_down_deg: float
+    max_ring_points: int
+    scan_period_s: float
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """Per-channel means and stds of (range, x, y, z, intensity); the mask is not normalised."""
+
+    means: tuple[float, float, float, float, float]
+    stds: tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class ClassMap:
+    """Train ids of one dataset: names, RGB colours, raw id <-> train id. Train id 0 is ignored."""
+
+    names: tuple[str, ...]
+    colors: np.ndarray  # (num_classes, 3) uint8, RGB
+    learning_map: dict[int, int]  # raw id -> train id
+    raw_ids: tuple[int, ...]  # train id -> raw id
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.names)
+
+    @cached_property
+    def _raw_to_train_lut(self) -> np.ndarray:
+        lut = np.zeros(max(self.learning_map) + 1, dtype=np.uint16)
+        for raw, train in self.learning_map.items():
+            lut[raw] = train
+        return lut
+
+    def to_train(self, raw_labels: np.ndarray) -> np.ndarray:
+        """Raw semantic ids (instance bits already removed or not) -> train ids (uint16)."""
+        semantic = np.asarray(raw_labels).astype(np.uint32) & 0xFFFF
+        lut = self._raw_to_train_lut
+        out = np.zeros(semantic.shape, dtype=np.uint16)
+        known = semantic < lut.size
+        out[known] = lut[semantic[known]]
+        return out
+
+    def to_raw(self, train_ids: np.ndarray) -> np.ndarray:
+        """Train ids -> raw ids (uint32), for writing SemanticKITTI-style label files."""
+        return np.asarray(self.raw_ids, dtype=np.uint32)[np.asarray(train_ids)]
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Everything ``config/datasets/<name>.yaml`` says about one dataset."""
+
+    name: str
+    sensor: SensorProfile
+    classes: ClassMap
+    normalization: Normalization
+    intensity_range: tuple[float, float]
+    splits: dict[str, tuple[str, ...]]
+
+
+@lru_cache(maxsize=None)
+def sensor_profiles() -> dict[str, SensorProfile]:
+    path = config_dir() / "sensors.yaml"
+    data = _load_yaml(path)
+    profiles = {}
+    for name, fields in data.items():
+        try:
+            profiles[name] = SensorProfile(name=name, **fields)
+        except TypeError as err:
+            raise ConfigError(f"{path}: sensor {name!r}: {err}") from err
+    return profiles
+
+
+def sensor_profile(name: str) -> SensorProfile:
+    profiles = sensor_profiles()
+    if name not in profiles:
+        raise ConfigError(f"unknown sensor profile {name!r}; known: {', '.join(sorted(profiles))}")
+    return profiles[name]
+
+
+def dataset_names() -> list[str]:
+    return sorted(p.stem for p in (config_dir() / "datasets").glob("*.yaml"))
+
+
+@lru_cache(maxsize=None)
+def dataset_config(name: str) -> DatasetConfig:
+    path = config_dir() / "datasets" / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown dataset {name!r}; known: {', '.join(dataset_names())}")
+    data = _load_yaml(path)
+    try:
+        classes = data["classes"]
+        learning_map = {int(k): int(v) for k, v in data["learning_map"].items()}
+        norm = data["normalization"]
+        class_map = ClassMap(
+            names=tuple(c["name"] for c in classes),
+            colors=np.array([c["color"] for c in classes], dtype=np.uint8),
+            learning_map=learning_map,
+            raw_ids=tuple(int(c["raw_id"]) for c in classes),
+        )
+        normalization = Normalization(tuple(norm["means"]), tuple(norm["stds"]))
+        config = DatasetConfig(
+            name=data["name"],
+            sensor=sensor_profile(data["sensor"]),
+            classes=class_map,
+            normalization=normalization,
+            intensity_range=tuple(data["intensity_range"]),
+            splits={k: tuple(v) for k, v in data["splits"].items()},
+        )
+    except KeyError as err:
+        raise ConfigError(f"{path}: missing key {err}") from err
+    if max(learning_map.values()) >= class_map.num_classes:
+        raise ConfigError(f"{path}: learning_map names a train id beyond the class list")
+    if len(normalization.means) != 5 or len(normalization.stds) != 5:
+        raise ConfigError(f"{path}: normalization needs 5 means and 5 stds")
+    return config

@@ -1,0 +1,95 @@
+"""Ring Indices Generation (RIG, the paper's Alg. 1) for scans stored in sensor order.
+
+KITTI / SemanticKITTI scans carry no ring field, but their points are stored laser by laser,
+each laser's points by increasing azimuth from about 0 deg to 360 deg. A new ring therefore
+starts wherever the azimuth falls back by a large amount.
+
+Alg. 1 as printed keeps a point on the current ring only if ``theta_i >= theta_{i-1}`` *and*
+``|theta_i - theta_{i-1}| <= t``. Read literally, that starts a new ring at every small backward
+step, and real scans have hundreds of them (sequence 00 scan 000000: 376 backward steps of
+at most 7 deg besides the 63 wraps). Such a reading contradicts the paper's own assumption (2)
+("partial unordered points from the same laser are assigned to the same ring number") and
+its result of 64 rings, so this module implements the stated intent: a new ring starts
+where the azimuth *drops* by more than ``t``. Forward gaps (occlusions, up to ~70 deg in
+sequence 00) stay on the ring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .readers import DataError
+
+#: Backward azimuth step (deg) that starts a new ring. Within a ring the largest backward step
+#: seen in sequence 00 is 7 deg; between rings the drop is ~340 deg (last point -> first point).
+DEFAULT_THRESHOLD_DEG = 45.0
+
+
+@dataclass(frozen=True)
+class RingReport:
+    """The outcome of RIG on one scan and the paper's two validation rules."""
+
+    ring_index: np.ndarray  # (N,) int32, 0 = first laser in storage order
+    num_rings: int
+    max_ring_points: int
+    fixed_up_points: int  # trailing points folded into the last ring (the paper's fix-up)
+
+    def problems(self, max_rings: int, max_ring_points: int) -> list[str]:
+        """The validation rules of Sec. ``LiDAR Ring Index`` that this scan breaks."""
+        problems = []
+        if self.num_rings > max_rings:
+            problems.append(f"{self.num_rings} rings, the sensor has {max_rings}")
+        if self.max_ring_points > max_ring_points:
+            problems.append(
+                f"a ring holds {self.max_ring_points} points, more than {max_ring_points}"
+            )
+        return problems
+
+
+def azimuth_deg(points: np.ndarray) -> np.ndarray:
+    """Horizontal angle in [0, 360) degrees (Alg. 1 lines 1-4), float32."""
+    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0])).astype(np.float32)
+    theta[theta < 0] += np.float32(360.0)
+    # arctan2 of a tiny negative y can round to exactly 360 after the shift.
+    theta[theta >= 360.0] = 0.0
+    return theta
+
+
+def ring_indices(
+    points: np.ndarray,
+    max_rings: int = 64,
+    threshold_deg: float = DEFAULT_THRESHOLD_DEG,
+) -> RingReport:
+    """Alg. 1 (RIG), vectorised: a ring index for every point of a scan in sensor order.
+
+    The paper's fix-up: when the last ring boundaries fall within the final points of the
+    scan and would push the count past ``max_rings`` (scan 002698 of sequence 13, whose last
+    point has azimuth 0), those trailing points are put on the last ring. A scan that needs
+    more than that is reported by :meth:`RingReport.problems`, not silently clamped.
+    """
+    if len(points) == 0:
+        raise DataError("ring_indices: the scan has no points")
+    theta = azimuth_deg(points)
+    starts_ring = np.empty(len(points), dtype=bool)
+    starts_ring[0] = False
+    starts_ring[1:] = (theta[:-1] - theta[1:]) > threshold_deg
+    ring = np.cumsum(starts_ring, dtype=np.int32)
+
+    fixed_up = 0
+    if ring[-1] >= max_rings:
+        # Only a short tail (fewer than 1% of one ring's points) counts as the paper's
+        # last-point noise; anything longer is a real RIG failure left for problems().
+        first_excess = int(np.searchsorted(ring, max_rings))
+        tail = len(points) - first_excess
+        if tail <= max(1, len(points) // (100 * max_rings)):
+            ring[first_excess:] = max_rings - 1
+            fixed_up = tail
+    counts = np.bincount(ring)
+    return RingReport(
+        ring_index=ring,
+        num_rings=int(ring[-1]) + 1,
+        max_ring_points=int(counts.max()),
+        fixed_up_points=fixed_up,
+    )

@@ -1,0 +1,1 @@
+"""Subcommands of ``fmvnet`` that talk to a ROS graph (see fmvnet_ros/cli.py)."""

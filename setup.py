@@ -1,0 +1,39 @@
+"""fmvnet_ros: ament_python package (colcon build) that pip installs as well."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "fmvnet_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Real-time LiDAR semantic segmentation for ROS 2: SU++, KNNI, Fast FMVNet, NLA",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    packages=find_packages(include=["fmvnet_core", "fmvnet_core.*", "fmvnet_ros", "fmvnet_ros.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"{PACKAGE}/resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/datasets", glob("config/datasets/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob(f"{PACKAGE}/launch/*.launch.*")),
+        (f"share/{PACKAGE}/models", glob("models/*.onnx") + glob("models/*.md")),
+    ],
+    # rclpy and the message packages come from the ROS distribution on a robot (colcon) and
+    # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
+    install_requires=["numpy", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags"],
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+        "train": ["torch>=2.4", "onnx"],
+        "test": ["pytest"],
+    },
+    zip_safe=True,
+    entry_points={
+        "console_scripts": [
+            "fmvnet_node = fmvnet_ros.node:main",
+            "fmvnet = fmvnet_ros.cli:main",
+        ],
+    },
+)
