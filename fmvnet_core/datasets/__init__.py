@@ -1,0 +1,37 @@
+"""Dataset adapters, one per file, behind one interface: a sequence of :class:`Scan`.
+
+An adapter knows a dataset's folder layout and file formats and nothing about training; the
+training code (``fmvnet_core.training``), ``fmvnet stats``, ``fmvnet kitti2bag`` and the
+benchmarks all read scans through these adapters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One LiDAR sweep as stored by a dataset."""
+
+    scan_id: str
+    points: np.ndarray  # (N, 4) float32 x, y, z, intensity (the dataset's own scale)
+    ring_index: np.ndarray | None  # (N,) int32 when the dataset stores rings, else None
+    labels: np.ndarray | None  # (N,) uint32 raw labels (semantic in the low 16 bits) or None
+    stamp: float | None  # seconds since the start of the sequence, where known
+
+
+class ScanSequence(Protocol):
+    """What every adapter offers: indexed scans, their ids, and the dataset config name."""
+
+    dataset: str  # name of config/datasets/<dataset>.yaml
+
+    @property
+    def scan_ids(self) -> Sequence[str]: ...
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, index: int) -> Scan: ...
