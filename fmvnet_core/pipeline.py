@@ -1,0 +1,226 @@
+"""The range-image pipeline around a segmentation model: points -> network input -> point labels.
+
+One :class:`PipelineConfig` says how a model's images are made (projection, size, KNNI,
+normalisation, back-projection); it travels inside exported models so that the ROS node, the
+bag replay, training and the benchmarks all build exactly the images the model was trained on.
+:class:`Pipeline` composes the pure functions of ``projection``, ``range_image`` and
+``postprocess`` from that config and times each stage.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from typing import Any, Callable
+
+import numpy as np
+
+from .config import ConfigError, Normalization, dataset_config
+from .postprocess import knn_vote, lut_pixels, nla_pixels
+from .projection import Projection, scan_unfolding, spherical_projection
+from .range_image import KNNI_VARIANTS, RangeImage, build_range_image, knni, network_input
+from .rings import ring_indices
+
+PROJECTIONS = ("su++", "sp")
+POSTPROCESSES = ("nla", "lut", "knn")
+#: KNN post-processing with the paper's 7x7 window uses CENet's settings (k = search = 7).
+KNN_SIGMA = 1.0
+KNN_CUTOFF = 2.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineConfig:
+    """How range images are made for one model and how its predictions go back to points."""
+
+    projection: str  # "su++" (scan unfolding++, needs rings) or "sp" (spherical projection)
+    height: int
+    width: int
+    fov_up_deg: float  # used by "sp" only
+    fov_down_deg: float  # used by "sp" only
+    knni_variant: str  # "A", "B", "C" or "none"
+    normalization: Normalization
+    postprocess: str = "nla"  # "nla", "lut" or "knn"
+    knni_window: int = 3
+    nla_window: int = 7  # window of NLA and of the KNN vote
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.projection not in PROJECTIONS:
+            problems.append(f"projection {self.projection!r} is not one of {PROJECTIONS}")
+        if self.knni_variant not in (*KNNI_VARIANTS, "none"):
+            problems.append(f"knni_variant {self.knni_variant!r} is not one of {(*KNNI_VARIANTS, 'none')}")
+        if self.postprocess not in POSTPROCESSES:
+            problems.append(f"postprocess {self.postprocess!r} is not one of {POSTPROCESSES}")
+        if not (isinstance(self.height, int) and isinstance(self.width, int)) or self.height < 1 or self.width < 1:
+            problems.append(f"image size {self.height}x{self.width} is not two positive integers")
+        if self.knni_window < 3 or self.knni_window % 2 == 0:
+            problems.append(f"knni_window {self.knni_window} is not an odd number >= 3")
+        if self.nla_window < 1 or self.nla_window % 2 == 0:
+            problems.append(f"nla_window {self.nla_window} is not a positive odd number")
+        if not isinstance(self.normalization, Normalization):
+            problems.append("normalization is not a fmvnet_core.config.Normalization")
+        elif len(self.normalization.means) != 5 or len(self.normalization.stds) != 5:
+            problems.append("normalization needs 5 means and 5 stds")
+        elif min(self.normalization.stds) <= 0:
+            problems.append("normalization stds must be positive")
+        if problems:
+            raise ConfigError("PipelineConfig: " + "; ".join(problems))
+
+    @classmethod
+    def from_dataset(cls, name: str, width: int | None = None) -> "PipelineConfig":
+        """The paper's setting for a dataset: SU++ at the sensor's size, KNNI-A, NLA 7x7."""
+        dataset = dataset_config(name)
+        sensor = dataset.sensor
+        return cls(
+            projection="su++",
+            height=sensor.num_rings,
+            width=sensor.width if width is None else int(width),
+            fov_up_deg=sensor.fov_up_deg,
+            fov_down_deg=sensor.fov_down_deg,
+            knni_variant="A",
+            normalization=dataset.normalization,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able values (normalisation as ``{"means": [...], "stds": [...]}``)."""
+        data = asdict(self)
+        data["normalization"] = {
+            "means": [float(m) for m in self.normalization.means],
+            "stds": [float(s) for s in self.normalization.stds],
+        }
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PipelineConfig":
+        """Inverse of :meth:`to_dict`; unknown or missing keys are errors naming them."""
+        known = {f.name for f in fields(cls)}
+        required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
+        unknown = set(data) - known
+        missing = required - set(data)
+        if unknown or missing:
+            raise ConfigError(
+                "PipelineConfig.from_dict: "
+                + "; ".join(
+                    part
+                    for part in (
+                        f"unknown keys {sorted(unknown)}" if unknown else "",
+                        f"missing keys {sorted(missing)}" if missing else "",
+                    )
+                    if part
+                )
+            )
+        values = dict(data)
+        norm = values["normalization"]
+        try:
+            values["normalization"] = Normalization(
+                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"])
+            )
+        except (KeyError, TypeError) as err:
+            raise ConfigError(f"PipelineConfig.from_dict: normalization {norm!r} is not {{means, stds}}") from err
+        for key in ("height", "width", "knni_window", "nla_window"):
+            if key in values:
+                values[key] = int(values[key])
+        for key in ("fov_up_deg", "fov_down_deg"):
+            values[key] = float(values[key])
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """One scan made ready for the model, plus what is needed to map predictions back."""
+
+    projection: Projection
+    image: RangeImage
+    tensor: np.ndarray  # (6, H, W) float32 network input
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class Pipeline:
+    """Pre- and post-processing of one model, built from its :class:`PipelineConfig`."""
+
+    def __init__(self, config: PipelineConfig):
+        self.config = config
+        self._project = self._projector(config)
+
+    @staticmethod
+    def _projector(config: PipelineConfig) -> Callable[[np.ndarray, np.ndarray | None], Projection]:
+        if config.projection == "sp":
+            return lambda points, ring_index: spherical_projection(
+                points, config.height, config.width, config.fov_up_deg, config.fov_down_deg
+            )
+
+        def unfold(points: np.ndarray, ring_index: np.ndarray | None) -> Projection:
+            if ring_index is None:  # KITTI-style scans in sensor order: RIG (Alg. 1)
+                ring_index = ring_indices(points, max_rings=config.height).ring_index
+            return scan_unfolding(points, ring_index, config.height, config.width)
+
+        return unfold
+
+    def preprocess(
+        self,
+        points: np.ndarray,
+        ring_index: np.ndarray | None = None,
+        labels: np.ndarray | None = None,
+    ) -> Prepared:
+        """(N, 4) finite float32 points (x, y, z, intensity) -> the network input.
+
+        ``ring_index`` is the sensor's ring of each point; for SU++ without it the rings are
+        generated by RIG, which needs the points in sensor order. ``labels`` are per-point
+        train ids, carried into ``image.labels`` (and through KNNI) for training.
+        """
+        config = self.config
+        start = time.perf_counter()
+        projection = self._project(points, ring_index)
+        image = build_range_image(points, projection, labels)
+        projected = time.perf_counter()
+        if config.knni_variant != "none":
+            image = knni(image, config.knni_window, config.knni_variant)
+        filled = time.perf_counter()
+        tensor = network_input(image, config.normalization)
+        done = time.perf_counter()
+        timings = {
+            "project": (projected - start) * 1e3,
+            "knni": (filled - projected) * 1e3,
+            "tensor": (done - filled) * 1e3,
+        }
+        return Prepared(projection=projection, image=image, tensor=tensor, timings_ms=timings)
+
+    def postprocess(
+        self,
+        prepared: Prepared,
+        label_image: np.ndarray,
+        confidence_image: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Per-pixel predictions -> ((N,) uint16 labels, (N,) float32 confidences or None).
+
+        Adds ``timings_ms["postprocess"]`` to ``prepared``.
+        """
+        start = time.perf_counter()
+        config = self.config
+        projection = prepared.projection
+        range_image = prepared.image.values[0]
+        own_pixels = lut_pixels(projection)
+        if config.postprocess == "knn":
+            labels = knn_vote(
+                range_image,
+                label_image,
+                projection.point_range,
+                projection,
+                num_classes=int(label_image.max()) + 1,
+                k=config.nla_window,
+                search=config.nla_window,
+                sigma=KNN_SIGMA,
+                cutoff=KNN_CUTOFF,
+            )
+            pixels = own_pixels
+        else:
+            if config.postprocess == "nla":
+                pixels = nla_pixels(range_image, projection.point_range, projection, config.nla_window)
+            else:
+                pixels = own_pixels
+            labels = np.ascontiguousarray(label_image).ravel()[pixels].astype(np.uint16, copy=False)
+        confidence = None
+        if confidence_image is not None:
+            confidence = np.ascontiguousarray(confidence_image).ravel()[pixels].astype(np.float32, copy=False)
+        prepared.timings_ms["postprocess"] = (time.perf_counter() - start) * 1e3
+        return labels, confidence

@@ -1,0 +1,164 @@
+"""Point cloud -> range image projections and their look-up table (LUT).
+
+Two ways to give every point a pixel ``(v, u)``:
+
+* :func:`spherical_projection` (SP): RangeNet++'s projection, rows from the pitch angle inside
+  a fixed vertical field of view, columns from the yaw angle.
+* :func:`scan_unfolding` (SU++): the paper's eq:u_v_coords, columns from the azimuth and rows
+  from the ring (laser) index, so each laser fills exactly one row.
+
+Both return a :class:`Projection`, which is the paper's LUT (Fig. look_up_table): point index ->
+``(v, u)``, and the inverse pixel -> the point that owns it. Several points may fall on one
+pixel; the nearest one owns it (as in RangeNet++, which writes points far to near), ties going
+to the lower point index. Empty pixels are ``-1`` so that point 0 is never taken for empty
+(RangeNet++ tests ``proj_idx > 0`` and loses it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .readers import DataError
+from .rings import azimuth_deg
+
+#: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
+EMPTY = -1
+
+
+@dataclass(frozen=True)
+class Projection:
+    """The LUT of one scan: where each point lands and which point owns each pixel."""
+
+    height: int
+    width: int
+    v: np.ndarray  # (N,) int32 row of each point
+    u: np.ndarray  # (N,) int32 column of each point
+    pixel_point: np.ndarray  # (H, W) int32 index of the point owning the pixel, EMPTY = -1
+    point_range: np.ndarray  # (N,) float32 range of each point (decides who owns a pixel)
+
+    @property
+    def num_points(self) -> int:
+        return int(self.v.shape[0])
+
+    @cached_property
+    def pixel_index(self) -> np.ndarray:
+        """(N,) int64 flat pixel index ``v * W + u`` of every point."""
+        return self.v.astype(np.int64) * self.width + self.u
+
+    @cached_property
+    def kept(self) -> np.ndarray:
+        """(N,) bool: the point owns its pixel, i.e. it is stored in the range image."""
+        owner = self.pixel_point.ravel()[self.pixel_index]
+        return owner == np.arange(self.num_points, dtype=owner.dtype)
+
+
+def point_ranges(points: np.ndarray) -> np.ndarray:
+    """Euclidean range ``sqrt(x^2 + y^2 + z^2)`` of each point, float32."""
+    xyz = points[:, :3]
+    return np.sqrt(np.einsum("ij,ij->i", xyz, xyz, dtype=np.float32))
+
+
+def _check_points(points: np.ndarray, who: str) -> None:
+    if not isinstance(points, np.ndarray) or points.ndim != 2 or points.shape[1] < 3:
+        shape = getattr(points, "shape", None)
+        raise DataError(f"{who}: expected an (N, >=3) point array, got shape {shape}")
+    if points.shape[0] == 0:
+        raise DataError(f"{who}: the scan has no points")
+
+
+def _check_size(height: int, width: int, who: str) -> None:
+    if height <= 0 or width <= 0:
+        raise DataError(f"{who}: the range image must be at least 1x1, got {height}x{width}")
+
+
+def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY.
+
+    A non-negative float32's bit pattern orders like the float itself, so ``range bits << 32 |
+    point index`` is one int64 key whose per-pixel minimum is the nearest point, lowest index
+    first; ``np.minimum.at`` finds it without sorting the scan.
+    """
+    num_points = v.shape[0]
+    if num_points >= 2**31:
+        raise DataError(f"{num_points} points do not fit the int32 point indices of the LUT")
+    flat = v.astype(np.int64) * width + u
+    key = point_range.astype(np.float32).view(np.int32).astype(np.int64) << 32
+    key |= np.arange(num_points, dtype=np.int64)
+    no_point = np.iinfo(np.int64).max
+    best = np.full(height * width, no_point, dtype=np.int64)
+    np.minimum.at(best, flat, key)
+    owners = (best & 0xFFFFFFFF).astype(np.int32)
+    owners[best == no_point] = EMPTY
+    return owners.reshape(height, width)
+
+
+def spherical_projection(
+    points: np.ndarray,
+    height: int,
+    width: int,
+    fov_up_deg: float,
+    fov_down_deg: float,
+) -> Projection:
+    """SP, the RangeNet++ baseline (lidar-bonnetal ``laserscan.py``; HDL-64E: fov 3 / -25 deg).
+
+    ``u = floor(0.5 (1 - yaw / pi) W)`` with ``yaw = atan2(y, x)``, ``v = floor((1 - (pitch +
+    |fov_down|) / fov) H)`` with ``pitch = asin(z / r)``; both clamped into the image, so
+    points outside the vertical field of view pile up on the first or last row, as there.
+    """
+    who = "spherical_projection"
+    _check_points(points, who)
+    _check_size(height, width, who)
+    fov_up = np.radians(fov_up_deg)
+    fov_down = np.radians(fov_down_deg)
+    fov = abs(fov_up) + abs(fov_down)
+    if fov <= 0:
+        raise DataError(f"{who}: empty vertical field of view ({fov_up_deg}, {fov_down_deg} deg)")
+    point_range = point_ranges(points)
+    yaw = np.arctan2(points[:, 1], points[:, 0])
+    # A point at the origin has no pitch; give it 0 rather than NaN.
+    sin_pitch = np.divide(points[:, 2], point_range, out=np.zeros_like(point_range), where=point_range > 0)
+    pitch = np.arcsin(np.clip(sin_pitch, -1.0, 1.0))
+    u = np.floor(0.5 * (1.0 - yaw / np.pi) * width)
+    v = np.floor((1.0 - (pitch + abs(fov_down)) / fov) * height)
+    u = np.clip(u, 0, width - 1).astype(np.int32)
+    v = np.clip(v, 0, height - 1).astype(np.int32)
+    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
+
+
+def scan_unfolding(
+    points: np.ndarray,
+    ring_index: np.ndarray,
+    height: int,
+    width: int,
+) -> Projection:
+    """SU++ (eq:u_v_coords): ``u = floor(theta / 360 * W)``, ``v = ring index``.
+
+    ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`); the image has
+    one row per laser, so ``height`` must exceed every ring index.
+    """
+    who = "scan_unfolding"
+    _check_points(points, who)
+    _check_size(height, width, who)
+    ring_index = np.asarray(ring_index)
+    if ring_index.shape != (points.shape[0],):
+        raise DataError(
+            f"{who}: ring_index has shape {ring_index.shape}, expected ({points.shape[0]},) (one per point)"
+        )
+    if not np.issubdtype(ring_index.dtype, np.integer):
+        raise DataError(f"{who}: ring_index must be integers, got dtype {ring_index.dtype}")
+    lowest, highest = int(ring_index.min()), int(ring_index.max())
+    if lowest < 0:
+        raise DataError(f"{who}: negative ring index {lowest}")
+    if highest >= height:
+        raise DataError(
+            f"{who}: ring index {highest} does not fit a range image of height {height} "
+            f"(the scan has at least {highest + 1} rings)"
+        )
+    point_range = point_ranges(points)
+    theta = azimuth_deg(points)
+    u = np.minimum((theta * np.float32(width / 360.0)).astype(np.int32), width - 1)
+    v = ring_index.astype(np.int32, copy=False)
+    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)

@@ -1,0 +1,176 @@
+"""Range images built through a :class:`~fmvnet_core.projection.Projection`, KNNI hole filling
+(the paper's Alg. 2) and the normalised 6-channel network input (Sec. normalization)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Normalization
+from .projection import EMPTY, Projection
+from .readers import DataError
+
+#: Channels of :attr:`RangeImage.values`, in order.
+CHANNELS = ("range", "x", "y", "z", "intensity")
+KNNI_VARIANTS = ("A", "B", "C")
+
+
+@dataclass(frozen=True)
+class RangeImage:
+    """A (5, H, W) range image with its masks and, for training / evaluation, pixel labels."""
+
+    values: np.ndarray  # (5, H, W) float32 range, x, y, z, intensity; 0 where empty
+    mask: np.ndarray  # (H, W) bool: the pixel holds a value (a point's, or one KNNI filled in)
+    filled: np.ndarray  # (H, W) bool: the value was filled in by KNNI
+    labels: np.ndarray | None  # (H, W) uint16 train ids (0 = ignored / empty), or None
+
+    @property
+    def height(self) -> int:
+        return int(self.values.shape[1])
+
+    @property
+    def width(self) -> int:
+        return int(self.values.shape[2])
+
+
+def build_range_image(
+    points: np.ndarray,
+    projection: Projection,
+    labels: np.ndarray | None = None,
+) -> RangeImage:
+    """Write each pixel's owning point (the LUT's pixel -> point) into a 5-channel image.
+
+    ``labels`` are per-point train ids (convert raw dataset labels with
+    ``ClassMap.to_train`` first); empty pixels get label 0.
+    """
+    num_points = projection.num_points
+    if points.ndim != 2 or points.shape[0] != num_points or points.shape[1] < 4:
+        raise DataError(
+            f"build_range_image: points have shape {points.shape}, the projection is of "
+            f"{num_points} points with x, y, z, intensity each"
+        )
+    height, width = projection.height, projection.width
+    owner_flat = projection.pixel_point.ravel()
+    pixels = np.flatnonzero(owner_flat != EMPTY)
+    owners = owner_flat[pixels]
+
+    values = np.zeros((5, height * width), dtype=np.float32)
+    values[0, pixels] = projection.point_range[owners]
+    values[1:, pixels] = points[owners, :4].T
+    mask = (owner_flat != EMPTY).reshape(height, width)
+
+    pixel_labels = None
+    if labels is not None:
+        labels = np.asarray(labels)
+        if labels.shape != (num_points,):
+            raise DataError(f"build_range_image: {labels.shape} labels for {num_points} points")
+        if labels.size and int(labels.max()) > np.iinfo(np.uint16).max:
+            raise DataError(
+                "build_range_image: labels exceed uint16; pass train ids, not raw labels "
+                "with instance bits (ClassMap.to_train)"
+            )
+        flat_labels = np.zeros(height * width, dtype=np.uint16)
+        flat_labels[pixels] = labels[owners]
+        pixel_labels = flat_labels.reshape(height, width)
+
+    return RangeImage(
+        values=values.reshape(5, height, width),
+        mask=mask,
+        filled=np.zeros((height, width), dtype=bool),
+        labels=pixel_labels,
+    )
+
+
+def knni(image: RangeImage, window: int = 3, variant: str = "A") -> RangeImage:
+    """Range-dependent K-nearest neighbour interpolation, Alg. 2 (KNNI-A/B/C, sec:model_on_knni).
+
+    Every empty pixel looks at the ``window - 1`` pixels of its own row at offsets
+    ``-(K//2) .. K//2`` (not 0), the row wrapping around because azimuth is circular. Only
+    pixels that held a value *before* KNNI are candidates. Offsets are visited left to right and
+    a candidate replaces the current choice only if its range is strictly smaller (Alg. 2 line
+    13), so on equal ranges the leftmost neighbour wins (Fig. rdknni: ``r_p3 <= r_p5`` -> p3).
+
+    * ``"A"``: copy all values and the label of the nearest valid neighbour (the paper's KNNI).
+    * ``"B"``: the mean of the valid neighbours' values, the label of the nearest.
+    * ``"C"``: as A, but label 0 (ignored) where the valid neighbours' labels differ.
+    """
+    if window < 3 or window % 2 == 0:
+        raise ValueError(f"knni: window must be an odd number >= 3, got {window}")
+    if variant not in KNNI_VARIANTS:
+        raise ValueError(f"knni: unknown variant {variant!r}; expected one of {', '.join(KNNI_VARIANTS)}")
+    height, width = image.height, image.width
+    mask_flat = image.mask.ravel()
+    range_flat = image.values[0].ravel()
+    empty = np.flatnonzero(~mask_flat)
+    row_start = empty - empty % width
+    column = empty - row_start
+    labels_flat = image.labels.ravel() if image.labels is not None else None
+
+    nearest = np.full(empty.shape, -1, dtype=np.int64)
+    nearest_range = np.full(empty.shape, np.inf, dtype=np.float32)
+    if variant == "B":
+        value_sum = np.zeros((5, empty.size), dtype=np.float32)
+        count = np.zeros(empty.size, dtype=np.int32)
+    if variant == "C" and labels_flat is not None:
+        first_label = np.zeros(empty.size, dtype=np.uint16)
+        seen = np.zeros(empty.size, dtype=bool)
+        labels_differ = np.zeros(empty.size, dtype=bool)
+
+    values_flat = image.values.reshape(5, -1)
+    half = window // 2
+    for offset in range(-half, half + 1):
+        if offset == 0:
+            continue
+        neighbour = row_start + (column + offset) % width
+        valid = mask_flat[neighbour]
+        neighbour_range = range_flat[neighbour]
+        closer = valid & (neighbour_range < nearest_range)
+        nearest[closer] = neighbour[closer]
+        nearest_range[closer] = neighbour_range[closer]
+        if variant == "B":
+            value_sum[:, valid] += values_flat[:, neighbour[valid]]
+            count += valid
+        if variant == "C" and labels_flat is not None:
+            neighbour_label = labels_flat[neighbour]
+            labels_differ |= valid & seen & (neighbour_label != first_label)
+            first_label = np.where(valid & ~seen, neighbour_label, first_label)
+            seen |= valid
+
+    found = nearest >= 0
+    targets = empty[found]
+    sources = nearest[found]
+    values = image.values.copy()
+    out_flat = values.reshape(5, -1)
+    if variant == "B":
+        out_flat[:, targets] = value_sum[:, found] / count[found]
+    else:
+        out_flat[:, targets] = values_flat[:, sources]
+    mask = image.mask.copy()
+    mask.ravel()[targets] = True
+    filled = image.filled.copy()
+    filled.ravel()[targets] = True
+
+    labels = None
+    if labels_flat is not None:
+        labels = image.labels.copy()
+        new_labels = labels_flat[sources]
+        if variant == "C":
+            new_labels = np.where(labels_differ[found], np.uint16(0), new_labels)
+        labels.ravel()[targets] = new_labels
+    return RangeImage(values=values, mask=mask, filled=filled, labels=labels)
+
+
+def network_input(image: RangeImage, normalization: Normalization) -> np.ndarray:
+    """The (6, H, W) float32 model input: 5 channels ``(value - mean) / std``, 0 where the pixel
+    is empty, then the mask as 0 / 1 (Sec. normalization; RangeNet++ input convention)."""
+    height, width = image.height, image.width
+    means = np.asarray(normalization.means, dtype=np.float32).reshape(5, 1, 1)
+    inv_stds = (1.0 / np.asarray(normalization.stds, dtype=np.float32)).reshape(5, 1, 1)
+    tensor = np.empty((6, height, width), dtype=np.float32)
+    channels = tensor[:5]
+    np.subtract(image.values, means, out=channels)
+    np.multiply(channels, inv_stds, out=channels)
+    np.copyto(tensor[5], image.mask)
+    np.multiply(channels, tensor[5], out=channels)
+    return tensor
