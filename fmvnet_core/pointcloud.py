@@ -62,7 +62,16 @@ PACKED_COLOUR_FIELDS = ("rgb", "rgba")
 
 
 class CloudError(ValueError):
-    """A PointCloud2 layout or buffer is malformed or unsupported; the message says how."""
+    """A PointCloud2 layout or buffer is malformed or unsupported; the message says how.
+
+    ``kind`` groups the problem for callers that count and log each kind once: ``size`` (buffer
+    length, row_step, point_step, dimensions), ``datatype`` (unknown PointField type, or a dtype
+    PointField cannot describe), ``fields`` (names, counts, offsets, overlaps).
+    """
+
+    def __init__(self, message: str, kind: str = "fields") -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -87,7 +96,7 @@ def fields_to_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool
     name, a field reaching past ``point_step`` or two fields sharing bytes.
     """
     if point_step <= 0:
-        raise CloudError(f"point_step is {point_step}; it must be positive")
+        raise CloudError(f"point_step is {point_step}; it must be positive", "size")
     if not fields:
         raise CloudError("the cloud declares no fields")
     order = ">" if is_bigendian else "<"
@@ -102,7 +111,8 @@ def fields_to_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool
         if field.datatype not in _DATATYPE_TO_NUMPY:
             raise CloudError(
                 f"field '{field.name}' has unsupported datatype {field.datatype} "
-                f"(supported: {', '.join(f'{c}={n}' for c, n in DATATYPE_NAMES.items())})"
+                f"(supported: {', '.join(f'{c}={n}' for c, n in DATATYPE_NAMES.items())})",
+                "datatype",
             )
         if field.count < 1:
             raise CloudError(f"field '{field.name}' has count {field.count}; it must be >= 1")
@@ -129,16 +139,16 @@ def dtype_to_fields(dtype: np.dtype) -> list[Field]:
     colour, and RViz only colours points from a float field.
     """
     if dtype.names is None:
-        raise CloudError(f"expected a structured dtype with named fields, got {dtype}")
+        raise CloudError(f"expected a structured dtype with named fields, got {dtype}", "datatype")
     fields = []
     for name in dtype.names:
         field_dtype, offset = dtype.fields[name][:2]
         base, shape = field_dtype.base, field_dtype.shape
         if base.byteorder == ">" or (base.byteorder == "=" and np.little_endian is False):
-            raise CloudError(f"field '{name}' is big-endian; clouds are written little-endian")
+            raise CloudError(f"field '{name}' is big-endian; clouds are written little-endian", "datatype")
         code = _NUMPY_TO_DATATYPE.get((base.kind, base.itemsize))
         if code is None:
-            raise CloudError(f"field '{name}' has dtype {base}, which PointField cannot describe")
+            raise CloudError(f"field '{name}' has dtype {base}, which PointField cannot describe", "datatype")
         if name in PACKED_COLOUR_FIELDS and code == UINT32:
             code = FLOAT32
         count = int(np.prod(shape)) if shape else 1
@@ -163,17 +173,19 @@ def cloud_to_array(
     ``[r * width:(r + 1) * width]``. Big-endian buffers are viewed with big-endian fields.
     """
     if width < 0 or height < 0:
-        raise CloudError(f"negative cloud size {height}x{width}")
+        raise CloudError(f"negative cloud size {height}x{width}", "size")
     dtype = fields_to_dtype(fields, point_step, is_bigendian)
     if row_step < width * point_step:
         raise CloudError(
-            f"row_step {row_step} is smaller than width * point_step = {width} * {point_step}"
+            f"row_step {row_step} is smaller than width * point_step = {width} * {point_step}",
+            "size",
         )
     buffer = np.frombuffer(data, dtype=np.uint8)
     if buffer.size != row_step * height:
         raise CloudError(
             f"data has {buffer.size} bytes but row_step * height = {row_step} * {height} "
-            f"= {row_step * height}"
+            f"= {row_step * height}",
+            "size",
         )
     if width * height == 0:
         return np.empty(0, dtype=dtype)
@@ -201,7 +213,7 @@ def array_to_cloud(points: np.ndarray) -> tuple[list[Field], int, bytes]:
     declared FLOAT32 for RViz.
     """
     if points.ndim != 1:
-        raise CloudError(f"expected a 1-D structured array of points, got shape {points.shape}")
+        raise CloudError(f"expected a 1-D structured array of points, got shape {points.shape}", "size")
     fields = dtype_to_fields(points.dtype)
     return fields, points.dtype.itemsize, np.ascontiguousarray(points).tobytes()
 
@@ -210,7 +222,7 @@ def pack_rgb(colors: np.ndarray) -> np.ndarray:
     """Pack ``(..., 3)`` uint8 RGB into ``uint32`` 0x00RRGGBB (the PCL/RViz ``rgb`` layout)."""
     colors = np.asarray(colors)
     if colors.shape[-1:] != (3,) or colors.dtype != np.uint8:
-        raise CloudError(f"expected (..., 3) uint8 RGB colours, got {colors.dtype} {colors.shape}")
+        raise CloudError(f"expected (..., 3) uint8 RGB colours, got {colors.dtype} {colors.shape}", "datatype")
     c = colors.astype(np.uint32)
     return (c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]
 
@@ -219,7 +231,7 @@ def unpack_rgb(packed: np.ndarray) -> np.ndarray:
     """``(...,)`` packed 0x00RRGGBB (uint32, or its float32 bytes) -> ``(..., 3)`` uint8 RGB."""
     packed = np.asarray(packed)
     if packed.dtype.itemsize != 4:
-        raise CloudError(f"a packed colour has 4 bytes; got dtype {packed.dtype}")
+        raise CloudError(f"a packed colour has 4 bytes; got dtype {packed.dtype}", "datatype")
     value = packed.view(np.uint32)
     shifts = np.array([16, 8, 0], dtype=np.uint32)
     return ((value[..., None] >> shifts) & 0xFF).astype(np.uint8)

@@ -131,3 +131,17 @@ def test_malformed_layouts_are_named(fields, point_step, width, row_step, data_l
 def test_pack_rgb_rejects_wrong_shape():
     with pytest.raises(pc.CloudError, match=r"\(\.\.\., 3\) uint8"):
         pc.pack_rgb(np.zeros((4, 4), dtype=np.uint8))
+
+
+@pytest.mark.parametrize(
+    ("fields", "data_len", "kind"),
+    [
+        (XYZIR, 31, "size"),
+        ([pc.Field("x", 0, 9)], 32, "datatype"),
+        ([pc.Field("x", 30, pc.FLOAT32)], 32, "fields"),
+    ],
+)
+def test_errors_carry_their_kind(fields, data_len, kind):
+    with pytest.raises(pc.CloudError) as err:
+        pc.cloud_to_array(bytes(data_len), fields, 1, 1, 32, 32)
+    assert err.value.kind == kind
