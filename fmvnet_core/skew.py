@@ -1,0 +1,199 @@
+"""Skewing the "deskewing" scans (Sec. sec:skew_the_deskewing_scans, eq:relative_pose .. eq:raw_point).
+
+SemanticKITTI scans are motion-compensated ("deskewed"): every point is expressed in the
+sensor frame of one reference instant of the sweep. Skewing re-applies the sensor motion
+during the sweep under the constant-velocity model, so that each point goes back to the
+sensor frame of its own firing time and SU++ no longer folds points onto each other at the
+seam of the sweep.
+
+Motion model. With the sensor pose at time ``s`` (seconds from the reference instant) equal
+to ``(Exp(s * phi), s * v)`` in the reference frame, a deskewed point is ``p = Exp(s phi) p* + s v``
+and the raw point is eq:raw_point, ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and ``v`` come
+from the two previous LiDAR-frame poses (eq:relative_pose, eq:angular_velocity,
+eq:translational_velocity).
+
+Time convention of SemanticKITTI (established from the data, there being no raw KITTI scans
+here). The paper prints ``alpha = theta / 360`` with time 0 at the first point. We measured,
+on the six real scans 000000-000005 of sequence 00 with the SemanticKITTI ``poses.txt``, the
+SU++ ``K_ratio`` (eq:ratio_kept_points, distinct (ring, column) pixels / points at 64x2048)
+after skewing under every candidate: rotation counter-clockwise or clockwise in atan2 terms,
+sweep starting at azimuth 0 or 180 deg, reference instant at the start, middle or end of the
+sweep, velocity sign +/-. A wrong convention pushes points apart that fired side by side and
+stacks others, so it loses pixels; the right one restores the sensor's regular firing grid.
+Mean K_ratio over the six scans (DSK, the scans as stored: 91.59 %):
+
+- clockwise from 180 deg, reference mid-sweep (azimuth 0), + sign: **92.54 %** (best in
+  every one of the six scans: 92.60 92.48 92.48 92.50 92.60 92.56 vs DSK 91.73 91.72 91.65
+  91.49 91.53 91.40);
+- counter-clockwise from 0 deg, reference mid-sweep: 91.86 %; every other candidate,
+  including the paper's literal ``theta/360`` from time 0 (90.59 %), is *worse* than DSK
+  (90.15 .. 90.84 %);
+- moving the reference instant of the winner off the middle loses pixels on both sides
+  (fraction 0.4 / 0.45 / 0.5 / 0.55 / 0.6: 92.36 / 92.50 / 92.54 / 92.46 / 92.29 %; with
+  KITTI's odometry ground-truth poses 92.33 / 92.57 / 92.62 / 92.50 / 92.29 %).
+
+That is the physical picture: the HDL-64E spins clockwise seen from above, KITTI's sweep
+starts and ends behind the car and the cameras are triggered, and the poses taken, when the
+laser faces forward, half-way through the sweep. It is kiss-icp's KITTI convention too
+(timestamps ``0.5 * (1 - atan2(y, x) / pi)``, deskewing to the mid-sweep pose). Within each
+ring KITTI *stores* points by increasing atan2 azimuth from 0 deg (see ``rings.py``), which
+is therefore not their firing order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lie import so3_exp, so3_log
+from .readers import DataError
+
+
+@dataclass(frozen=True)
+class SweepConvention:
+    """When each azimuth of a sweep is fired, relative to the pose the scan is expressed in.
+
+    ``clockwise``: the atan2 azimuth decreases with time (Velodyne spin direction).
+    ``start_azimuth_deg``: atan2 azimuth of the first firing of the sweep.
+    ``reference_fraction``: fraction of the sweep at which the deskewed frame is the sensor frame.
+    """
+
+    clockwise: bool
+    start_azimuth_deg: float
+    reference_fraction: float
+
+
+#: SemanticKITTI / KITTI odometry (established above): clockwise from the back, deskewed to
+#: the mid-sweep (forward-facing, camera-trigger) pose.
+KITTI_SWEEP = SweepConvention(clockwise=True, start_azimuth_deg=180.0, reference_fraction=0.5)
+
+
+def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP) -> np.ndarray:
+    """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (eq:relative_timestamp)."""
+    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0]).astype(np.float64))
+    offset = convention.start_azimuth_deg - theta if convention.clockwise else theta - convention.start_azimuth_deg
+    return np.mod(offset, 360.0) / 360.0
+
+
+def relative_time_from_azimuth(
+    points: np.ndarray, scan_period: float, convention: SweepConvention = KITTI_SWEEP
+) -> np.ndarray:
+    """(N,) seconds from the reference instant, from each point's azimuth (eq:relative_timestamp).
+
+    The paper's ``alpha = theta / 360`` is a fraction of the sweep; it is multiplied by the
+    scan period and shifted so that 0 is the instant the deskewed scan refers to.
+    """
+    if scan_period <= 0:
+        raise ValueError(f"relative_time_from_azimuth: scan_period must be > 0, got {scan_period}")
+    return (sweep_fraction(points, convention) - convention.reference_fraction) * scan_period
+
+
+def relative_time_from_field(
+    point_time: np.ndarray, scan_period: float, convention: SweepConvention = KITTI_SWEEP
+) -> np.ndarray:
+    """(N,) seconds from the reference instant, from a per-point time field (seconds since sweep start).
+
+    For sensors that stamp each point (Ouster ``t``, Velodyne ``time``) this replaces the
+    azimuth estimate of eq:relative_timestamp.
+    """
+    point_time = np.asarray(point_time, dtype=np.float64)
+    if not np.isfinite(point_time).all():
+        raise DataError("relative_time_from_field: the per-point time field holds NaN or inf")
+    return point_time - convention.reference_fraction * scan_period
+
+
+def constant_velocity(
+    pose_prev2: np.ndarray, pose_prev1: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Angular (rad/s) and translational (m/s) velocity of the constant-velocity model.
+
+    eq:relative_pose: ``zeta = zeta_{t-2}^-1 zeta_{t-1}``; eq:angular_velocity:
+    ``phi = Log(R_{t-2}^T R_{t-1}) / dt``; eq:translational_velocity:
+    ``v = R_{t-2}^T (t_{t-1} - t_{t-2}) / dt``. Poses are LiDAR-frame 4x4 (sensor -> world);
+    the velocities are expressed in the sensor frame.
+    """
+    if dt <= 0:
+        raise ValueError(f"constant_velocity: dt must be > 0, got {dt}")
+    r2, t2 = pose_prev2[:3, :3], pose_prev2[:3, 3]
+    r1, t1 = pose_prev1[:3, :3], pose_prev1[:3, 3]
+    angular = so3_log(r2.T @ r1) / dt
+    linear = r2.T @ (t1 - t2) / dt
+    return angular, linear
+
+
+def sequence_velocities(
+    poses_lidar: np.ndarray, times: np.ndarray, index: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities for scan ``index`` of a sequence from poses ``index-2`` and ``index-1``.
+
+    Scans 0 and 1 have no two previous poses; they use the first available pair (0, 1),
+    i.e. they assume the motion of the first interval held already during them. ``dt`` is
+    the real time between the two poses (``times``), not the nominal scan period.
+    """
+    if len(poses_lidar) < 2 or len(times) != len(poses_lidar):
+        raise DataError(
+            f"sequence_velocities: need >= 2 poses and one time per pose, got "
+            f"{len(poses_lidar)} poses and {len(times)} times"
+        )
+    if not 0 <= index < len(poses_lidar):
+        raise DataError(f"sequence_velocities: scan {index} outside the {len(poses_lidar)} poses")
+    first = max(index - 2, 0)
+    second = first + 1
+    return constant_velocity(poses_lidar[first], poses_lidar[second], float(times[second] - times[first]))
+
+
+def _motion(rel_time: np.ndarray, angular_velocity: np.ndarray, linear_velocity: np.ndarray):
+    s = np.asarray(rel_time, dtype=np.float64)[:, None]
+    rotation = so3_exp(s * np.asarray(angular_velocity, dtype=np.float64))
+    return rotation, s * np.asarray(linear_velocity, dtype=np.float64)
+
+
+def skew(
+    points: np.ndarray,
+    rel_time: np.ndarray,
+    angular_velocity: np.ndarray,
+    linear_velocity: np.ndarray,
+) -> np.ndarray:
+    """eq:raw_point: ``p* = Exp(s phi)^-1 (p - s v)`` for every point; extra columns kept.
+
+    ``rel_time`` is seconds from the reference instant (:func:`relative_time_from_azimuth`).
+    Returns an array of the input's dtype and shape.
+    """
+    if len(rel_time) != len(points):
+        raise ValueError(f"skew: {len(rel_time)} times for {len(points)} points")
+    rotation, shift = _motion(rel_time, angular_velocity, linear_velocity)
+    out = points.copy()
+    # R^T q per point: einsum over the row index of R.
+    out[:, :3] = np.einsum("nji,nj->ni", rotation, points[:, :3].astype(np.float64) - shift)
+    return out
+
+
+def deskew(
+    points: np.ndarray,
+    rel_time: np.ndarray,
+    angular_velocity: np.ndarray,
+    linear_velocity: np.ndarray,
+) -> np.ndarray:
+    """Inverse of :func:`skew` (motion compensation): ``p = Exp(s phi) p* + s v``; extra columns kept."""
+    if len(rel_time) != len(points):
+        raise ValueError(f"deskew: {len(rel_time)} times for {len(points)} points")
+    rotation, shift = _motion(rel_time, angular_velocity, linear_velocity)
+    out = points.copy()
+    out[:, :3] = np.einsum("nij,nj->ni", rotation, points[:, :3].astype(np.float64)) + shift
+    return out
+
+
+def skew_sequence_scan(
+    points: np.ndarray,
+    poses_lidar: np.ndarray,
+    times: np.ndarray,
+    index: int,
+    scan_period: float,
+    convention: SweepConvention = KITTI_SWEEP,
+) -> np.ndarray:
+    """Skew scan ``index`` of a deskewed sequence (SU++ "+SK"): velocities from the poses,
+    per-point times from the azimuths of the deskewed points."""
+    angular, linear = sequence_velocities(poses_lidar, times, index)
+    rel_time = relative_time_from_azimuth(points, scan_period, convention)
+    return skew(points, rel_time, angular, linear)
