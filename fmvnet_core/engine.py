@@ -16,13 +16,12 @@ import logging
 import os
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import onnxruntime as ort
 
-if TYPE_CHECKING:
-    from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.pipeline import PipelineConfig
 
 log = logging.getLogger(__name__)
 
@@ -225,8 +224,6 @@ class InferenceEngine:
 
     @property
     def pipeline_config(self) -> PipelineConfig:
-        from fmvnet_core.pipeline import PipelineConfig  # numpy-only module; imported on use
-
         return PipelineConfig.from_dict(self.metadata.pipeline)
 
     def run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

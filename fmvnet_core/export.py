@@ -1,0 +1,305 @@
+"""Export a trained (or, for tests, randomly initialised) FMVNet to a self-describing ONNX file.
+
+Checkpoint format (written by ``fmvnet train``, read here) -- a ``torch.save`` dict::
+
+    {
+        "model": state_dict,            # FMVNet.state_dict(), aux heads included or not
+        "arch": "fast_fmvnet",          # a name of fmvnet_core.models.ARCHITECTURES
+        "stem": "fmvnet",               # optional, default "fmvnet"
+        "num_classes": 20,
+        "dataset": "semantickitti",     # config/datasets/<dataset>.yaml: class map and norms
+        "pipeline": PipelineConfig.to_dict(),
+        "epoch": 49, "step": 12345,
+        "training_data": "SemanticKITTI sequences 00-07, 09, 10, 50 epochs",  # optional text
+        ...                             # anything else (optimizer state, config) is ignored
+    }
+
+The exported graph (see ``fmvnet_core.engine``) takes ``range_image`` (B, 6, H, W) and returns
+``label`` (argmax, int32), ``confidence`` (max softmax) and ``logits``; the metadata holds
+everything the pipeline and the node need.
+
+Export checks itself before the file appears (it is written to a temporary name and renamed
+only on success): ``onnx.checker``, then ONNX Runtime against torch on real scans
+preprocessed by ``fmvnet_core.pipeline.Pipeline``, reporting max |dlogit| and argmax
+agreement. Thresholds (``THRESHOLDS``) -- fp32: max |dlogit| <= 1e-3 and agreement >= 99.9 %;
+fp16 (weights and activations in half precision, io fp32): max |dlogit| <= 5 % of the largest
+|logit| and agreement >= 99 %; int8 (static QDQ quantisation calibrated on real scans): agreement
+>= 90 % only, its logit error is reported but not bounded -- int8 is an approximation and a
+trained model's own accuracy must be measured with ``fmvnet eval``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from fmvnet_core import __version__
+from fmvnet_core.config import dataset_config
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
+from fmvnet_core.models import FMVNet, create_model
+from fmvnet_core.pipeline import Pipeline, PipelineConfig
+
+log = logging.getLogger(__name__)
+
+OPSET = 17
+
+
+@dataclass(frozen=True)
+class Threshold:
+    max_abs_dlogit: float | None  # absolute bound (fp32)
+    max_rel_dlogit: float | None  # bound relative to the largest |logit| (fp16)
+    min_agreement: float
+
+
+THRESHOLDS: dict[str, Threshold] = {
+    "fp32": Threshold(max_abs_dlogit=1e-3, max_rel_dlogit=None, min_agreement=0.999),
+    "fp16": Threshold(max_abs_dlogit=None, max_rel_dlogit=0.05, min_agreement=0.99),
+    "int8": Threshold(max_abs_dlogit=None, max_rel_dlogit=None, min_agreement=0.90),
+}
+
+
+class ExportError(RuntimeError):
+    """The exported graph is invalid or disagrees with torch beyond the precision's threshold."""
+
+
+class InferenceGraph(nn.Module):
+    """What is exported: logits plus in-graph argmax and max-softmax (cheaper than in numpy)."""
+
+    def __init__(self, model: FMVNet) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        logits = self.model(x)
+        top, label = logits.max(dim=1)
+        # max softmax = 1 / sum(exp(l - max)): no full softmax tensor needed
+        confidence = 1.0 / torch.exp(logits - top[:, None]).sum(dim=1)
+        return label.to(torch.int32), confidence, logits
+
+
+@dataclass(frozen=True)
+class Verification:
+    precision: str
+    scans: tuple[str, ...]
+    max_abs_dlogit: float
+    max_abs_logit: float
+    argmax_agreement: float
+    passed: bool
+
+    def summary(self) -> str:
+        return (
+            f"{self.precision}: {len(self.scans)} scans ({', '.join(self.scans)}), max |dlogit| "
+            f"{self.max_abs_dlogit:.3g} (largest |logit| {self.max_abs_logit:.3g}), argmax agreement "
+            f"{100 * self.argmax_agreement:.3f} % -> {'pass' if self.passed else 'FAIL'}"
+        )
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[FMVNet, dict[str, Any]]:
+    """The model (eval mode, no aux heads) and the other fields of a training checkpoint."""
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError as err:
+        raise ModelError(f"checkpoint not found: {path}") from err
+    except Exception as err:  # torch raises plain RuntimeError / UnpicklingError for bad files
+        raise ModelError(f"{path}: not a torch checkpoint: {err}") from err
+    missing = [k for k in ("model", "arch", "num_classes", "dataset") if k not in checkpoint]
+    if missing:
+        raise ModelError(f"{path}: checkpoint lacks {', '.join(missing)} (see fmvnet_core.export docstring)")
+    model = create_model(checkpoint["arch"], checkpoint["num_classes"], stem=checkpoint.get("stem", "fmvnet"),
+                         aux_heads=False)
+    state = {k: v for k, v in checkpoint["model"].items() if not k.startswith("aux_heads.")}
+    model.load_state_dict(state)
+    info = {k: v for k, v in checkpoint.items() if k != "model" and not k.startswith("optim")}
+    return model.eval(), info
+
+
+def build_metadata(
+    arch: str,
+    stem: str,
+    dataset: str,
+    pipeline: PipelineConfig,
+    *,
+    trained: bool,
+    training_data: str,
+    precision: str,
+    dynamic_shape: bool,
+    checkpoint: dict[str, Any] | None = None,
+) -> ModelMetadata:
+    config = dataset_config(dataset)
+    classes = config.classes
+    return ModelMetadata(
+        architecture=arch,
+        stem=stem,
+        dataset=dataset,
+        num_classes=classes.num_classes,
+        class_names=tuple(classes.names),
+        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),
+        raw_ids=tuple(int(r) for r in classes.raw_ids),
+        input_means=tuple(float(m) for m in pipeline.normalization.means),
+        input_stds=tuple(float(s) for s in pipeline.normalization.stds),
+        pipeline=pipeline.to_dict(),
+        trained=trained,
+        training_data=training_data,
+        precision=precision,
+        dynamic_shape=dynamic_shape,
+        fmvnet_version=__version__,
+        checkpoint=dict(checkpoint or {}),
+    )
+
+
+def scan_tensors(
+    sequence_dir: str | os.PathLike, pipeline: PipelineConfig, scans: str | None = None
+) -> tuple[list[str], list[np.ndarray]]:
+    """Network inputs (6, H, W) of real scans of a SemanticKITTI-layout sequence folder."""
+    sequence = SemanticKittiSequence(sequence_dir, scans)
+    runner = Pipeline(pipeline)
+    ids, tensors = [], []
+    for i in range(len(sequence)):
+        scan = sequence[i]
+        ids.append(scan.scan_id)
+        tensors.append(runner.preprocess(scan.points, scan.ring_index).tensor)
+    return ids, tensors
+
+
+def _torch_logits(model: FMVNet, tensors: list[np.ndarray]) -> list[np.ndarray]:
+    with torch.inference_mode():
+        return [model(torch.from_numpy(t)[None]).numpy()[0] for t in tensors]
+
+
+def verify(
+    onnx_bytes: bytes, reference: list[np.ndarray], tensors: list[np.ndarray], scan_ids: list[str], precision: str
+) -> Verification:
+    """ONNX Runtime (CPU) vs torch logits on the given inputs, judged by ``THRESHOLDS[precision]``."""
+    session = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
+    max_d = max_logit = 0.0
+    agree = total = 0
+    for tensor, ref in zip(tensors, reference):
+        label, _, logits = session.run(["label", "confidence", "logits"], {INPUT_NAME: tensor[None]})
+        max_d = max(max_d, float(np.abs(logits[0] - ref).max()))
+        max_logit = max(max_logit, float(np.abs(ref).max()))
+        agree += int((label[0] == ref.argmax(axis=0)).sum())
+        total += label[0].size
+    agreement = agree / total
+    limit = THRESHOLDS[precision]
+    passed = agreement >= limit.min_agreement
+    if limit.max_abs_dlogit is not None:
+        passed &= max_d <= limit.max_abs_dlogit
+    if limit.max_rel_dlogit is not None:
+        passed &= max_d <= limit.max_rel_dlogit * max_logit
+    return Verification(precision, tuple(scan_ids), max_d, max_logit, agreement, bool(passed))
+
+
+class _CalibrationReader:
+    """onnxruntime ``CalibrationDataReader`` over network inputs of real scans."""
+
+    def __init__(self, tensors: list[np.ndarray]) -> None:
+        self._items = iter([{INPUT_NAME: t[None]} for t in tensors])
+
+    def get_next(self) -> dict[str, np.ndarray] | None:
+        return next(self._items, None)
+
+
+def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) -> None:
+    dummy = torch.zeros(1, 6, height, width)
+    image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {0: "batch"}
+    pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {0: "batch"}
+    axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}
+    torch.onnx.export(
+        InferenceGraph(model).eval(),
+        (dummy,),
+        str(path),
+        dynamo=False,  # the TorchScript exporter: no onnxscript dependency
+        opset_version=OPSET,
+        input_names=[INPUT_NAME],
+        output_names=list(OUTPUT_NAMES),
+        dynamic_axes=axes,
+        do_constant_folding=True,
+    )
+
+
+def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | None, workdir: Path) -> onnx.ModelProto:
+    if precision == "fp32":
+        return onnx.load(str(fp32_path))
+    if precision == "fp16":
+        from onnxruntime.transformers.float16 import convert_float_to_float16
+        from onnxruntime.transformers.onnx_model import OnnxModel
+
+        half = OnnxModel(convert_float_to_float16(onnx.load(str(fp32_path)), keep_io_types=True))
+        half.topological_sort()  # the converter appends its io casts after their consumers
+        return half.model
+    if precision == "int8":
+        from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
+        from onnxruntime.quantization.shape_inference import quant_pre_process
+
+        if not calibration:
+            raise ExportError("int8 export needs calibration scans (--calib-scans)")
+        prepared = workdir / "prepared.onnx"
+        quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
+        quantized = workdir / "int8.onnx"
+        quantize_static(
+            str(prepared),
+            str(quantized),
+            _CalibrationReader(calibration),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            activation_type=QuantType.QInt8,
+            weight_type=QuantType.QInt8,
+        )
+        return onnx.load(str(quantized))
+    raise ExportError(f"unknown precision {precision!r}; expected fp32, fp16 or int8")
+
+
+def export_model(
+    model: FMVNet,
+    metadata: ModelMetadata,
+    out_path: str | os.PathLike,
+    verify_tensors: list[np.ndarray],
+    verify_ids: list[str],
+    calibration: list[np.ndarray] | None = None,
+) -> Verification:
+    """Write ``model`` as ONNX with ``metadata`` to ``out_path``, only if it passes verification.
+
+    The graph's size is the metadata's pipeline height x width, or any size when
+    ``metadata.dynamic_shape``. Raises ExportError (leaving no file) when verification fails.
+    """
+    if not verify_tensors:
+        raise ExportError("export verification needs at least one real scan")
+    model = model.eval()
+    out_path = Path(out_path)
+    height, width = int(metadata.pipeline["height"]), int(metadata.pipeline["width"])
+    with tempfile.TemporaryDirectory(prefix="fmvnet-export-") as tmp:
+        workdir = Path(tmp)
+        fp32_path = workdir / "fp32.onnx"
+        _to_onnx(model, height, width, metadata.dynamic_shape, fp32_path)
+        graph = _convert(fp32_path, metadata.precision, calibration, workdir)
+        onnx.checker.check_model(graph, full_check=True)
+        reference = _torch_logits(model, verify_tensors)
+        result = verify(graph.SerializeToString(), reference, verify_tensors, verify_ids, metadata.precision)
+        log.info("export verification %s", result.summary())
+        if not result.passed:
+            raise ExportError(f"ONNX model disagrees with torch: {result.summary()} (thresholds "
+                              f"{THRESHOLDS[metadata.precision]})")
+        metadata = replace(metadata, verification=asdict(result))
+        del graph.metadata_props[:]
+        graph.metadata_props.add(key=METADATA_KEY, value=metadata.to_json())
+        graph.producer_name = "fmvnet"
+        graph.producer_version = __version__
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        staged = out_path.with_name(f".{out_path.name}.partial")
+        try:
+            onnx.save(graph, str(staged))
+            os.replace(staged, out_path)
+        finally:
+            staged.unlink(missing_ok=True)
+    return result
