@@ -174,7 +174,7 @@ class Pipeline:
         image = build_range_image(points, projection, labels)
         projected = time.perf_counter()
         if config.knni_variant != "none":
-            image = knni(image, config.knni_window, config.knni_variant)
+            image = knni(image, config.knni_window, config.knni_variant, inplace=True)
         filled = time.perf_counter()
         tensor = network_input(image, config.normalization)
         done = time.perf_counter()

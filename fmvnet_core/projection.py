@@ -57,8 +57,11 @@ class Projection:
 
 def point_ranges(points: np.ndarray) -> np.ndarray:
     """Euclidean range ``sqrt(x^2 + y^2 + z^2)`` of each point, float32."""
-    xyz = points[:, :3]
-    return np.sqrt(np.einsum("ij,ij->i", xyz, xyz, dtype=np.float32))
+    x, y, z = (np.asarray(points[:, i], dtype=np.float32) for i in range(3))
+    squared = x * x
+    squared += y * y
+    squared += z * z
+    return np.sqrt(squared, out=squared)
 
 
 def _check_points(points: np.ndarray, who: str) -> None:
@@ -79,20 +82,21 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
 
     A non-negative float32's bit pattern orders like the float itself, so ``range bits << 32 |
     point index`` is one int64 key whose per-pixel minimum is the nearest point, lowest index
-    first; ``np.minimum.at`` finds it without sorting the scan.
+    first; ``np.minimum.at`` finds it without sorting the scan. Empty pixels start at the
+    largest key, whose low 32 bits read as -1 = EMPTY.
     """
     num_points = v.shape[0]
-    if num_points >= 2**31:
+    if num_points >= 2**31 - 1:
         raise DataError(f"{num_points} points do not fit the int32 point indices of the LUT")
-    flat = v.astype(np.int64) * width + u
-    key = point_range.astype(np.float32).view(np.int32).astype(np.int64) << 32
+    flat = v.astype(np.int64)
+    flat *= width
+    flat += u
+    key = point_range.view(np.int32).astype(np.int64)
+    key <<= 32
     key |= np.arange(num_points, dtype=np.int64)
-    no_point = np.iinfo(np.int64).max
-    best = np.full(height * width, no_point, dtype=np.int64)
-    np.minimum.at(best, flat, key)
-    owners = (best & 0xFFFFFFFF).astype(np.int32)
-    owners[best == no_point] = EMPTY
-    return owners.reshape(height, width)
+    best = np.full(height * width, -1, dtype=np.int64)  # all bits set: > every key as uint64
+    np.minimum.at(best.view(np.uint64), flat, key.view(np.uint64))
+    return best.astype(np.int32).reshape(height, width)  # low 32 bits: the point, or -1
 
 
 def spherical_projection(

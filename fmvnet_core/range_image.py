@@ -51,14 +51,15 @@ def build_range_image(
             f"{num_points} points with x, y, z, intensity each"
         )
     height, width = projection.height, projection.width
-    owner_flat = projection.pixel_point.ravel()
-    pixels = np.flatnonzero(owner_flat != EMPTY)
-    owners = owner_flat[pixels]
-
-    values = np.zeros((5, height * width), dtype=np.float32)
-    values[0, pixels] = projection.point_range[owners]
-    values[1:, pixels] = points[owners, :4].T
-    mask = (owner_flat != EMPTY).reshape(height, width)
+    owner = projection.pixel_point.reshape(-1)
+    # Point features channel-first with a zero "point" at the end: EMPTY (-1) gathers it, so
+    # one take fills every pixel, empty ones with 0.
+    features = np.empty((5, num_points + 1), dtype=np.float32)
+    features[0, :num_points] = projection.point_range
+    features[1:, :num_points] = points[:, :4].T
+    features[:, num_points] = 0.0
+    values = np.take(features, owner, axis=1)
+    mask = (owner != EMPTY).reshape(height, width)
 
     pixel_labels = None
     if labels is not None:
@@ -70,9 +71,9 @@ def build_range_image(
                 "build_range_image: labels exceed uint16; pass train ids, not raw labels "
                 "with instance bits (ClassMap.to_train)"
             )
-        flat_labels = np.zeros(height * width, dtype=np.uint16)
-        flat_labels[pixels] = labels[owners]
-        pixel_labels = flat_labels.reshape(height, width)
+        point_labels = np.zeros(num_points + 1, dtype=np.uint16)
+        point_labels[:num_points] = labels
+        pixel_labels = np.take(point_labels, owner).reshape(height, width)
 
     return RangeImage(
         values=values.reshape(5, height, width),
@@ -82,7 +83,7 @@ def build_range_image(
     )
 
 
-def knni(image: RangeImage, window: int = 3, variant: str = "A") -> RangeImage:
+def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: bool = False) -> RangeImage:
     """Range-dependent K-nearest neighbour interpolation, Alg. 2 (KNNI-A/B/C, sec:model_on_knni).
 
     Every empty pixel looks at the ``window - 1`` pixels of its own row at offsets
@@ -94,44 +95,51 @@ def knni(image: RangeImage, window: int = 3, variant: str = "A") -> RangeImage:
     * ``"A"``: copy all values and the label of the nearest valid neighbour (the paper's KNNI).
     * ``"B"``: the mean of the valid neighbours' values, the label of the nearest.
     * ``"C"``: as A, but label 0 (ignored) where the valid neighbours' labels differ.
+
+    ``inplace=True`` writes into ``image``'s arrays instead of copies (the pipeline does: it
+    never looks at the unfilled image again).
     """
     if window < 3 or window % 2 == 0:
         raise ValueError(f"knni: window must be an odd number >= 3, got {window}")
     if variant not in KNNI_VARIANTS:
         raise ValueError(f"knni: unknown variant {variant!r}; expected one of {', '.join(KNNI_VARIANTS)}")
-    height, width = image.height, image.width
-    mask_flat = image.mask.ravel()
-    range_flat = image.values[0].ravel()
-    empty = np.flatnonzero(~mask_flat)
-    row_start = empty - empty % width
-    column = empty - row_start
-    labels_flat = image.labels.ravel() if image.labels is not None else None
+    width = image.width
+    mask_flat = image.mask.reshape(-1)
+    values_flat = image.values.reshape(5, -1)
+    range_flat = values_flat[0]
+    labels_flat = image.labels.reshape(-1) if image.labels is not None else None
+    empty = np.flatnonzero(~mask_flat).astype(np.int32)
+    column = empty % np.int32(width)
+    row_start = empty - column
 
-    nearest = np.full(empty.shape, -1, dtype=np.int64)
+    nearest = np.full(empty.shape, -1, dtype=np.int32)
     nearest_range = np.full(empty.shape, np.inf, dtype=np.float32)
     if variant == "B":
         value_sum = np.zeros((5, empty.size), dtype=np.float32)
         count = np.zeros(empty.size, dtype=np.int32)
-    if variant == "C" and labels_flat is not None:
+    track_disagreement = variant == "C" and labels_flat is not None
+    if track_disagreement:
         first_label = np.zeros(empty.size, dtype=np.uint16)
         seen = np.zeros(empty.size, dtype=bool)
         labels_differ = np.zeros(empty.size, dtype=bool)
 
-    values_flat = image.values.reshape(5, -1)
     half = window // 2
     for offset in range(-half, half + 1):
         if offset == 0:
             continue
-        neighbour = row_start + (column + offset) % width
+        neighbour = column + np.int32(offset)
+        neighbour %= np.int32(width)
+        neighbour += row_start
         valid = mask_flat[neighbour]
         neighbour_range = range_flat[neighbour]
-        closer = valid & (neighbour_range < nearest_range)
+        closer = neighbour_range < nearest_range
+        closer &= valid
         nearest[closer] = neighbour[closer]
         nearest_range[closer] = neighbour_range[closer]
         if variant == "B":
-            value_sum[:, valid] += values_flat[:, neighbour[valid]]
+            value_sum += np.take(values_flat, neighbour, axis=1) * valid
             count += valid
-        if variant == "C" and labels_flat is not None:
+        if track_disagreement:
             neighbour_label = labels_flat[neighbour]
             labels_differ |= valid & seen & (neighbour_label != first_label)
             first_label = np.where(valid & ~seen, neighbour_label, first_label)
@@ -140,24 +148,28 @@ def knni(image: RangeImage, window: int = 3, variant: str = "A") -> RangeImage:
     found = nearest >= 0
     targets = empty[found]
     sources = nearest[found]
-    values = image.values.copy()
-    out_flat = values.reshape(5, -1)
     if variant == "B":
-        out_flat[:, targets] = value_sum[:, found] / count[found]
+        new_values = value_sum[:, found] / count[found]
     else:
-        out_flat[:, targets] = values_flat[:, sources]
-    mask = image.mask.copy()
-    mask.ravel()[targets] = True
-    filled = image.filled.copy()
-    filled.ravel()[targets] = True
-
-    labels = None
+        new_values = np.take(values_flat, sources, axis=1)
+    new_labels = None
     if labels_flat is not None:
-        labels = image.labels.copy()
         new_labels = labels_flat[sources]
-        if variant == "C":
-            new_labels = np.where(labels_differ[found], np.uint16(0), new_labels)
-        labels.ravel()[targets] = new_labels
+        if track_disagreement:
+            new_labels[labels_differ[found]] = 0
+
+    if inplace:
+        values, mask, filled, labels = image.values, image.mask, image.filled, image.labels
+    else:
+        values, mask, filled = image.values.copy(), image.mask.copy(), image.filled.copy()
+        labels = image.labels.copy() if image.labels is not None else None
+    out_flat = values.reshape(5, -1)
+    for channel in range(5):
+        out_flat[channel, targets] = new_values[channel]
+    mask.reshape(-1)[targets] = True
+    filled.reshape(-1)[targets] = True
+    if labels is not None:
+        labels.reshape(-1)[targets] = new_labels
     return RangeImage(values=values, mask=mask, filled=filled, labels=labels)
 
 
