@@ -64,7 +64,8 @@ class ConvNeXt(nn.Module):
         self.downsamples = nn.ModuleList([build_stem(stem, in_channels, dims[0], norm)])
         for i in range(1, len(dims)):
             self.downsamples.append(nn.Sequential(norm_2d(norm, dims[i - 1]), nn.Conv2d(dims[i - 1], dims[i], 2, 2)))
-        rates = torch.linspace(0, drop_path_rate, sum(depths)).tolist()
+        total = sum(depths)  # drop path grows linearly with depth, 0 -> drop_path_rate
+        rates = [drop_path_rate * i / max(total - 1, 1) for i in range(total)]
         self.stages = nn.ModuleList()
         start = 0
         for depth, dim in zip(depths, dims):
