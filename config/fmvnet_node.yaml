@@ -1,0 +1,87 @@
+# Parameters of fmvnet_node (fmvnet_ros/node.py), every one with its default.
+# Use:  fmvnet_node --ros-args --params-file config/fmvnet_node.yaml -p model_path:=/path/model.onnx
+# or the launch files fmvnet_ros/launch/fmvnet.launch.{xml,py}. All parameters are read-only
+# (read at start-up); an invalid value stops the node at start-up with a message naming it.
+fmvnet_node:
+  ros__parameters:
+
+    # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-
+    # image pipeline). A relative path is looked up in the working directory, then in
+    # share/fmvnet_ros/ of the install, then in the source tree.
+    model_path: "models/fast_fmvnet_semantickitti.onnx"
+    # ONNX Runtime execution providers in order of preference, e.g. [CUDAExecutionProvider,
+    # CPUExecutionProvider]; [auto] lets the engine choose.
+    providers: ["auto"]
+    # ONNX Runtime intra-op threads; 0 = ONNX Runtime's default. Range: 0 .. 256.
+    threads: 0
+    # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os128, pandora40); empty
+    # = the sensor of the model's training data.
+    sensor_profile: ""
+    # Lasers of the sensor (16, 32, 64, 128 ...); 0 = from sensor_profile, else the model's range-
+    # image height. With scan unfolding (SU++) it must equal the model's height. Range: 0 .. 1024.
+    num_rings: 0
+    # Upper vertical field of view, used only by spherical projection; fov_up_deg = fov_down_deg =
+    # 0 takes it from sensor_profile, else from the model. Range: -90 .. 90.
+    fov_up_deg: 0.0
+    # Lower vertical field of view (see fov_up_deg). Range: -90 .. 90.
+    fov_down_deg: 0.0
+    # Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel,
+    # others: laser_id).
+    ring_field: "ring"
+    # Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity).
+    intensity_field: "intensity"
+    # Multiplies the intensity field before the model. The model expects the range of its training
+    # data (SemanticKITTI remission: 0-1), so a 0-255 driver needs 0.00392156862745098. Never
+    # guessed: the value used is logged at start-up. Range: 0 .. 1e+06.
+    intensity_scale: 1.0
+    # What to do with an unorganised cloud that has no ring field: rig = Ring Indices Generation
+    # (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, reject = skip the
+    # scan. Organised clouds use their row as ring. One of: rig, sp, reject.
+    missing_ring: "rig"
+    # Scans with fewer points are skipped. Range: 1 .. 1e+08.
+    min_points: 100
+    # Scans with more points are skipped; 0 = 2 x rings x max_ring_points of the sensor profile.
+    # Range: 0 .. 1e+08.
+    max_points: 0
+    # Class names (model metadata) removed from ~/output/filtered; points without a label (missing
+    # returns) have class 0, 'unlabeled' in SemanticKITTI.
+    filtered_classes: ["unlabeled"]
+
+    skew:
+      # nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back before
+      # projection (sec. skew the deskewing scans); empty = off.
+      odometry_topic: ""
+      # Per-point time field used for skewing; when the cloud lacks it, time comes from the
+      # azimuth and the sensor's scan period.
+      time_field: "time"
+      # Multiplies the time field to give seconds (Ouster t in ns: 1e-9). Range: 0 .. 1e+06.
+      time_scale: 1.0
+
+    qos:
+      input:
+        # Input QoS reliability: best_effort (sensor-data QoS, what drivers publish) or reliable.
+        # One of: best_effort, reliable.
+        reliability: "best_effort"
+        # Input QoS history depth. Range: 1 .. 100.
+        depth: 1
+
+      output:
+        # QoS reliability of every output topic: reliable or best_effort. One of: best_effort,
+        # reliable.
+        reliability: "reliable"
+        # QoS history depth of every output topic. Range: 1 .. 100.
+        depth: 1
+
+    diagnostics:
+      # Processing-time budget per scan; /diagnostics warns above it and errors above twice it.
+      # Range: 0.1 .. 100000.
+      max_processing_ms: 100.0
+      # /diagnostics warns when more than this fraction of the scans received in a period were
+      # dropped (a newer scan arrived first) or malformed. Range: 0 .. 1.
+      max_drop_ratio: 0.2
+      # Period of /diagnostics messages. Range: 0.1 .. 60.
+      period_s: 1.0
+
+    debug:
+      # Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.
+      publish_timings: true

@@ -1,0 +1,458 @@
+"""``fmvnet_node``: real-time semantic segmentation of ``sensor_msgs/PointCloud2`` scans.
+
+Per scan: numpy view of the message buffer -> (optional skew) -> SU++ range image from the
+rings -> KNNI -> ONNX model (``fmvnet_core.engine``) -> NLA -> labelled cloud, all through the
+``fmvnet_core.pipeline.Pipeline`` the model's metadata describes.
+
+Real-time behaviour: the subscription callback only keeps the newest message (a scan still
+waiting when a newer one arrives is dropped and counted); one worker thread processes the
+newest scan, so no backlog can build up. Nothing is computed while no output has subscribers.
+
+No torch anywhere here: the runtime path is numpy + onnxruntime.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import threading
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image, PointCloud2, PointField
+from std_msgs.msg import Float64
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core import skew as skewing
+from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
+from fmvnet_core.engine import InferenceEngine, ModelError
+from fmvnet_core.pipeline import Pipeline
+from fmvnet_ros import health
+from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
+from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_filtered, write_labelled
+
+NODE_NAME = "fmvnet_node"
+STAGES = ("convert", "project", "knni", "inference", "nla", "publish", "total")
+_LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
+
+
+class StartupError(RuntimeError):
+    """The node cannot start; the message says which parameter or file is wrong."""
+
+
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=spec.description, read_only=True)
+    if spec.choices is not None:
+        descriptor.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.range is not None and isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        descriptor.integer_range = [IntegerRange(from_value=int(spec.range[0]), to_value=int(spec.range[1]), step=1)]
+    elif spec.range is not None:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(spec.range[0]), to_value=float(spec.range[1]), step=0.0)
+        ]
+    return descriptor
+
+
+def resolve_model_path(value: str) -> Path:
+    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        candidates = [path]
+    else:
+        candidates = [Path.cwd() / path]
+        prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+        candidates += [Path(p) / "share" / "fmvnet_ros" / path for p in prefixes]
+        candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / path)
+        candidates.append(Path(__file__).resolve().parent.parent / path)
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise StartupError(
+        f"parameter model_path: model file {value!r} not found (looked in: "
+        + ", ".join(str(c) for c in candidates)
+        + "). Export one with `fmvnet export` and pass -p model_path:=/path/to/model.onnx"
+    )
+
+
+def _qos(reliability: str, depth: int) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if reliability == "best_effort" else ReliabilityPolicy.RELIABLE,
+    )
+
+
+class FmvnetNode(Node):
+    """The segmentation node; see the module docstring and config/fmvnet_node.yaml."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        params = self._declare_parameters()
+        self._params = params
+        log = self.get_logger()
+
+        model_path = resolve_model_path(params["model_path"])
+        providers = None if params["providers"] == ["auto"] else list(params["providers"])
+        try:
+            self._engine = InferenceEngine(model_path, providers, params["threads"] or None)
+        except (ModelError, ValueError) as err:
+            raise StartupError(f"parameter model_path: {err}") from err
+        meta = self._engine.metadata
+        config = self._engine.pipeline_config
+        log.info(
+            f"model {model_path} ({meta.architecture}, {meta.precision}, "
+            f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
+            f"on {', '.join(self._engine.providers)}; {meta.num_classes} classes from {meta.dataset}; "
+            f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
+            f"{config.postprocess} {config.nla_window}x{config.nla_window}"
+        )
+        self._class_names = meta.class_names
+        self._colors = meta.colors_array
+        self._packed_colors = pc.pack_rgb(self._colors)
+        self._filtered_ids = self._class_ids(params["filtered_classes"])
+
+        num_rings, max_ring_points, fov, scan_period = self._sensor(params, config, meta.dataset)
+        self._pipeline = Pipeline(config)
+        self._sp_pipeline = Pipeline(
+            dataclasses.replace(config, projection="sp", fov_up_deg=fov[0], fov_down_deg=fov[1])
+        )
+        self._scan_period = scan_period
+        self._settings = InputSettings(
+            ring_field=params["ring_field"],
+            intensity_field=params["intensity_field"],
+            intensity_scale=params["intensity_scale"],
+            time_field=params["skew.time_field"] if params["skew.odometry_topic"] else "",
+            time_scale=params["skew.time_scale"],
+            num_rings=num_rings,
+            max_ring_points=max_ring_points,
+            min_points=params["min_points"],
+            max_points=params["max_points"] or 2 * num_rings * max_ring_points,
+            missing_ring=params["missing_ring"],
+        )
+        self._train_intensity_max = float(dataset_config(meta.dataset).intensity_range[1])
+        log.info(
+            f"intensity: field '{params['intensity_field']}' x intensity_scale {params['intensity_scale']:g} "
+            f"(the model was trained on {meta.dataset} intensities in "
+            f"{list(dataset_config(meta.dataset).intensity_range)}); rings: field '{params['ring_field']}', "
+            f"else the row of organised clouds, else missing_ring: {params['missing_ring']}; "
+            f"points per scan {params['min_points']}..{self._settings.max_points}"
+        )
+
+        out_qos = _qos(params["qos.output.reliability"], params["qos.output.depth"])
+        self._labels_pub = self.create_publisher(PointCloud2, "~/output/labels", out_qos)
+        self._filtered_pub = self.create_publisher(PointCloud2, "~/output/filtered", out_qos)
+        self._range_pub = self.create_publisher(Image, "~/debug/range_image", out_qos)
+        self._label_image_pub = self.create_publisher(Image, "~/debug/label_image", out_qos)
+        self._outputs = (self._labels_pub, self._filtered_pub, self._range_pub, self._label_image_pub)
+        self._timing_pubs = {}
+        if params["debug.publish_timings"]:
+            self._timing_pubs = {
+                stage: self.create_publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in STAGES
+            }
+            self._timing_pubs["latency"] = self.create_publisher(Float64, "~/debug/pipeline_latency_ms", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._health = health.HealthMonitor(
+            params["diagnostics.max_processing_ms"], params["diagnostics.max_drop_ratio"]
+        )
+        self._logged_kinds: set[str] = set()
+        self._intensity_warned = False
+
+        self._twist: tuple[np.ndarray, np.ndarray] | None = None
+        if params["skew.odometry_topic"]:
+            self.create_subscription(Odometry, params["skew.odometry_topic"], self._on_odometry, 10)
+            log.info(
+                f"skewing deskewed input back with the twist of {params['skew.odometry_topic']} "
+                f"(per-point time: field '{params['skew.time_field']}' x {params['skew.time_scale']:g} s, "
+                f"else azimuth over a {scan_period:g} s sweep)"
+            )
+
+        self._lock = threading.Condition()
+        self._pending: PointCloud2 | None = None
+        self._running = True
+        in_qos = _qos(params["qos.input.reliability"], params["qos.input.depth"])
+        self._subscription = self.create_subscription(PointCloud2, "~/input/points", self._on_cloud, in_qos)
+        self.create_timer(params["diagnostics.period_s"], self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
+        self._worker.start()
+        log.info(
+            f"listening on {self._subscription.topic_name} (QoS {params['qos.input.reliability']}, "
+            f"depth {params['qos.input.depth']}); publishing {self._labels_pub.topic_name} "
+            f"(QoS {params['qos.output.reliability']})"
+        )
+
+    # --- start-up ---------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> dict[str, object]:
+        values = {}
+        for spec in PARAMETERS:
+            try:
+                value = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
+            except Exception as err:  # rclpy's InvalidParameterValue/TypeException name the value only
+                raise StartupError(f"parameter {spec.name}: {err}") from err
+            try:
+                check_value(spec, value)
+            except ParameterValueError as err:
+                raise StartupError(str(err)) from err
+            values[spec.name] = value
+        return values
+
+    def _class_ids(self, names: list[str]) -> np.ndarray:
+        unknown = [n for n in names if n and n not in self._class_names]
+        if unknown:
+            raise StartupError(
+                f"parameter filtered_classes: unknown class(es) {', '.join(unknown)}; the model's classes are "
+                + ", ".join(self._class_names)
+            )
+        return np.array([self._class_names.index(n) for n in names if n], dtype=np.int64)
+
+    def _sensor(self, params, config, dataset: str) -> tuple[int, int, tuple[float, float], float]:
+        """(rings, max points per ring, (fov up, fov down), scan period) from params or the model."""
+        log = self.get_logger()
+        trained_on = dataset_config(dataset).sensor
+        if params["sensor_profile"]:
+            try:
+                profile = sensor_profile(params["sensor_profile"])
+            except ConfigError as err:
+                raise StartupError(f"parameter sensor_profile: {err}") from err
+            source = f"sensor_profile {profile.name}"
+        else:
+            profile, source = trained_on, f"the model's training sensor {trained_on.name}"
+        num_rings = params["num_rings"] or profile.num_rings
+        if params["num_rings"]:
+            source += f", num_rings {num_rings}"
+        if params["fov_up_deg"] or params["fov_down_deg"]:
+            fov = (params["fov_up_deg"], params["fov_down_deg"])
+            if fov[0] <= fov[1]:
+                raise StartupError(f"parameters fov_up_deg {fov[0]} and fov_down_deg {fov[1]}: up must be above down")
+        else:
+            fov = (profile.fov_up_deg, profile.fov_down_deg)
+        log.info(
+            f"sensor: {num_rings} rings, vertical FOV {fov[0]:g}..{fov[1]:g} deg (from {source}); "
+            f"range image {config.height}x{config.width}"
+        )
+        if config.projection == "su++" and num_rings != config.height:
+            raise StartupError(
+                f"parameters sensor_profile/num_rings: the model needs {config.height}-row range images and "
+                f"scan unfolding gives one row per ring, but the sensor has {num_rings} rings; use a model "
+                f"exported for {num_rings} rows"
+            )
+        if profile.width != config.width:
+            log.warning(
+                f"sensor profile {profile.name} has a {profile.width}-column image but the model was exported "
+                f"for {config.width} columns; the range image uses the model's {config.width}"
+            )
+        if num_rings != trained_on.num_rings:
+            log.warning(
+                f"the model was trained on {trained_on.name} ({trained_on.num_rings} rings) and now sees a "
+                f"{num_rings}-ring sensor: expect lower accuracy than on its training data"
+            )
+        return num_rings, profile.max_ring_points, fov, profile.scan_period_s
+
+    # --- callbacks --------------------------------------------------------------------------
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        twist = msg.twist.twist
+        self._twist = (
+            np.array([twist.angular.x, twist.angular.y, twist.angular.z]),
+            np.array([twist.linear.x, twist.linear.y, twist.linear.z]),
+        )
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        self._health.received()
+        if not any(pub.get_subscription_count() for pub in self._outputs):
+            self._health.idle()
+            return
+        with self._lock:
+            if self._pending is not None:
+                self._health.dropped()
+            self._pending = msg
+            self._lock.notify()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while self._running and self._pending is None:
+                    self._lock.wait(0.2)
+                if not self._running:
+                    return
+                msg, self._pending = self._pending, None
+            try:
+                self._process(msg)
+            except ScanRejected as err:
+                self._reject(msg, err.kind, str(err))
+            except Exception:  # keep serving the next scan; the first failure is shown in full
+                self._reject(msg, "processing_error", traceback.format_exc())
+
+    def stop(self) -> None:
+        with self._lock:
+            self._running = False
+            self._lock.notify()
+        self._worker.join(timeout=10.0)
+
+    def _reject(self, msg: PointCloud2, kind: str, reason: str) -> None:
+        self._health.rejected(kind)
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if kind not in self._logged_kinds:
+            self._logged_kinds.add(kind)
+            self.get_logger().error(
+                f"skipped scan (stamp {stamp:.6f}, frame '{msg.header.frame_id}'): [{kind}] {reason} "
+                f"-- later scans with this problem are only counted in /diagnostics"
+            )
+
+    # --- processing ---------------------------------------------------------------------------
+
+    def _process(self, msg: PointCloud2) -> None:
+        start = time.perf_counter()
+        fields = tuple(pc.Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
+        scan = read_scan(
+            msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian, self._settings
+        )
+        self._check_intensity(scan)
+        points = self._skewed(scan)
+        converted = time.perf_counter()
+        pipeline = self._pipeline if scan.ring_index is not None else self._sp_pipeline
+        prepared = pipeline.preprocess(points, scan.ring_index)
+        inferred_start = time.perf_counter()
+        label_image, confidence_image = self._engine.run(prepared.tensor)
+        inferred = time.perf_counter()
+        labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+        assigned = time.perf_counter()
+        self._publish(msg, scan, labels, confidence, prepared.image.values[0], label_image)
+        done = time.perf_counter()
+
+        timings = {
+            "convert": (converted - start) * 1e3,
+            "project": prepared.timings_ms["project"] + prepared.timings_ms["tensor"],
+            "knni": prepared.timings_ms["knni"],
+            "inference": (inferred - inferred_start) * 1e3,
+            "nla": (assigned - inferred) * 1e3,
+            "publish": (done - assigned) * 1e3,
+            "total": (done - start) * 1e3,
+        }
+        now = self.get_clock().now().nanoseconds * 1e-9
+        latency_ms = (now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)) * 1e3
+        self._health.processed(timings["total"], latency_ms)
+        if self._timing_pubs:
+            for stage, value in timings.items():
+                self._timing_pubs[stage].publish(Float64(data=float(value)))
+            self._timing_pubs["latency"].publish(Float64(data=float(latency_ms)))
+
+    def _check_intensity(self, scan: InputScan) -> None:
+        if self._intensity_warned:
+            return
+        peak = float(scan.points[:, 3].max())
+        if peak > 2 * self._train_intensity_max:
+            self._intensity_warned = True
+            self.get_logger().warning(
+                f"intensity reaches {peak:g} after intensity_scale {self._params['intensity_scale']:g}, but the "
+                f"model was trained on intensities up to {self._train_intensity_max:g}: check intensity_scale "
+                f"(0-255 drivers need 1/255)"
+            )
+
+    def _skewed(self, scan: InputScan) -> np.ndarray:
+        """The points the range image is built from: skewed back when an odometry twist is known."""
+        if self._twist is None:
+            return scan.points
+        if scan.rel_time is not None:
+            rel_time = skewing.relative_time_from_field(scan.rel_time, self._scan_period)
+        else:
+            rel_time = skewing.relative_time_from_azimuth(scan.points, self._scan_period)
+        return skewing.skew(scan.points, rel_time, *self._twist)
+
+    def _publish(self, msg, scan, labels, confidence, range_image, label_image) -> None:
+        if self._labels_pub.get_subscription_count():
+            layout, buffer = write_labelled(scan, labels, confidence, self._packed_colors)
+            self._labels_pub.publish(self._cloud(msg, layout.fields, layout.point_step, buffer))
+        if self._filtered_pub.get_subscription_count():
+            keep = self._keep_mask(scan, labels)
+            count, buffer = write_filtered(scan, keep)
+            filtered = self._cloud(msg, scan.fields, scan.point_step, buffer, width=count, height=1)
+            self._filtered_pub.publish(filtered)
+        if self._range_pub.get_subscription_count():
+            values = np.ascontiguousarray(range_image, dtype=np.float32)
+            self._range_pub.publish(self._image(msg, values, "32FC1"))
+        if self._label_image_pub.get_subscription_count():
+            self._label_image_pub.publish(self._image(msg, self._colors[label_image], "rgb8"))
+
+    def _keep_mask(self, scan: InputScan, labels: np.ndarray) -> np.ndarray:
+        keep_valid = ~np.isin(labels, self._filtered_ids)
+        if scan.valid is None:
+            return keep_valid
+        keep = np.zeros(scan.valid.shape, dtype=bool)
+        keep[scan.valid] = keep_valid
+        if 0 not in self._filtered_ids:  # missing returns carry label 0
+            keep[~scan.valid] = True
+        return keep
+
+    @staticmethod
+    def _cloud(msg, fields, point_step, buffer, width=None, height=None) -> PointCloud2:
+        width = msg.width if width is None else width
+        height = msg.height if height is None else height
+        out = PointCloud2(
+            header=msg.header,
+            height=height,
+            width=width,
+            fields=[PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields],
+            is_bigendian=False,
+            point_step=point_step,
+            row_step=width * point_step,
+            is_dense=msg.is_dense,
+        )
+        out.data = buffer
+        return out
+
+    @staticmethod
+    def _image(msg, values: np.ndarray, encoding: str) -> Image:
+        image = Image(header=msg.header, height=values.shape[0], width=values.shape[1], encoding=encoding,
+                      is_bigendian=0, step=values.strides[0])
+        image.data = values.tobytes()
+        return image
+
+    def _publish_diagnostics(self) -> None:
+        report = self._health.report()
+        status = DiagnosticStatus(
+            level=_LEVELS[report.level],
+            name=f"{self.get_name()}: segmentation",
+            message=report.message,
+            hardware_id=self._engine.path.name,
+            values=[KeyValue(key=k, value=v) for k, v in report.values.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the ``fmvnet_node`` executable; returns 0 on SIGINT/SIGTERM, 1 on bad start-up."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = FmvnetNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except StartupError as err:
+        print(f"[fmvnet_node] FATAL: {err}", file=sys.stderr, flush=True)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,277 @@
+"""What the node does to a PointCloud2 buffer before and after the model, in numpy only.
+
+``read_scan`` checks one incoming cloud and turns it into the pipeline's inputs (valid points,
+ring indices, per-point time); every reason to skip a scan is a :class:`ScanRejected` with a
+``kind`` so that the node logs each kind once and counts the rest. ``LabelledLayout`` writes
+the output cloud: the input bytes of every point unchanged, followed by ``rgb``, ``confidence``
+and ``label``, into one buffer that goes into the message as it is.
+
+Nothing here imports ROS: the functions take the message's layout fields as plain values.
+"""
+
+from __future__ import annotations
+
+import array
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from typing import Sequence
+
+import numpy as np
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core.rings import ring_indices
+
+MISSING_RING_POLICIES = ("rig", "sp", "reject")
+OUTPUT_FIELDS = ("rgb", "confidence", "label")
+
+
+class ScanRejected(Exception):
+    """An input scan cannot be segmented; ``kind`` names the problem class, the message why."""
+
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
+
+
+@dataclass(frozen=True)
+class InputSettings:
+    """How the node reads the fields of its input clouds (node parameters)."""
+
+    ring_field: str
+    intensity_field: str
+    intensity_scale: float
+    time_field: str  # "" = no per-point time field is used
+    time_scale: float  # multiplies the time field to give seconds
+    num_rings: int
+    max_ring_points: int  # RIG validation rule (Alg. 1)
+    min_points: int
+    max_points: int
+    missing_ring: str  # one of MISSING_RING_POLICIES
+
+
+@dataclass(frozen=True)
+class InputScan:
+    """One accepted scan: the structured view of the message plus the pipeline inputs."""
+
+    cloud: np.ndarray  # (N,) structured view of the message buffer, buffer order
+    fields: tuple[pc.Field, ...]
+    point_step: int
+    valid: np.ndarray | None  # (N,) bool, the points given to the pipeline; None = all
+    points: np.ndarray  # (M,) valid points as (M, 4) float32 x, y, z, scaled intensity
+    ring_index: np.ndarray | None  # (M,) int32; None = no rings, project spherically
+    ring_source: str  # "field", "row", "rig" or "none"
+    rel_time: np.ndarray | None  # (M,) float64 seconds since the first point, from the time field
+
+
+def _coordinate(cloud: np.ndarray, name: str) -> np.ndarray:
+    values = cloud[name]
+    if values.ndim != 1:
+        raise ScanRejected("fields", f"field '{name}' has count {values.shape[1]}; expected 1")
+    return values
+
+
+def read_scan(
+    data: bytes | memoryview | array.array,
+    fields: Sequence[pc.Field],
+    width: int,
+    height: int,
+    point_step: int,
+    row_step: int,
+    is_bigendian: bool,
+    settings: InputSettings,
+) -> InputScan:
+    """Check one PointCloud2 and extract what the pipeline needs, or raise :class:`ScanRejected`.
+
+    Missing returns — all of x, y, z NaN, or all exactly 0 (Ouster) — are normal: they are left
+    out of the pipeline and later labelled 0. Any other non-finite coordinate or intensity of a
+    point means a corrupt scan. Rings come from the ring field, else from the row of an
+    organised cloud, else per ``missing_ring``: RIG (Alg. 1, for clouds in sensor order),
+    spherical projection, or rejection.
+    """
+    if is_bigendian:
+        raise ScanRejected("big_endian", "big-endian clouds are not supported (is_bigendian is true)")
+    num_points = width * height
+    if num_points == 0:
+        raise ScanRejected("empty", f"the cloud has no points (width {width}, height {height})")
+    if num_points > settings.max_points:
+        raise ScanRejected(
+            "too_many_points",
+            f"{num_points} points is more than max_points {settings.max_points}",
+        )
+    if num_points < settings.min_points:
+        raise ScanRejected(
+            "too_few_points", f"{num_points} points is fewer than min_points {settings.min_points}"
+        )
+    try:
+        cloud = pc.cloud_to_array(data, fields, width, height, point_step, row_step, is_bigendian)
+    except pc.CloudError as err:
+        raise ScanRejected(err.kind, str(err)) from err
+    names = cloud.dtype.names
+    missing = [axis for axis in "xyz" if axis not in names]
+    if missing:
+        raise ScanRejected("missing_xyz", f"no field {', '.join(missing)} (fields: {', '.join(names)})")
+    if settings.intensity_field not in names:
+        raise ScanRejected(
+            "missing_intensity",
+            f"no intensity field '{settings.intensity_field}' (parameter intensity_field; "
+            f"fields: {', '.join(names)})",
+        )
+    clash = [name for name in OUTPUT_FIELDS if name in names]
+    if clash:
+        raise ScanRejected(
+            "field_clash",
+            f"the input already has field(s) {', '.join(clash)}, which the labelled output adds",
+        )
+
+    points = np.empty((num_points, 4), dtype=np.float32)
+    for column, name in enumerate("xyz"):
+        points[:, column] = _coordinate(cloud, name)
+    points[:, 3] = _coordinate(cloud, settings.intensity_field)
+    if settings.intensity_scale != 1.0:
+        points[:, 3] *= np.float32(settings.intensity_scale)
+
+    xyz = points[:, :3]
+    finite = np.isfinite(points)
+    if finite.all():
+        valid = xyz.any(axis=1)
+    else:
+        nan_xyz = np.isnan(xyz)
+        missing_return = nan_xyz.all(axis=1)
+        corrupt = ~missing_return & ~finite.all(axis=1)
+        if corrupt.any():
+            first = int(np.flatnonzero(corrupt)[0])
+            raise ScanRejected(
+                "non_finite",
+                f"{int(corrupt.sum())} points have inf, or NaN in only some of x, y, z, or a "
+                f"non-finite intensity (first at index {first}: {points[first].tolist()})",
+            )
+        valid = ~missing_return & xyz.any(axis=1)
+    num_valid = int(np.count_nonzero(valid))
+    if num_valid == 0:
+        raise ScanRejected("no_valid_points", f"all {num_points} points are missing returns")
+    all_valid = num_valid == num_points
+    valid_points = points if all_valid else points[valid]
+
+    def select(values: np.ndarray) -> np.ndarray:
+        return values if all_valid else values[valid]
+
+    ring, source = _rings(cloud, height, width, valid_points, select, settings)
+    rel_time = None
+    if settings.time_field and settings.time_field in names:
+        stamps = select(_coordinate(cloud, settings.time_field)).astype(np.float64)
+        rel_time = (stamps - stamps.min()) * settings.time_scale
+    return InputScan(
+        cloud=cloud,
+        fields=tuple(fields),
+        point_step=point_step,
+        valid=None if all_valid else valid,
+        points=valid_points,
+        ring_index=ring,
+        ring_source=source,
+        rel_time=rel_time,
+    )
+
+
+def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.ndarray | None, str]:
+    rings = settings.num_rings
+    if settings.ring_field in cloud.dtype.names:
+        ring = select(_coordinate(cloud, settings.ring_field)).astype(np.int32)
+        bad = (ring < 0) | (ring >= rings)
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise ScanRejected(
+                "ring_range",
+                f"{int(bad.sum())} points have '{settings.ring_field}' outside 0..{rings - 1} "
+                f"(first value {int(ring[first])}); the sensor profile has {rings} rings",
+            )
+        return ring, "field"
+    if height > 1:
+        if height != rings:
+            raise ScanRejected(
+                "organised_rows",
+                f"organised cloud has {height} rows and no '{settings.ring_field}' field, but the "
+                f"sensor profile has {rings} rings",
+            )
+        row = np.repeat(np.arange(height, dtype=np.int32), width)
+        return select(row), "row"
+    if settings.missing_ring == "reject":
+        raise ScanRejected(
+            "missing_ring",
+            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject",
+        )
+    if settings.missing_ring == "sp":
+        return None, "none"
+    report = ring_indices(valid_points, max_rings=rings)
+    problems = report.problems(rings, settings.max_ring_points)
+    if problems:
+        raise ScanRejected(
+            "rig_failed",
+            "no ring field and RIG (missing_ring: rig) failed: " + "; ".join(problems),
+        )
+    return report.ring_index, "rig"
+
+
+@dataclass(frozen=True)
+class LabelledLayout:
+    """Layout of the labelled output for one input layout: input bytes, then rgb/confidence/label."""
+
+    fields: tuple[pc.Field, ...]
+    point_step: int
+    input_step: int
+
+    @cached_property
+    def dtype(self) -> np.dtype:
+        return pc.fields_to_dtype(self.fields, self.point_step)
+
+
+@lru_cache(maxsize=8)
+def labelled_layout(fields: tuple[pc.Field, ...], input_step: int) -> LabelledLayout:
+    """The input fields at their offsets, then FLOAT32 rgb, FLOAT32 confidence, UINT16 label.
+
+    The appended block starts 4-byte aligned; the point is padded to a multiple of 4 bytes.
+    """
+    base = -(-input_step // 4) * 4
+    extra = (
+        pc.Field("rgb", base, pc.FLOAT32),
+        pc.Field("confidence", base + 4, pc.FLOAT32),
+        pc.Field("label", base + 8, pc.UINT16),
+    )
+    return LabelledLayout(fields=tuple(fields) + extra, point_step=base + 12, input_step=input_step)
+
+
+def write_labelled(
+    scan: InputScan, labels: np.ndarray, confidence: np.ndarray, packed_colors: np.ndarray
+) -> tuple[LabelledLayout, array.array]:
+    """One buffer holding the labelled cloud, in the input's point order.
+
+    ``labels``/``confidence`` are per pipeline point (the valid ones); the other points get
+    label 0 and confidence 0. ``packed_colors`` is (num_classes,) uint32 0x00RRGGBB.
+    """
+    layout = labelled_layout(scan.fields, scan.point_step)
+    num_points = scan.cloud.shape[0]
+    buffer, out = pc.cloud_buffer(layout.dtype, num_points)
+    # Copy every input byte of each point at once as an opaque record: the fields stay exactly
+    # as they came, padding included, and no per-field conversion happens.
+    record = np.dtype((np.void, scan.point_step))
+    raw = np.ndarray((num_points,), dtype=record, buffer=buffer, strides=(layout.point_step,))
+    raw[...] = scan.cloud.view(record)
+    if scan.valid is None:
+        all_labels, all_confidence = labels, confidence
+    else:
+        all_labels = np.zeros(num_points, dtype=np.uint16)
+        all_labels[scan.valid] = labels
+        all_confidence = np.zeros(num_points, dtype=np.float32)
+        all_confidence[scan.valid] = confidence
+    out["label"] = all_labels
+    out["confidence"] = all_confidence
+    out["rgb"] = packed_colors[all_labels].view(np.float32)
+    return layout, buffer
+
+
+def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]:
+    """The input points where ``keep`` (N,) is true, in the input layout: (count, buffer)."""
+    record = np.dtype((np.void, scan.point_step))
+    count = int(np.count_nonzero(keep))
+    buffer, out = pc.cloud_buffer(record, count)
+    np.compress(keep, scan.cloud.view(record), out=out)
+    return count, buffer

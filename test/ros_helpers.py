@@ -1,0 +1,181 @@
+"""Helpers for tests that run ``fmvnet_node`` as its own process over real DDS middleware.
+
+- :func:`export_random_model`: a random-init Fast FMVNet exported (and self-verified) with
+  ``fmvnet_core.export`` -- cheap on CPU at 64x512 or 32x512;
+- :func:`cloud_message`: a ``sensor_msgs/PointCloud2`` from a numpy structured array;
+- :class:`NodeProcess`: the installed ``fmvnet_node`` executable with the shipped parameter file,
+  its stderr captured to a file, stopped with SIGINT;
+- :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
+  collects what it publishes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core.pipeline import Pipeline, PipelineConfig
+
+REPO = Path(__file__).resolve().parent.parent
+PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
+NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
+NODE_NAME = "fmvnet_node"
+
+
+def domain_id() -> int:
+    """A DDS domain of this test run alone, so that parallel runs do not hear each other."""
+    return 100 + os.getpid() % 100
+
+
+def export_random_model(path: Path, dataset: str, height: int, width: int, verify_scans: list[np.ndarray],
+                        verify_rings: list[np.ndarray | None]) -> Path:
+    """Export a random-init fast_fmvnet for ``dataset`` at ``height`` x ``width`` to ``path``."""
+    import torch  # tests only: the node itself never imports torch
+
+    from fmvnet_core.config import dataset_config
+    from fmvnet_core.export import build_metadata, export_model
+    from fmvnet_core.models import create_model
+
+    torch.manual_seed(123)
+
+    config = dataclasses.replace(PipelineConfig.from_dataset(dataset), height=height, width=width)
+    pipeline = Pipeline(config)
+    tensors = [pipeline.preprocess(p, r).tensor for p, r in zip(verify_scans, verify_rings)]
+    model = create_model("fast_fmvnet", dataset_config(dataset).classes.num_classes, aux_heads=False)
+    metadata = build_metadata(
+        "fast_fmvnet", "fmvnet", dataset, config, trained=False,
+        training_data="random initialisation (test model)", precision="fp32", dynamic_shape=False,
+    )
+    export_model(model, metadata, path, tensors, [f"scan{i}" for i in range(len(tensors))])
+    return path
+
+
+def cloud_message(points: np.ndarray, stamp_ns: int, frame_id: str, height: int = 1):
+    """PointCloud2 holding the structured array ``points`` (organised when ``height`` > 1)."""
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    fields, point_step, data = pc.array_to_cloud(points)
+    width = len(points) // height
+    msg = PointCloud2(height=height, width=width, is_bigendian=False, point_step=point_step,
+                      row_step=width * point_step, is_dense=False)
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    msg.fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields]
+    msg.data = data
+    return msg
+
+
+def message_array(msg) -> np.ndarray:
+    """Structured view of a received PointCloud2."""
+    fields = [pc.Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    return pc.cloud_to_array(msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step,
+                             msg.is_bigendian)
+
+
+class NodeProcess:
+    """``fmvnet_node`` in its own process; ``stderr_text()`` reads what it has logged so far."""
+
+    def __init__(self, log_path: Path, parameters: dict[str, object], executable: Path = NODE_EXECUTABLE,
+                 param_file: Path = PARAM_FILE, env: dict[str, str] | None = None) -> None:
+        args = [str(executable), "--ros-args", "--params-file", str(param_file)]
+        for name, value in parameters.items():
+            args += ["-p", f"{name}:={value}"]
+        self.log_path = log_path
+        self._log = log_path.open("w")
+        full_env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id()), "PYTHONUNBUFFERED": "1",
+                    "RCUTILS_COLORIZED_OUTPUT": "0", **(env or {})}
+        self.process = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, env=full_env)
+
+    def stderr_text(self) -> str:
+        return self.log_path.read_text()
+
+    def wait_for_log(self, text: str, timeout: float) -> str:
+        """Wait until ``text`` appears in the log (or the process exits); return the log."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            log = self.stderr_text()
+            if text in log or self.process.poll() is not None:
+                return self.stderr_text()
+            time.sleep(0.1)
+        return self.stderr_text()
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+        return self.process.returncode
+
+
+class Peer:
+    """Test-side rclpy node: publishes to ``/fmvnet_node/input/points``, records the outputs."""
+
+    def __init__(self, topics: dict[str, type]) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import PointCloud2
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id())
+        self.node = rclpy.create_node("fmvnet_test_peer", context=self.context)
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.publisher = self.node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", qos)
+        self.received: dict[str, list] = {topic: [] for topic in topics}
+        self._cond = threading.Condition()
+        for topic, msg_type in topics.items():
+            self.node.create_subscription(msg_type, topic, self._recorder(topic), qos)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except Exception:  # shutdown races end the spin
+            pass
+
+    def _recorder(self, topic: str):
+        def record(msg) -> None:
+            with self._cond:
+                self.received[topic].append(msg)
+                self._cond.notify_all()
+        return record
+
+    def wait_connected(self, topic: str, timeout: float = 30.0) -> bool:
+        """True once the node subscribes to our input and publishes ``topic`` to us."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.publisher.get_subscription_count() and self.node.count_publishers(topic):
+                time.sleep(0.5)  # let the node's side of the match settle too
+                return True
+            time.sleep(0.1)
+        return False
+
+    def wait_for(self, topic: str, count: int, timeout: float) -> list:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while len(self.received[topic]) < count and time.monotonic() < deadline:
+                self._cond.wait(max(0.0, deadline - time.monotonic()))
+            return list(self.received[topic])
+
+    def close(self) -> None:
+        self._executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+        self._thread.join(timeout=5)
