@@ -1,0 +1,157 @@
+"""``fmvnet stats SEQUENCE_DIR``: the paper's tab:su++_sp on a SemanticKITTI sequence.
+
+For SP and SU++, on the scans as stored (deskewed, DSK) and re-skewed (SK, ``fmvnet_core.skew``),
+at each width: K_ratio (eq:ratio_kept_points, kept points over all points of the chosen scans)
+and, over the chosen scans that have labels, the upper-bound mIoU (sec:metrics_for_kept_points). The mIoU averages
+the classes present in the chosen scans' ground truth (on a few scans the semantic-kitti-api
+mean over all 19 classes would mostly measure which classes are absent); ``--json`` gives both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from ..config import dataset_config
+from ..datasets.semantickitti import SemanticKittiSequence
+from ..metrics import ConfusionMatrix, upper_bound_labels
+from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
+from ..readers import DataError
+from ..rings import ring_indices
+from ..skew import skew_sequence_scan
+
+#: Setting name -> (projection, skewed?), in the order of tab:su++_sp.
+SETTINGS = {
+    "sp_dsk": ("sp", False),
+    "sp_sk": ("sp", True),
+    "su_dsk": ("su++", False),
+    "su_sk": ("su++", True),
+}
+PAPER_LABELS = {"sp_dsk": "SP+DSK", "sp_sk": "SP+SK", "su_dsk": "SU+++DSK", "su_sk": "SU+++SK"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("sequence", help="SemanticKITTI sequence folder (with velodyne/, labels/, poses.txt ...)")
+    parser.add_argument("--scans", help="scan range A-B (inclusive), default all")
+    parser.add_argument("--widths", default="512,1024,2048", help="comma-separated image widths")
+    parser.add_argument("--dataset", default="semantickitti", help="config/datasets/<name>.yaml for classes and sensor")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+
+
+def _widths(text: str) -> list[int]:
+    try:
+        widths = [int(w) for w in text.split(",") if w.strip()]
+    except ValueError as err:
+        raise DataError(f"--widths {text!r}: expected comma-separated integers") from err
+    if not widths or min(widths) < 1:
+        raise DataError(f"--widths {text!r}: expected positive widths")
+    return widths
+
+
+def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "semantickitti") -> dict[str, Any]:
+    """The numbers of tab:su++_sp for ``sequence``; SK settings need poses and times."""
+    config = dataset_config(dataset)
+    sensor = config.sensor
+    classes = config.classes
+    can_skew = sequence.poses_lidar is not None and sequence.times is not None
+    settings = [name for name, (_, skewed) in SETTINGS.items() if can_skew or not skewed]
+    kept = {(s, w): 0 for s in settings for w in widths}
+    matrices = {(s, w): ConfusionMatrix(classes.num_classes) for s in settings for w in widths}
+    total_points = 0
+    labelled = 0
+    scans = []
+    for index in range(len(sequence)):
+        scan = sequence[index]
+        rings = ring_indices(scan.points, max_rings=sensor.num_rings)
+        problems = rings.problems(sensor.num_rings, sensor.max_ring_points)
+        if problems:
+            raise DataError(f"scan {scan.scan_id}: RIG failed: {'; '.join(problems)}")
+        scans.append(
+            {
+                "scan": scan.scan_id,
+                "num_points": int(len(scan.points)),
+                "num_rings": rings.num_rings,
+                "max_ring_points": rings.max_ring_points,
+                "labelled": scan.labels is not None,
+            }
+        )
+        total_points += len(scan.points)
+        labels = classes.to_train(scan.labels) if scan.labels is not None else None
+        labelled += labels is not None
+        skewed = None
+        if can_skew:
+            skewed = skew_sequence_scan(
+                scan.points, sequence.poses_lidar, sequence.times, sequence.scan_number(index), sensor.scan_period_s
+            )
+        for setting in settings:
+            method, use_skewed = SETTINGS[setting]
+            points = skewed if use_skewed else scan.points
+            for width in widths:
+                projection: Projection
+                if method == "sp":
+                    projection = spherical_projection(
+                        points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg
+                    )
+                else:
+                    # The laser of a point does not change when it is re-skewed: same rings.
+                    projection = scan_unfolding(points, rings.ring_index, sensor.num_rings, width)
+                kept[setting, width] += int(np.count_nonzero(projection.pixel_point != EMPTY))
+                if labels is not None:
+                    matrices[setting, width].update(labels, upper_bound_labels(labels, projection))
+    result: dict[str, Any] = {"settings": {}, "scans": scans}
+    for setting in settings:
+        result["settings"][setting] = {
+            str(width): {
+                "k_ratio": 100.0 * kept[setting, width] / total_points,
+                "upper_bound_miou": 100.0 * matrices[setting, width].miou(present_only=True) if labelled else None,
+                "upper_bound_miou_all_classes": 100.0 * matrices[setting, width].miou() if labelled else None,
+            }
+            for width in widths
+        }
+    return result
+
+
+def format_table(result: dict[str, Any], widths: list[int]) -> str:
+    header = f"{'method':<10}" + "".join(f" | {f'64x{w}':^17}" for w in widths)
+    sub = f"{'':<10}" + "".join(f" | {'K_ratio':>8} {'mIoU':>8}" for _ in widths)
+    lines = [header, sub, "-" * len(sub)]
+    for setting, per_width in result["settings"].items():
+        cells = []
+        for width in widths:
+            cell = per_width[str(width)]
+            miou = cell["upper_bound_miou"]
+            cells.append(f" | {cell['k_ratio']:8.2f} {'-' if miou is None else f'{miou:.2f}':>8}")
+        lines.append(f"{PAPER_LABELS[setting]:<10}" + "".join(cells))
+    lines.append("")
+    num_labelled = sum(scan["labelled"] for scan in result["scans"])
+    lines.append(
+        f"K_ratio: % of kept points over {len(result['scans'])} scans; mIoU: % upper bound over the "
+        f"{num_labelled} labelled scans, classes present in their ground truth"
+    )
+    lines.append("")
+    lines.append(f"{'scan':<8} {'points':>8} {'rings':>6} {'max ring pts':>13} {'labels':>7}")
+    for scan in result["scans"]:
+        lines.append(
+            f"{scan['scan']:<8} {scan['num_points']:8d} {scan['num_rings']:6d} "
+            f"{scan['max_ring_points']:13d} {'yes' if scan['labelled'] else 'no':>7}"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        widths = _widths(args.widths)
+        sequence = SemanticKittiSequence(args.sequence, scans=args.scans)
+        result = compute(sequence, widths, args.dataset)
+    except DataError as err:
+        print(f"fmvnet stats: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(format_table(result, widths))
+    return 0
