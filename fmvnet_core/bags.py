@@ -209,6 +209,10 @@ class BagWriter:
         data = typestore().serialize_cdr(msg, msgtype)
         self._writer.write(self._connection(topic, msgtype, latched), log_time_ns, data)
 
+    def write_raw(self, message: "RawMessage", latched: bool = False) -> None:
+        """Write an already serialised message."""
+        self._writer.write(self._connection(message.topic, message.msgtype, latched), message.log_time_ns, message.data)
+
     def write_cloud(self, topic: str, cloud: np.ndarray, stamp_ns: int, frame_id: str, log_time_ns: int | None = None) -> None:
         msg = cloud_message(cloud, stamp_ns, frame_id)
         self.write_message(topic, CLOUD_TYPE, msg, stamp_ns if log_time_ns is None else log_time_ns)
@@ -395,4 +399,49 @@ def write_scan_bag(
                 on_scan(count)
         if count == 0:
             raise BagError("no scans to write")
+    return count
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    """One serialised (CDR) message of a bag, as stored."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+def read_raw_messages(bag: str | Path, topics: Sequence[str] | None = None) -> list[RawMessage]:
+    """Every message of a bag (or of ``topics``), serialised, in log-time order."""
+    with _reader(bag) as reader:
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        return [
+            RawMessage(c.topic, c.msgtype, log_time, bytes(raw))
+            for c, log_time, raw in reader.messages(connections=connections)
+        ]
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """Header stamp of a serialised message that starts with a ``std_msgs/Header`` (PointCloud2,
+    Image, ...), read from the CDR bytes without deserialising the rest."""
+    if len(data) < 12:
+        raise BagError(f"a serialised message of {len(data)} bytes has no header")
+    little = data[1] == 1  # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
+    sec, nanosec = np.frombuffer(data, dtype="<i4, <u4" if little else ">i4, >u4", count=1, offset=4)[0]
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def deserialize(data: bytes, msgtype: str):
+    """A serialised ROS 2 message -> its ``rosbags`` message object."""
+    return typestore().deserialize_cdr(data, msgtype)
+
+
+def write_raw_bag(out: str | Path, messages, storage: str = "mcap", latched_topics: Sequence[str] = (TF_STATIC_TOPIC,)) -> int:
+    """Write serialised :class:`RawMessage` s as a new bag (atomically, see :func:`open_bag_writer`)."""
+    count = 0
+    with open_bag_writer(out, storage) as writer:
+        for message in messages:
+            writer.write_raw(message, latched=message.topic in latched_topics)
+            count += 1
     return count
