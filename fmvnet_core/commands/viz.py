@@ -1,0 +1,120 @@
+"""``fmvnet viz SCAN --out DIR``: PNG range images of one scan, like the paper's Fig. 1.
+
+Writes ``sp_range.png``, ``su_range.png`` and ``su_knni_range.png`` (range colour-mapped, near =
+bright, empty pixels black) and, with ``--labels``, the same three as ``*_labels.png`` in the
+dataset's class colours, plus ``overview.png`` stacking them all. Rows are repeated
+``--row-scale`` times so the 64-row images are easy to look at.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..config import dataset_config
+from ..png import write_png
+from ..projection import scan_unfolding, spherical_projection
+from ..range_image import RangeImage, build_range_image, knni
+from ..readers import DataError, read_kitti_labels, read_kitti_scan, read_nuscenes_scan
+from ..rings import ring_indices
+
+#: Anchor colours of the range colour map, near (t = 0) to far (t = 1): yellow, orange,
+#: magenta, violet, dark blue.
+_RANGE_ANCHORS = np.array(
+    [[252, 255, 164], [250, 140, 10], [190, 55, 82], [100, 20, 110], [20, 10, 60]], dtype=np.float32
+)
+#: Ranges beyond this many metres share the farthest colour.
+MAX_RANGE_M = 80.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scan", help="KITTI velodyne .bin scan, or a nuScenes .pcd.bin (with rings)")
+    parser.add_argument("--labels", help="SemanticKITTI .label file of the scan")
+    parser.add_argument("--out", required=True, help="folder for the PNGs (created)")
+    parser.add_argument("--dataset", help="config/datasets/<name>.yaml (default: from the file name)")
+    parser.add_argument("--width", type=int, help="image width (default: the sensor's)")
+    parser.add_argument("--row-scale", type=int, default=4, help="repeat each row this many times")
+
+
+def range_colors(image: RangeImage) -> np.ndarray:
+    """(H, W, 3) uint8: log-scaled range through the colour map; empty pixels black."""
+    t = np.log1p(np.clip(image.values[0], 0, MAX_RANGE_M)) / np.log1p(MAX_RANGE_M)
+    position = t * (len(_RANGE_ANCHORS) - 1)
+    low = np.minimum(position.astype(np.int64), len(_RANGE_ANCHORS) - 2)
+    frac = (position - low)[..., None]
+    rgb = _RANGE_ANCHORS[low] * (1 - frac) + _RANGE_ANCHORS[low + 1] * frac
+    rgb[~image.mask] = 0
+    return rgb.astype(np.uint8)
+
+
+def label_colors(image: RangeImage, colors: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 class colours of the pixel labels; empty pixels black."""
+    rgb = colors[image.labels]
+    rgb[~image.mask] = 0
+    return rgb
+
+
+def _read(scan_path: Path, dataset: str | None) -> tuple[str, np.ndarray, np.ndarray | None]:
+    if scan_path.name.endswith(".pcd.bin"):
+        points, ring = read_nuscenes_scan(scan_path)
+        return dataset or "nuscenes", points, ring
+    return dataset or "semantickitti", read_kitti_scan(scan_path), None
+
+
+def render(
+    points: np.ndarray,
+    ring_index: np.ndarray | None,
+    labels: np.ndarray | None,
+    dataset: str,
+    width: int | None = None,
+) -> dict[str, RangeImage]:
+    """The three range images of Fig. 1: SP, SU++ and SU++ with KNNI-A."""
+    config = dataset_config(dataset)
+    sensor = config.sensor
+    width = width or sensor.width
+    if ring_index is None:
+        report = ring_indices(points, max_rings=sensor.num_rings)
+        problems = report.problems(sensor.num_rings, sensor.max_ring_points)
+        if problems:
+            raise DataError(f"RIG failed: {'; '.join(problems)}")
+        ring_index = report.ring_index
+    sp = spherical_projection(points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg)
+    su = build_range_image(points, scan_unfolding(points, ring_index, sensor.num_rings, width), labels)
+    return {
+        "sp": build_range_image(points, sp, labels),
+        "su": su,
+        "su_knni": knni(su, 3, "A"),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        dataset, points, ring = _read(Path(args.scan), args.dataset)
+        classes = dataset_config(dataset).classes
+        labels = None
+        if args.labels:
+            labels = classes.to_train(read_kitti_labels(args.labels, len(points)))
+        images = render(points, ring, labels, dataset, args.width)
+    except DataError as err:
+        print(f"fmvnet viz: {err}", file=sys.stderr)
+        return 1
+    if args.row_scale < 1:
+        print("fmvnet viz: --row-scale must be >= 1", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    panels = []
+    for name, image in images.items():
+        kinds = [("range", range_colors(image))]
+        if labels is not None:
+            kinds.append(("labels", label_colors(image, classes.colors)))
+        for kind, rgb in kinds:
+            rgb = np.repeat(rgb, args.row_scale, axis=0)
+            path = write_png(out / f"{name}_{kind}.png", rgb)
+            print(path)
+            panels.extend([rgb, np.full((args.row_scale * 2, rgb.shape[1], 3), 255, np.uint8)])
+    print(write_png(out / "overview.png", np.concatenate(panels[:-1], axis=0)))
+    return 0
