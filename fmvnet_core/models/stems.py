@@ -3,11 +3,13 @@
 All stems keep the input resolution (stride 1). "Basic convolution module" = conv -> norm -> GELU.
 The MM (multi-modal) stems treat each input channel as its own modality: their "depthwise"
 convolutions use ``groups = in_channels`` of the first module (6), with a channel multiplier,
-which is what reproduces the parameter counts of ``tab:fmvnet_stem_variants`` (59.34 / 59.32 /
-59.27 M).
+which is what reproduces the parameter counts and MACs of ``tab:fmvnet_stem_variants`` (59.34 /
+59.32 / 59.27 M).
 """
 
 from __future__ import annotations
+
+import math
 
 from torch import nn
 
@@ -17,6 +19,8 @@ STEMS = ("fmvnet", "pointnet", "cenet", "mm_a", "mm_b", "mm_c")
 
 
 def _basic(in_channels: int, out_channels: int, kernel_size: int, norm: str, groups: int = 1) -> nn.Module:
+    # Modality groups must divide both widths (e.g. 72 -> 128 in Fast FMVNet): use the largest that does.
+    groups = math.gcd(groups, in_channels, out_channels)
     return ConvNormAct(in_channels, out_channels, kernel_size, norm, act=nn.GELU, groups=groups)
 
 

@@ -1,0 +1,93 @@
+"""FMVNet variants and stems: output shapes, parameter counts and MACs vs the paper, PPM pooling."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from fmvnet_core.models import STEMS, create_model, inference_parameters, model_names
+from fmvnet_core.models.complexity import PAPER_FIGURES, count_macs, parameter_count
+from fmvnet_core.models.layers import adaptive_avg_pool2d
+from fmvnet_core.models.stems import build_stem
+
+NUM_CLASSES = 20
+
+
+@pytest.mark.parametrize("name", ["fast_fmvnet", "fmvnet_bn", "fmvnet"])
+def test_every_variant_gives_logits_at_input_resolution(name):
+    torch.manual_seed(0)
+    model = create_model(name, NUM_CLASSES)
+    x = torch.randn(2, 6, 16, 64)
+    model.train()
+    logits, aux = model(x)
+    assert logits.shape == (2, NUM_CLASSES, 16, 64)
+    assert [a.shape for a in aux] == [(2, NUM_CLASSES, 16, 64)] * 2  # stages 3 and 4
+    model.eval()
+    with torch.no_grad():
+        out = model(x)
+    assert isinstance(out, torch.Tensor) and out.shape == (2, NUM_CLASSES, 16, 64)
+    assert torch.isfinite(out).all()
+
+
+@pytest.mark.parametrize("stem", STEMS)
+def test_every_stem_runs_in_fast_fmvnet(stem):
+    torch.manual_seed(0)
+    model = create_model("fast_fmvnet", NUM_CLASSES, stem=stem).eval()
+    with torch.no_grad():
+        assert model(torch.randn(1, 6, 16, 64)).shape == (1, NUM_CLASSES, 16, 64)
+
+
+@pytest.mark.parametrize("stem", STEMS)
+@pytest.mark.parametrize("norm", ["ln", "bn"])
+def test_stems_keep_the_resolution_and_give_the_stage1_width(stem, norm):
+    out = build_stem(stem, 6, 96, norm)(torch.randn(2, 6, 8, 32))
+    assert out.shape == (2, 96, 8, 32)
+
+
+def test_sizes_not_divisible_by_eight_still_come_back_at_input_resolution():
+    model = create_model("fast_fmvnet", NUM_CLASSES).eval()
+    with torch.no_grad():
+        assert model(torch.randn(1, 6, 20, 52)).shape == (1, NUM_CLASSES, 20, 52)
+
+
+def test_aux_heads_train_and_can_be_left_out():
+    torch.manual_seed(0)
+    model = create_model("fast_fmvnet", NUM_CLASSES).train()
+    logits, aux = model(torch.randn(2, 6, 16, 64))
+    (logits.mean() + sum(a.mean() for a in aux)).backward()
+    assert all(p.grad is not None for p in model.aux_heads.parameters())
+    assert model.backbone.downsamples[0][0].weight.grad is not None
+    plain = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False).train()
+    assert plain(torch.randn(2, 6, 16, 64))[1] == []
+    # the aux heads never count as inference parameters
+    assert inference_parameters(model) == inference_parameters(plain) == sum(p.numel() for p in plain.parameters())
+
+
+@pytest.mark.parametrize(("name", "stem"), list(PAPER_FIGURES))
+def test_parameter_counts_within_two_percent_of_the_paper(name, stem):
+    paper_m = PAPER_FIGURES[(name, stem)][0]
+    assert parameter_count(name, NUM_CLASSES, stem) / 1e6 == pytest.approx(paper_m, rel=0.02)
+
+
+def test_fast_fmvnet_macs_match_the_papers_flops():
+    """tab:fmvnet_depth_channels: 190.60 G at 6x64x2048 -- the paper's "FLOPs" are MACs."""
+    macs = count_macs("fast_fmvnet", NUM_CLASSES, (6, 64, 2048))
+    assert macs / 1e9 == pytest.approx(190.60, rel=0.02)
+    assert 2 * macs / 1e9 > 1.9 * 190.60  # counting FLOPs = 2 MACs would be twice the paper's figure
+
+
+@pytest.mark.parametrize(("height", "width"), [(8, 256), (2, 8), (7, 13), (1, 5), (4, 64), (16, 512)])
+def test_matrix_adaptive_pooling_equals_torch(height, width):
+    x = torch.randn(2, 3, height, width, dtype=torch.float64)
+    for scale in (1, 2, 3, 6):
+        expected = F.adaptive_avg_pool2d(x, scale)
+        assert torch.allclose(adaptive_avg_pool2d(x, scale), expected, atol=1e-12, rtol=0)
+
+
+def test_unknown_names_are_refused_with_the_known_ones():
+    with pytest.raises(ValueError, match="unknown model 'fmvnet_xl'.*fast_fmvnet"):
+        create_model("fmvnet_xl", NUM_CLASSES)
+    with pytest.raises(ValueError, match="unknown stem 'resnet'.*mm_c"):
+        create_model("fast_fmvnet", NUM_CLASSES, stem="resnet")
+    assert model_names() == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
