@@ -115,8 +115,9 @@ class _Primitives:
 
 
 @dataclass(frozen=True)
-class Path:
-    """Constant speed and yaw rate from the origin, heading +x: a line or a circular arc."""
+class Trajectory:
+    """Constant speed and yaw rate from the origin, heading +x: the street is the line or
+    circular arc the vehicle drives along (straight when it turns on the spot)."""
 
     speed_mps: float
     yaw_rate: float
@@ -125,14 +126,19 @@ class Path:
     def curvature(self) -> float:
         return self.yaw_rate / self.speed_mps if self.speed_mps > 0 else 0.0
 
-    def at(self, arc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, heading) at arc lengths ``arc``."""
+    def street_at(self, arc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, heading) of the street's centre line at arc lengths ``arc``."""
         k = self.curvature
         arc = np.asarray(arc, dtype=np.float64)
         heading = k * arc
         if abs(k) < 1e-9:
             return arc, np.zeros_like(arc), heading
         return np.sin(heading) / k, (1.0 - np.cos(heading)) / k, heading
+
+    def pose_at(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, heading) of the sensor at ``time`` seconds."""
+        x, y, _ = self.street_at(self.speed_mps * np.asarray(time, dtype=np.float64))
+        return x, y, self.yaw_rate * np.asarray(time, dtype=np.float64)
 
     def street_coords(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(arc length, lateral offset, left positive) of world points."""
@@ -145,64 +151,76 @@ class Path:
         return arc, lateral
 
     def place(self, arc: float, lateral: float) -> tuple[float, float, float]:
-        """World (x, y, heading) of a point ``lateral`` metres left of the path at ``arc``."""
-        x, y, heading = self.at(np.array(arc))
+        """World (x, y, heading) of a point ``lateral`` metres left of the centre line at ``arc``."""
+        x, y, heading = self.street_at(np.array(arc))
         return float(x - lateral * np.sin(heading)), float(y + lateral * np.cos(heading)), float(heading)
 
 
-ROAD_HALF_WIDTH = 4.0
-PARKING_EDGE = 6.5
-SIDEWALK_EDGE = 9.5
+#: Lateral distance from the driven line to the road edge on the left (oncoming lane) and right.
+ROAD_EDGE = {1.0: 6.5, -1.0: 3.5}
+PARKING_WIDTH = 2.5  # bay beyond the road edge, where the block has one
+SIDEWALK_WIDTH = 3.0  # beyond the bay line
 BLOCK_M = 25.0  # parking bays are decided per block of this length
 
 
-def _street_scene(rng: np.random.Generator, path: Path, arc_min: float, arc_max: float, ground_z: float):
-    """Seeded street along ``path`` between two arc lengths: the primitives and the parking bays."""
+def _street_scene(rng: np.random.Generator, street: Trajectory, arc_min: float, arc_max: float, ground_z: float):
+    """Seeded street along ``street`` between two arc lengths: the primitives and the parking bays.
+
+    Offsets are measured outwards from each side's road edge: bay 0-2.5 m, sidewalk 2.5-5.5 m
+    (people, trees, poles and signs), fences at 6.8 m, buildings set back 7.5-11 m.
+    """
     prims = _Primitives()
     next_instance = iter(range(1, 1 << 16))
     n_blocks = int(np.ceil((arc_max - arc_min) / BLOCK_M))
-    parking = rng.random((2, n_blocks)) < 0.4  # (side, block) has a parking bay
+    parking = rng.random((2, n_blocks)) < 0.4  # (left/right, block) has a parking bay
 
     for side_i, side in enumerate((1.0, -1.0)):
+        edge = ROAD_EDGE[side]
+
+        def place(arc: float, beyond: float) -> tuple[float, float, float]:
+            return street.place(arc, side * (edge + beyond))
+
         # Buildings, with open lots (fence + bushes) between some of them.
         arc = arc_min + rng.uniform(0, 10)
         while arc < arc_max:
             length = rng.uniform(8, 30)
             if rng.random() < 0.8:
                 depth, height = rng.uniform(8, 15), rng.uniform(5, 18)
-                setback = rng.uniform(11.5, 15)
-                x, y, heading = path.place(arc + length / 2, side * (setback + depth / 2))
+                x, y, heading = place(arc + length / 2, rng.uniform(7.5, 11) + depth / 2)
                 prims.add(0, (x, y, ground_z + height / 2), (length / 2, depth / 2, height / 2), "building", heading)
+                if rng.random() < 0.4:  # a hedge in front
+                    hedge_h = rng.uniform(0.8, 1.8)
+                    x, y, heading = place(arc + length / 2, 6.2)
+                    prims.add(0, (x, y, ground_z + hedge_h / 2), (0.45 * length, 0.4, hedge_h / 2), "vegetation", heading)
             else:
-                x, y, heading = path.place(arc + length / 2, side * 10.8)
+                x, y, heading = place(arc + length / 2, 6.8)
                 fence_h = rng.uniform(1.0, 2.0)
                 prims.add(0, (x, y, ground_z + fence_h / 2), (length / 2, 0.05, fence_h / 2), "fence", heading)
-                for _ in range(rng.integers(1, 4)):
-                    bx, by, _ = path.place(arc + rng.uniform(0, length), side * rng.uniform(12, 18))
+                for _ in range(rng.integers(2, 7)):
+                    bx, by, _ = place(arc + rng.uniform(0, length), rng.uniform(8, 14))
                     r = rng.uniform(0.8, 2.0)
                     prims.add(2, (bx, by, ground_z + 0.6 * r), (r, r, 0.8 * r), "vegetation")
             arc += length + rng.uniform(1, 8)
 
-        # Poles (some carrying a sign) and trees along the sidewalk edge.
+        # Poles (some carrying a sign facing the traffic) and trees along the sidewalk.
         arc = arc_min + rng.uniform(0, 20)
         while arc < arc_max:
-            x, y, heading = path.place(arc, side * 9.8)
+            x, y, heading = place(arc, 5.3)
             pole_h = rng.uniform(4, 8)
             prims.add(1, (x, y, ground_z + pole_h / 2), (0.1, 0.1, pole_h / 2), "pole")
             if rng.random() < 0.35:
-                sx, sy, _ = path.place(arc, side * 9.55)
+                sx, sy, _ = place(arc, 5.0)
                 prims.add(0, (sx, sy, ground_z + min(pole_h, 3.2) - 0.4), (0.03, 0.35, 0.35), "traffic-sign", heading)
             arc += rng.uniform(15, 35)
         arc = arc_min + rng.uniform(0, 15)
         while arc < arc_max:
-            if rng.random() < 0.6:
-                x, y, _ = path.place(arc, side * rng.uniform(8.3, 9.3))
+            if rng.random() < 0.75:
+                x, y, _ = place(arc, rng.uniform(4.3, 5.2))
                 trunk_r, trunk_h = rng.uniform(0.15, 0.3), rng.uniform(2.0, 3.0)
                 prims.add(1, (x, y, ground_z + trunk_h / 2), (trunk_r, trunk_r, trunk_h / 2), "trunk")
-                crown = rng.uniform(1.5, 3.0)
-                crown_z = rng.uniform(1.2, 2.2)
+                crown, crown_z = rng.uniform(1.5, 3.0), rng.uniform(1.2, 2.2)
                 prims.add(2, (x, y, ground_z + trunk_h + 0.8 * crown_z), (crown, crown, crown_z), "vegetation")
-            arc += rng.uniform(8, 20)
+            arc += rng.uniform(6, 15)
 
         # Parked cars / trucks in the bays; pedestrians on the sidewalk.
         arc = arc_min
@@ -211,21 +229,21 @@ def _street_scene(rng: np.random.Generator, path: Path, arc_min: float, arc_max:
             if parking[side_i, block] and rng.random() < 0.55:
                 truck = rng.random() < 0.1
                 half = (4.0, 1.25, 1.6) if truck else (2.15, 0.9, 0.75)
-                x, y, heading = path.place(arc + half[0], side * 5.25)
+                x, y, heading = place(arc + half[0], 1.25)
                 prims.add(0, (x, y, ground_z + half[2] + 0.05), half, "truck" if truck else "car",
                           heading + rng.normal(0, 0.03), next(next_instance))
                 arc += 2 * half[0] + rng.uniform(0.8, 3)
             else:
                 arc += rng.uniform(4, 7)
         for _ in range(rng.poisson((arc_max - arc_min) / 40)):
-            x, y, _ = path.place(rng.uniform(arc_min, arc_max), side * rng.uniform(7.0, 9.0))
+            x, y, _ = place(rng.uniform(arc_min, arc_max), rng.uniform(PARKING_WIDTH + 0.5, 5.0))
             person_h = rng.uniform(1.55, 1.9)
             prims.add(1, (x, y, ground_z + person_h / 2), (0.25, 0.25, person_h / 2), "person",
                       instance=next(next_instance))
 
     # Oncoming traffic, standing still in the other lane.
     for _ in range(rng.poisson((arc_max - arc_min) / 50)):
-        x, y, heading = path.place(rng.uniform(arc_min, arc_max), 2.2)
+        x, y, heading = street.place(rng.uniform(arc_min, arc_max), 4.0)
         prims.add(0, (x, y, ground_z + 0.8), (2.15, 0.9, 0.75), "car", heading + np.pi, next(next_instance))
     return prims, parking
 
@@ -305,17 +323,40 @@ def simulate_sequence(
         raise ValueError(f"simulate_sequence: speed_mps must be >= 0, got {speed_mps}")
     sensor = sensor or SensorModel()
     rng = np.random.default_rng(seed)
-    path = Path(speed_mps, yaw_rate)
-    period = sensor.scan_period_s
-    travelled = speed_mps * period * num_scans
+    trajectory = Trajectory(speed_mps, yaw_rate)
     margin = sensor.max_range_m
-    ground_z = -sensor.height_m
-    prims, parking = _street_scene(rng, path, -margin, travelled + margin, ground_z)
-    return [_simulate_scan(i, rng, path, prims, parking, -margin, sensor) for i in range(num_scans)]
+    travelled = speed_mps * sensor.scan_period_s * num_scans
+    prims, parking = _street_scene(rng, trajectory, -margin, travelled + margin, -sensor.height_m)
+    scene = _Scene(trajectory, prims, parking, -margin)
+    return [_simulate_scan(i, rng, scene, sensor) for i in range(num_scans)]
 
 
-def _simulate_scan(index, rng, path, prims, parking, arc_min, sensor):
+@dataclass(frozen=True)
+class _Scene:
+    trajectory: Trajectory
+    prims: _Primitives
+    parking: np.ndarray  # (2, blocks) bool: left / right side of the block has a parking bay
+    arc_min: float  # arc length where the first block starts
+
+
+def _ground_material(scene: _Scene, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Index into MATERIALS of ground hits at world (x, y), from their street coordinates."""
+    arc, lateral = scene.trajectory.street_coords(x, y)
+    left = lateral > 0
+    beyond = np.where(left, lateral - ROAD_EDGE[1.0], -lateral - ROAD_EDGE[-1.0])
+    block = np.clip(((arc - scene.arc_min) // BLOCK_M).astype(np.int64), 0, scene.parking.shape[1] - 1)
+    bay = scene.parking[np.where(left, 0, 1), block]
+    code = {name: i for i, name in enumerate(MATERIALS)}
+    return np.select(
+        [beyond <= 0, (beyond <= PARKING_WIDTH) & bay, beyond <= PARKING_WIDTH + SIDEWALK_WIDTH],
+        [code["road"], code["parking"], code["sidewalk"]],
+        code["terrain"],
+    )
+
+
+def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: SensorModel) -> SimulatedScan:
     classes = dataset_config("semantickitti").classes
+    trajectory, prims = scene.trajectory, scene.prims
     period = sensor.scan_period_s
     n_fire = sensor.firings_per_ring
     elev = np.radians(np.asarray(sensor.elevations_deg, dtype=np.float64))[:, None]  # (R, 1)
@@ -326,7 +367,7 @@ def _simulate_scan(index, rng, path, prims, parking, arc_min, sensor):
     rel_time = (fraction - KITTI_SWEEP.reference_fraction) * period
     azimuth = np.radians(KITTI_SWEEP.start_azimuth_deg) - 2 * np.pi * fraction  # clockwise
     stamp = index * period
-    sx, sy, heading = path.at(path.speed_mps * (stamp + rel_time))  # sensor pose per firing
+    sx, sy, heading = trajectory.pose_at(stamp + rel_time)  # sensor pose at each firing
     origin = np.stack([sx, sy, np.zeros(n_fire)], axis=-1)  # (F, 3)
     world_az = heading + azimuth
     cos_e = np.cos(elev)
@@ -335,88 +376,74 @@ def _simulate_scan(index, rng, path, prims, parking, arc_min, sensor):
         axis=-1,
     )  # (R, F, 3)
 
-    # Ground plane (material decided later, only where the ground wins).
+    # Ground plane first (the sensor stays level at z = 0, the ground is z = -height).
     sin_e = np.sin(elev[:, 0])
     with np.errstate(divide="ignore"):
         t_ground = np.where(sin_e < 0, -sensor.height_m / sin_e, np.inf)
     best_t = np.broadcast_to(t_ground[:, None], (n_rings, n_fire)).copy()
     best_id = np.full((n_rings, n_fire), -1, dtype=np.int64)
 
-    # Primitives, each against the firings in its azimuth window.
-    mid = np.array(path.at(path.speed_mps * stamp)[:2])
+    # Primitives, each against the firings inside its azimuth window seen from mid-sweep.
+    px, py, _ = trajectory.pose_at(stamp)
     centers = np.asarray(prims.center)
     sizes = np.asarray(prims.size)
-    extent = np.hypot(sizes[:, 0], sizes[:, 1]) + path.speed_mps * period  # footprint + sensor travel
-    offset = centers[:, :2] - mid
+    extent = np.hypot(sizes[:, 0], sizes[:, 1]) + trajectory.speed_mps * period  # footprint + travel
+    offset = centers[:, :2] - np.array([px, py])
     dist = np.hypot(offset[:, 0], offset[:, 1])
     bearing = np.arctan2(offset[:, 1], offset[:, 0])
     for p in np.flatnonzero(dist - extent < sensor.max_range_m):
         if dist[p] <= extent[p] + 0.5:
             cols = np.arange(n_fire)
         else:
-            half_angle = np.arcsin(min(1.0, extent[p] / dist[p]))
-            gap = np.abs(np.angle(np.exp(1j * (world_az - bearing[p]))))
-            cols = np.flatnonzero(gap <= half_angle)
+            half_angle = np.arcsin(extent[p] / dist[p])
+            cols = np.flatnonzero(np.abs(np.angle(np.exp(1j * (world_az - bearing[p])))) <= half_angle)
         if cols.size == 0:
             continue
         kind = prims.kind[p]
         args = (centers[p], sizes[p], prims.yaw[p]) if kind == 0 else (centers[p], sizes[p])
         t = _HITS[kind](origin[cols][None], direction[:, cols], *args)
-        sub = best_t[:, cols]
-        closer = t < sub
+        current = best_t[:, cols]
+        closer = t < current
         if closer.any():
-            best_t[:, cols] = np.where(closer, t, sub)
+            best_t[:, cols] = np.where(closer, t, current)
             best_id[:, cols] = np.where(closer, p, best_id[:, cols])
 
-    # Returns: range limits, noise, dropouts.
-    rng_m = best_t + rng.normal(0.0, sensor.range_noise_m, best_t.shape)
+    # Returns: range limits, noise, dropouts growing with range.
+    measured = best_t + rng.normal(0.0, sensor.range_noise_m, best_t.shape)
     lost = rng.random(best_t.shape) < sensor.dropout + sensor.far_dropout * (best_t / sensor.max_range_m) ** 2
     valid = np.isfinite(best_t) & (best_t >= sensor.min_range_m) & (best_t <= sensor.max_range_m) & ~lost
 
-    # Materials: the ground's from the street coordinates of its hit point.
+    # Materials -> labels and remission; the ground's material from where it is hit.
     prim_material = np.array([list(MATERIALS).index(m) for m in prims.material], dtype=np.int64)
-    material = np.where(best_id >= 0, prim_material[np.maximum(best_id, 0)], -1)
+    material = np.where(best_id >= 0, prim_material[np.maximum(best_id, 0)], 0)
     ground = valid & (best_id < 0)
-    hit = origin[None] + best_t[..., None] * direction
-    arc, lateral = path.street_coords(hit[..., 0][ground], hit[..., 1][ground])
-    block = np.clip(((arc - arc_min) // BLOCK_M).astype(np.int64), 0, parking.shape[1] - 1)
-    bay = parking[np.where(lateral > 0, 0, 1), block]
-    dist_side = np.abs(lateral)
-    code = {name: i for i, name in enumerate(MATERIALS)}
-    material[ground] = np.select(
-        [dist_side <= ROAD_HALF_WIDTH, (dist_side <= PARKING_EDGE) & bay, dist_side <= SIDEWALK_EDGE],
-        [code["road"], code["parking"], code["sidewalk"]],
-        code["terrain"],
-    )
-
-    raw_id_of = np.array([classes.raw_ids[classes.names.index(m)] for m in MATERIALS], dtype=np.uint32)
-    instance = np.asarray(prims.instance, dtype=np.uint32)
-    labels = raw_id_of[np.maximum(material, 0)] | np.where(best_id >= 0, instance[np.maximum(best_id, 0)], 0).astype(np.uint32) << 16
-    base_remission = np.array(list(MATERIALS.values()))[np.maximum(material, 0)]
-    remission = np.clip(base_remission + rng.normal(0.0, sensor.remission_noise, base_remission.shape), 0.0, 0.99)
+    hit_xy = origin[None, :, :2] + best_t[..., None] * direction[..., :2]
+    material[ground] = _ground_material(scene, hit_xy[..., 0][ground], hit_xy[..., 1][ground])
+    raw_id = np.array([classes.raw_ids[classes.names.index(m)] for m in MATERIALS], dtype=np.uint32)
+    instance = np.append(np.asarray(prims.instance, dtype=np.uint32), np.uint32(0))[best_id]  # -1 -> 0
+    labels = raw_id[material] | (instance << np.uint32(16))
+    remission = np.array(list(MATERIALS.values()))[material]
+    remission = np.clip(remission + rng.normal(0.0, sensor.remission_noise, remission.shape), 0.0, 0.99)
 
     # KITTI storage order: ring by ring, each by increasing sensor azimuth in [0, 2pi).
     order = np.argsort(np.mod(azimuth, 2 * np.pi), kind="stable")
     keep = valid[:, order]
     ring_index = np.broadcast_to(np.arange(n_rings, dtype=np.int32)[:, None], keep.shape)[keep]
     col = np.broadcast_to(order[None], keep.shape)[keep]
-    r = rng_m[:, order][keep]
+    r = measured[:, order][keep]
     e = np.broadcast_to(elev, keep.shape)[keep]
     a = azimuth[col]
     raw_xyz = np.stack([r * np.cos(e) * np.cos(a), r * np.cos(e) * np.sin(a), r * np.sin(e)], axis=-1)
 
-    # Deskewed twin: each point through its firing pose into the reference pose's frame.
-    pose = _pose(*path.at(np.array(path.speed_mps * stamp)))
+    # Deskewed twin: each point through its firing pose into the frame of the reference pose.
+    pose = _pose(px, py, float(trajectory.yaw_rate * stamp))
     world = origin[col] + r[:, None] * direction[:, order][keep]
-    ref = (world - pose[:3, 3]) @ pose[:3, :3]
-    remission_kept = remission[:, order][keep].astype(np.float32)
-
-    def with_remission(xyz):
-        return np.concatenate([xyz.astype(np.float32), remission_kept[:, None]], axis=1)
+    deskewed_xyz = (world - pose[:3, 3]) @ pose[:3, :3]
+    remission_kept = remission[:, order][keep].astype(np.float32)[:, None]
 
     return SimulatedScan(
-        raw_points=with_remission(raw_xyz),
-        deskewed_points=with_remission(ref),
+        raw_points=np.concatenate([raw_xyz.astype(np.float32), remission_kept], axis=1),
+        deskewed_points=np.concatenate([deskewed_xyz.astype(np.float32), remission_kept], axis=1),
         ring_index=np.ascontiguousarray(ring_index),
         rel_time=rel_time[col],
         labels_raw=labels[:, order][keep],
