@@ -1,0 +1,185 @@
+"""InferenceEngine and ModelMetadata: outputs, metadata round trip, provider fallback, bad files.
+
+The engine is checked on a tiny hand-built ONNX graph (a 1x1 convolution with known weights in
+the engine's input/output convention) so every label and confidence is known exactly; export
+of the real networks is checked in test_export.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from fmvnet_core.config import dataset_config
+from fmvnet_core.engine import (
+    INPUT_NAME,
+    METADATA_KEY,
+    InferenceEngine,
+    ModelError,
+    ModelMetadata,
+    read_metadata,
+    resolve_providers,
+)
+from fmvnet_core.pipeline import PipelineConfig
+
+HEIGHT, WIDTH = 8, 16
+
+
+def metadata(**changes) -> ModelMetadata:
+    classes = dataset_config("semantickitti").classes
+    pipeline = PipelineConfig.from_dataset("semantickitti")
+    pipeline = dataclasses.replace(pipeline, height=HEIGHT, width=WIDTH, projection="sp")
+    fields = dict(
+        architecture="fast_fmvnet",
+        stem="fmvnet",
+        dataset="semantickitti",
+        num_classes=classes.num_classes,
+        class_names=classes.names,
+        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),
+        raw_ids=classes.raw_ids,
+        input_means=pipeline.normalization.means,
+        input_stds=pipeline.normalization.stds,
+        pipeline=pipeline.to_dict(),
+        trained=False,
+        training_data="untrained: hand-built test graph",
+        precision="fp32",
+        dynamic_shape=False,
+        fmvnet_version="0.1.0",
+    )
+    fields.update(changes)
+    return ModelMetadata(**fields)
+
+
+def conv_graph(weight: np.ndarray, bias: np.ndarray, meta: ModelMetadata | None) -> onnx.ModelProto:
+    """logits = 1x1 conv(x); label = argmax; confidence = max softmax -- the exported convention."""
+    classes = weight.shape[0]
+    nodes = [
+        helper.make_node("Conv", [INPUT_NAME, "w", "b"], ["logits"]),
+        helper.make_node("ArgMax", ["logits"], ["label64"], axis=1, keepdims=0),
+        helper.make_node("Cast", ["label64"], ["label"], to=TensorProto.INT32),
+        helper.make_node("Softmax", ["logits"], ["softmax"], axis=1),
+        helper.make_node("ReduceMax", ["softmax"], ["confidence"], axes=[1], keepdims=0),
+    ]
+    graph = helper.make_graph(
+        nodes,
+        "conv",
+        [helper.make_tensor_value_info(INPUT_NAME, TensorProto.FLOAT, ["batch", 6, "h", "w"])],
+        [
+            helper.make_tensor_value_info("label", TensorProto.INT32, ["batch", "h", "w"]),
+            helper.make_tensor_value_info("confidence", TensorProto.FLOAT, ["batch", "h", "w"]),
+            helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["batch", classes, "h", "w"]),
+        ],
+        initializer=[numpy_helper.from_array(weight, "w"), numpy_helper.from_array(bias, "b")],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    if meta is not None:
+        model.metadata_props.add(key=METADATA_KEY, value=meta.to_json())
+    onnx.checker.check_model(model)
+    return model
+
+
+@pytest.fixture
+def weights() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    classes = dataset_config("semantickitti").classes.num_classes
+    return rng.normal(size=(classes, 6, 1, 1)).astype(np.float32), rng.normal(size=classes).astype(np.float32)
+
+
+@pytest.fixture
+def model_path(tmp_path, weights):
+    path = tmp_path / "conv.onnx"
+    onnx.save(conv_graph(*weights, metadata()), str(path))
+    return path
+
+
+def test_run_gives_argmax_labels_and_max_softmax(model_path, weights):
+    weight, bias = weights
+    engine = InferenceEngine(model_path, threads=1)
+    tensor = np.random.default_rng(0).normal(size=(6, HEIGHT, WIDTH)).astype(np.float32)
+    label, confidence = engine.run(tensor)
+    logits = np.einsum("ck,khw->chw", weight[:, :, 0, 0], tensor) + bias[:, None, None]
+    softmax = np.exp(logits - logits.max(0)) / np.exp(logits - logits.max(0)).sum(0)
+    assert label.dtype == np.uint16 and label.shape == (HEIGHT, WIDTH)
+    assert confidence.dtype == np.float32 and confidence.shape == (HEIGHT, WIDTH)
+    np.testing.assert_array_equal(label, logits.argmax(0))
+    np.testing.assert_allclose(confidence, softmax.max(0), rtol=1e-5)
+    assert engine.metadata == metadata()
+    assert engine.providers == ["CPUExecutionProvider"]
+
+
+def test_pipeline_config_comes_from_the_metadata(model_path):
+    config = InferenceEngine(model_path).pipeline_config
+    expected = dataclasses.replace(PipelineConfig.from_dataset("semantickitti"), height=HEIGHT, width=WIDTH,
+                                   projection="sp")
+    assert config == expected
+
+
+def test_a_fixed_size_model_refuses_other_sizes(model_path):
+    engine = InferenceEngine(model_path)
+    with pytest.raises(ModelError, match=r"exported for 8x16 images, got 8x32"):
+        engine.run(np.zeros((6, HEIGHT, 32), np.float32))
+    with pytest.raises(ModelError, match=r"input must be \(6, H, W\), got shape \(5, 8, 16\)"):
+        engine.run(np.zeros((5, HEIGHT, WIDTH), np.float32))
+
+
+def test_a_dynamic_model_runs_any_size(tmp_path, weights):
+    path = tmp_path / "dynamic.onnx"
+    onnx.save(conv_graph(*weights, metadata(dynamic_shape=True)), str(path))
+    label, confidence = InferenceEngine(path).run(np.zeros((6, 4, 40), np.float32))
+    assert label.shape == confidence.shape == (4, 40)
+
+
+def test_metadata_round_trip_through_json_and_the_file(model_path):
+    meta = metadata(checkpoint={"epoch": 3, "step": 120}, verification={"max_abs_dlogit": 1e-7})
+    assert ModelMetadata.from_json(meta.to_json()) == meta
+    assert read_metadata(model_path) == metadata()
+    np.testing.assert_array_equal(meta.colors_array, dataset_config("semantickitti").classes.colors)
+
+
+def test_bad_metadata_is_refused_naming_the_problem():
+    data = json.loads(metadata().to_json())
+    with pytest.raises(ModelError, match="lacks: raw_ids"):
+        ModelMetadata.from_json(json.dumps({k: v for k, v in data.items() if k != "raw_ids"}))
+    with pytest.raises(ModelError, match="unknown keys: palette"):
+        ModelMetadata.from_json(json.dumps({**data, "palette": []}))
+    with pytest.raises(ModelError, match="format 7 is not supported"):
+        ModelMetadata.from_json(json.dumps({**data, "format_version": 7}))
+    with pytest.raises(ModelError, match="class_names has 2 entries, expected 20"):
+        ModelMetadata.from_json(json.dumps({**data, "class_names": ["a", "b"]}))
+    with pytest.raises(ModelError, match="not valid JSON"):
+        ModelMetadata.from_json("{")
+
+
+def test_unavailable_provider_falls_back_to_cpu_with_a_log_line(model_path, caplog):
+    with caplog.at_level(logging.WARNING, logger="fmvnet_core.engine"):
+        engine = InferenceEngine(model_path, providers=["TensorrtExecutionProvider", "cuda"])
+    assert engine.providers == ["CPUExecutionProvider"]
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("TensorrtExecutionProvider is not available" in m and "falling back" in m for m in messages)
+    assert any("CUDAExecutionProvider is not available" in m for m in messages)
+
+
+def test_default_preference_takes_what_is_available_quietly(caplog):
+    with caplog.at_level(logging.WARNING, logger="fmvnet_core.engine"):
+        chosen = resolve_providers(None)
+    assert chosen[-1] == "CPUExecutionProvider"
+    assert not caplog.records
+
+
+def test_missing_corrupt_and_metadata_less_files_say_which(tmp_path, weights):
+    with pytest.raises(ModelError, match="model file not found: .*absent.onnx"):
+        InferenceEngine(tmp_path / "absent.onnx")
+    corrupt = tmp_path / "corrupt.onnx"
+    corrupt.write_bytes(b"this is not a protobuf\x00\xff" * 10)
+    with pytest.raises(ModelError, match="corrupt.onnx: not a loadable ONNX model"):
+        InferenceEngine(corrupt)
+    bare = tmp_path / "bare.onnx"
+    onnx.save(conv_graph(*weights, None), str(bare))
+    with pytest.raises(ModelError, match="bare.onnx: ONNX model lacks fmvnet metadata"):
+        InferenceEngine(bare)
