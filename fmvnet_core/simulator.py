@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import dataset_config, sensor_profile
+from .config import ConfigError, dataset_config, sensor_profile
 from .skew import KITTI_SWEEP
 
 #: SemanticKITTI class of each material and its mean remission.
@@ -94,18 +94,23 @@ class SimulatedScan:
         return dataset_config("semantickitti").classes.to_train(self.labels_raw)
 
 
+#: Kinds of solid; ``size`` holds half extents (box), (radius, radius, half height) (cylinder)
+#: or the three radii (ellipsoid).
+BOX, CYLINDER, ELLIPSOID = 0, 1, 2
+
+
 @dataclass
 class _Primitives:
-    """The scene's solids, one row each. ``kind`` 0 = yawed box, 1 = vertical cylinder, 2 = ellipsoid."""
+    """The scene's solids, one row each."""
 
     kind: list[int] = field(default_factory=list)
     center: list[tuple[float, float, float]] = field(default_factory=list)
-    size: list[tuple[float, float, float]] = field(default_factory=list)  # half extents / (r, r, half height) / radii
+    size: list[tuple[float, float, float]] = field(default_factory=list)
     yaw: list[float] = field(default_factory=list)
     material: list[str] = field(default_factory=list)
     instance: list[int] = field(default_factory=list)
 
-    def add(self, kind, center, size, material, yaw=0.0, instance=0):
+    def add(self, kind: int, center, size, material: str, yaw: float = 0.0, instance: int = 0) -> None:
         self.kind.append(kind)
         self.center.append(tuple(center))
         self.size.append(tuple(size))
@@ -187,19 +192,21 @@ def _street_scene(rng: np.random.Generator, street: Trajectory, arc_min: float, 
             if rng.random() < 0.8:
                 depth, height = rng.uniform(8, 15), rng.uniform(5, 18)
                 x, y, heading = place(arc + length / 2, rng.uniform(7.5, 11) + depth / 2)
-                prims.add(0, (x, y, ground_z + height / 2), (length / 2, depth / 2, height / 2), "building", heading)
+                half = (length / 2, depth / 2, height / 2)
+                prims.add(BOX, (x, y, ground_z + height / 2), half, "building", heading)
                 if rng.random() < 0.4:  # a hedge in front
                     hedge_h = rng.uniform(0.8, 1.8)
                     x, y, heading = place(arc + length / 2, 6.2)
-                    prims.add(0, (x, y, ground_z + hedge_h / 2), (0.45 * length, 0.4, hedge_h / 2), "vegetation", heading)
+                    half = (0.45 * length, 0.4, hedge_h / 2)
+                    prims.add(BOX, (x, y, ground_z + hedge_h / 2), half, "vegetation", heading)
             else:
                 x, y, heading = place(arc + length / 2, 6.8)
                 fence_h = rng.uniform(1.0, 2.0)
-                prims.add(0, (x, y, ground_z + fence_h / 2), (length / 2, 0.05, fence_h / 2), "fence", heading)
+                prims.add(BOX, (x, y, ground_z + fence_h / 2), (length / 2, 0.05, fence_h / 2), "fence", heading)
                 for _ in range(rng.integers(2, 7)):
                     bx, by, _ = place(arc + rng.uniform(0, length), rng.uniform(8, 14))
                     r = rng.uniform(0.8, 2.0)
-                    prims.add(2, (bx, by, ground_z + 0.6 * r), (r, r, 0.8 * r), "vegetation")
+                    prims.add(ELLIPSOID, (bx, by, ground_z + 0.6 * r), (r, r, 0.8 * r), "vegetation")
             arc += length + rng.uniform(1, 8)
 
         # Poles (some carrying a sign facing the traffic) and trees along the sidewalk.
@@ -207,19 +214,21 @@ def _street_scene(rng: np.random.Generator, street: Trajectory, arc_min: float, 
         while arc < arc_max:
             x, y, heading = place(arc, 5.3)
             pole_h = rng.uniform(4, 8)
-            prims.add(1, (x, y, ground_z + pole_h / 2), (0.1, 0.1, pole_h / 2), "pole")
+            prims.add(CYLINDER, (x, y, ground_z + pole_h / 2), (0.1, 0.1, pole_h / 2), "pole")
             if rng.random() < 0.35:
                 sx, sy, _ = place(arc, 5.0)
-                prims.add(0, (sx, sy, ground_z + min(pole_h, 3.2) - 0.4), (0.03, 0.35, 0.35), "traffic-sign", heading)
+                sign_z = ground_z + min(pole_h, 3.2) - 0.4
+                prims.add(BOX, (sx, sy, sign_z), (0.03, 0.35, 0.35), "traffic-sign", heading)
             arc += rng.uniform(15, 35)
         arc = arc_min + rng.uniform(0, 15)
         while arc < arc_max:
             if rng.random() < 0.75:
                 x, y, _ = place(arc, rng.uniform(4.3, 5.2))
                 trunk_r, trunk_h = rng.uniform(0.15, 0.3), rng.uniform(2.0, 3.0)
-                prims.add(1, (x, y, ground_z + trunk_h / 2), (trunk_r, trunk_r, trunk_h / 2), "trunk")
+                prims.add(CYLINDER, (x, y, ground_z + trunk_h / 2), (trunk_r, trunk_r, trunk_h / 2), "trunk")
                 crown, crown_z = rng.uniform(1.5, 3.0), rng.uniform(1.2, 2.2)
-                prims.add(2, (x, y, ground_z + trunk_h + 0.8 * crown_z), (crown, crown, crown_z), "vegetation")
+                crown_center = (x, y, ground_z + trunk_h + 0.8 * crown_z)
+                prims.add(ELLIPSOID, crown_center, (crown, crown, crown_z), "vegetation")
             arc += rng.uniform(6, 15)
 
         # Parked cars / trucks in the bays; pedestrians on the sidewalk.
@@ -230,7 +239,7 @@ def _street_scene(rng: np.random.Generator, street: Trajectory, arc_min: float, 
                 truck = rng.random() < 0.1
                 half = (4.0, 1.25, 1.6) if truck else (2.15, 0.9, 0.75)
                 x, y, heading = place(arc + half[0], 1.25)
-                prims.add(0, (x, y, ground_z + half[2] + 0.05), half, "truck" if truck else "car",
+                prims.add(BOX, (x, y, ground_z + half[2] + 0.05), half, "truck" if truck else "car",
                           heading + rng.normal(0, 0.03), next(next_instance))
                 arc += 2 * half[0] + rng.uniform(0.8, 3)
             else:
@@ -238,17 +247,19 @@ def _street_scene(rng: np.random.Generator, street: Trajectory, arc_min: float, 
         for _ in range(rng.poisson((arc_max - arc_min) / 40)):
             x, y, _ = place(rng.uniform(arc_min, arc_max), rng.uniform(PARKING_WIDTH + 0.5, 5.0))
             person_h = rng.uniform(1.55, 1.9)
-            prims.add(1, (x, y, ground_z + person_h / 2), (0.25, 0.25, person_h / 2), "person",
+            prims.add(CYLINDER, (x, y, ground_z + person_h / 2), (0.25, 0.25, person_h / 2), "person",
                       instance=next(next_instance))
 
     # Oncoming traffic, standing still in the other lane.
     for _ in range(rng.poisson((arc_max - arc_min) / 50)):
         x, y, heading = street.place(rng.uniform(arc_min, arc_max), 4.0)
-        prims.add(0, (x, y, ground_z + 0.8), (2.15, 0.9, 0.75), "car", heading + np.pi, next(next_instance))
+        prims.add(BOX, (x, y, ground_z + 0.8), (2.15, 0.9, 0.75), "car", heading + np.pi, next(next_instance))
     return prims, parking
 
 
-def _hit_box(origin, direction, center, half, yaw):
+def _hit_box(
+    origin: np.ndarray, direction: np.ndarray, center: np.ndarray, half: np.ndarray, yaw: float
+) -> np.ndarray:
     """Ray parameter of the entry into a yawed box (inf on a miss), slab method."""
     c, s = np.cos(yaw), np.sin(yaw)
     rel = origin - center
@@ -264,7 +275,7 @@ def _hit_box(origin, direction, center, half, yaw):
     return np.where((t_far >= t_near) & (t_near > 0), t_near, np.inf)
 
 
-def _hit_cylinder(origin, direction, center, size):
+def _hit_cylinder(origin: np.ndarray, direction: np.ndarray, center: np.ndarray, size: np.ndarray) -> np.ndarray:
     """Ray parameter of the side of a vertical cylinder (inf on a miss)."""
     radius, half_h = size[0], size[2]
     ox, oy = origin[..., 0] - center[0], origin[..., 1] - center[1]
@@ -280,7 +291,7 @@ def _hit_cylinder(origin, direction, center, size):
     return np.where(ok, t, np.inf)
 
 
-def _hit_ellipsoid(origin, direction, center, radii):
+def _hit_ellipsoid(origin: np.ndarray, direction: np.ndarray, center: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """Ray parameter of the entry into an axis-aligned ellipsoid (inf on a miss)."""
     radii = np.asarray(radii)
     o = (origin - np.asarray(center)) / radii
@@ -294,7 +305,7 @@ def _hit_ellipsoid(origin, direction, center, radii):
     return np.where((disc >= 0) & (t > 0), t, np.inf)
 
 
-_HITS = (_hit_box, _hit_cylinder, _hit_ellipsoid)
+_HITS = {BOX: _hit_box, CYLINDER: _hit_cylinder, ELLIPSOID: _hit_ellipsoid}
 
 
 def _pose(x: float, y: float, heading: float) -> np.ndarray:
@@ -354,8 +365,16 @@ def _ground_material(scene: _Scene, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     )
 
 
-def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: SensorModel) -> SimulatedScan:
+def _material_raw_ids() -> np.ndarray:
+    """SemanticKITTI raw id of each material, looked up by class name in the dataset config."""
     classes = dataset_config("semantickitti").classes
+    missing = [m for m in MATERIALS if m not in classes.names]
+    if missing:
+        raise ConfigError(f"simulator: classes {missing} are not in the semantickitti class map")
+    return np.array([classes.raw_ids[classes.names.index(m)] for m in MATERIALS], dtype=np.uint32)
+
+
+def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: SensorModel) -> SimulatedScan:
     trajectory, prims = scene.trajectory, scene.prims
     period = sensor.scan_period_s
     n_fire = sensor.firings_per_ring
@@ -400,7 +419,7 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
         if cols.size == 0:
             continue
         kind = prims.kind[p]
-        args = (centers[p], sizes[p], prims.yaw[p]) if kind == 0 else (centers[p], sizes[p])
+        args = (centers[p], sizes[p], prims.yaw[p]) if kind == BOX else (centers[p], sizes[p])
         t = _HITS[kind](origin[cols][None], direction[:, cols], *args)
         current = best_t[:, cols]
         closer = t < current
@@ -419,7 +438,7 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
     ground = valid & (best_id < 0)
     hit_xy = origin[None, :, :2] + best_t[..., None] * direction[..., :2]
     material[ground] = _ground_material(scene, hit_xy[..., 0][ground], hit_xy[..., 1][ground])
-    raw_id = np.array([classes.raw_ids[classes.names.index(m)] for m in MATERIALS], dtype=np.uint32)
+    raw_id = _material_raw_ids()
     instance = np.append(np.asarray(prims.instance, dtype=np.uint32), np.uint32(0))[best_id]  # -1 -> 0
     labels = raw_id[material] | (instance << np.uint32(16))
     remission = np.array(list(MATERIALS.values()))[material]
