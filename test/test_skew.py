@@ -6,6 +6,7 @@ import pytest
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.lie import so3_exp
+from fmvnet_core.metrics import k_ratio
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.readers import DataError
 from fmvnet_core.rings import ring_indices
@@ -132,10 +133,10 @@ def test_kitti_convention_keeps_the_most_pixels(sequence):
         points = sequence[index].points
         ring = ring_indices(points).ring_index
 
-        def k_ratio(p):
-            return scan_unfolding(p, ring, 64, 2048).kept.mean()
+        def kept(p):
+            return k_ratio(scan_unfolding(p, ring, 64, 2048))
 
-        sk = k_ratio(skew_sequence_scan(points, poses, times, index, PERIOD, KITTI_SWEEP))
-        dsk = k_ratio(points)
-        literal = k_ratio(skew_sequence_scan(points, poses, times, index, PERIOD, paper))
+        sk = kept(skew_sequence_scan(points, poses, times, index, PERIOD, KITTI_SWEEP))
+        dsk = kept(points)
+        literal = kept(skew_sequence_scan(points, poses, times, index, PERIOD, paper))
         assert sk > dsk + 0.006 > literal + 0.006
