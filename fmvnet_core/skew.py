@@ -30,7 +30,9 @@ Mean K_ratio over the six scans (DSK, the scans as stored: 91.59 %):
   (90.15 .. 90.84 %);
 - moving the reference instant of the winner off the middle loses pixels on both sides
   (fraction 0.4 / 0.45 / 0.5 / 0.55 / 0.6: 92.36 / 92.50 / 92.54 / 92.46 / 92.29 %; with
-  KITTI's odometry ground-truth poses 92.33 / 92.57 / 92.62 / 92.50 / 92.29 %).
+  KITTI's odometry ground-truth poses 92.33 / 92.57 / 92.62 / 92.50 / 92.29 %);
+- at 64x512 / 64x1024 the winner gives 24.15 / 47.92 % against DSK 24.11 / 47.75 % (the
+  paper's tab:su++_sp, whole dataset: SU++ +SK 24.18 / 47.92 %, +DSK 24.11 / 47.47 %).
 
 That is the physical picture: the HDL-64E spins clockwise seen from above, KITTI's sweep
 starts and ends behind the car and the cameras are triggered, and the poses taken, when the
