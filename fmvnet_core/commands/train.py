@@ -1,0 +1,44 @@
+"""``fmvnet train CONFIG.yaml [section.key=value ...] [--resume [PATH]]``.
+
+Runs on one CPU as is and on many GPUs under torchrun, e.g.
+``torchrun --nproc_per_node 4 -m fmvnet_ros.cli train config/train/semantickitti_fast_fmvnet.yaml``.
+Writes ``<run.out_dir>/checkpoints/last.pt``, ``metrics.csv``, ``metrics.json`` and ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import yaml
+
+from ..training.trainer import TrainConfig, Trainer, apply_overrides
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="training YAML (config/train/*.yaml)")
+    parser.add_argument("overrides", nargs="*", help="section.key=value overrides, e.g. optim.epochs=2")
+    parser.add_argument(
+        "--resume", nargs="?", const="auto", default=None,
+        help="continue from a checkpoint (default: <out_dir>/checkpoints/last.pt if it exists)",
+    )
+
+
+def load_config(path: Path, overrides: list[str]) -> TrainConfig:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError as err:
+        raise SystemExit(f"fmvnet train: {path}: no such config file") from err
+    if not isinstance(data, dict):
+        raise SystemExit(f"fmvnet train: {path}: expected a mapping of sections")
+    return TrainConfig.from_dict(apply_overrides(data, overrides))
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config, args.overrides)
+    trainer = Trainer(config, resume=args.resume)
+    if trainer.ctx.main:
+        trainer.out_dir.mkdir(parents=True, exist_ok=True)
+        (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    trainer.fit()
+    return 0

@@ -1,0 +1,132 @@
+"""nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given) with uint8 labels.
+
+Two ways to open a nuScenes folder:
+
+* with its tables (``<root>/<version>/{sample_data,sample,scene,lidarseg}.json``): the keyframe
+  LIDAR_TOP sweeps of the chosen scenes, each with its ``lidarseg/<version>/<token>_lidarseg.bin``
+  label file (one uint8 general-class id 0-31 per point; ``config/datasets/nuscenes.yaml`` maps
+  them to the 16 challenge classes). A split name (``train``, ``val``) selects the scenes listed
+  one per line in ``<root>/splits/<split>.txt`` (write those files once from nuscenes-devkit's
+  ``nuscenes.utils.splits.create_splits_scenes()``; the scene lists are not repeated here).
+* without tables: every ``*.pcd.bin`` under ``<root>/samples/LIDAR_TOP`` (or ``root`` itself), sorted
+  by name, unlabelled.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..readers import DataError, read_nuscenes_scan
+from . import Scan
+from .semantickitti import parse_scan_range
+
+
+def read_lidarseg_labels(path: str | Path, num_points: int) -> np.ndarray:
+    """A lidarseg ``*_lidarseg.bin`` file: (N,) uint8 general-class ids, returned as uint32."""
+    path = Path(path)
+    try:
+        labels = np.fromfile(path, dtype=np.uint8)
+    except FileNotFoundError as err:
+        raise DataError(f"{path}: no such lidarseg file") from err
+    if labels.size != num_points:
+        raise DataError(f"{path}: {labels.size} labels for a sweep of {num_points} points")
+    return labels.astype(np.uint32)
+
+
+def _load_table(path: Path) -> list[dict]:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise DataError(f"{path}: missing nuScenes table") from err
+    except json.JSONDecodeError as err:
+        raise DataError(f"{path}: not valid JSON: {err}") from err
+
+
+def read_split(root: Path, split: str) -> list[str]:
+    path = root / "splits" / f"{split}.txt"
+    if not path.is_file():
+        raise DataError(f"{path}: no scene list for split {split!r} (one scene name per line)")
+    return [line.strip() for line in path.read_text().splitlines() if line.strip()]
+
+
+class NuScenesSequence:
+    """Keyframe LIDAR_TOP sweeps of a nuScenes folder, in time order (see the module docstring)."""
+
+    dataset = "nuscenes"
+
+    def __init__(
+        self,
+        root: str | Path,
+        version: str = "v1.0-trainval",
+        split: str | None = None,
+        scans: str | None = None,
+    ):
+        self.root = Path(root)
+        tables = self.root / version
+        self._labels: list[Path | None]
+        self._stamps: list[float | None]
+        if (tables / "sample_data.json").is_file():
+            self._files, self._labels, self._stamps = self._from_tables(tables, version, split)
+        else:
+            if split is not None:
+                raise DataError(f"{tables}: split {split!r} needs the nuScenes tables (sample_data.json ...)")
+            folder = self.root / "samples" / "LIDAR_TOP"
+            folder = folder if folder.is_dir() else self.root
+            self._files = sorted(folder.glob("*.pcd.bin"))
+            self._labels = [None] * len(self._files)
+            self._stamps = [None] * len(self._files)
+        if not self._files:
+            raise DataError(f"{self.root}: no LIDAR_TOP .pcd.bin sweeps found")
+        ids = [f"{i:06d}" for i in range(len(self._files))]
+        chosen = parse_scan_range(scans, ids)
+        keep = [int(i) for i in chosen]
+        self._scan_ids = chosen
+        self._files = [self._files[i] for i in keep]
+        self._labels = [self._labels[i] for i in keep]
+        self._stamps = [self._stamps[i] for i in keep]
+
+    def _from_tables(self, tables: Path, version: str, split: str | None):
+        sample_data = _load_table(tables / "sample_data.json")
+        samples = {s["token"]: s for s in _load_table(tables / "sample.json")}
+        scenes = {s["token"]: s["name"] for s in _load_table(tables / "scene.json")}
+        lidarseg_path = tables / "lidarseg.json"
+        lidarseg = {e["sample_data_token"]: e["filename"] for e in _load_table(lidarseg_path)} if lidarseg_path.is_file() else {}
+        wanted = set(read_split(self.root, split)) if split is not None else None
+        rows = []
+        for record in sample_data:
+            name = record["filename"]
+            if not (record.get("is_key_frame") and "LIDAR_TOP" in name):
+                continue
+            scene = scenes[samples[record["sample_token"]]["scene_token"]]
+            if wanted is not None and scene not in wanted:
+                continue
+            label = lidarseg.get(record["token"])
+            rows.append((scene, record["timestamp"], self.root / name, self.root / label if label else None))
+        rows.sort(key=lambda r: (r[0], r[1]))
+        start = {}
+        for scene, stamp, _, _ in rows:
+            start.setdefault(scene, stamp)
+        return (
+            [r[2] for r in rows],
+            [r[3] for r in rows],
+            [(r[1] - start[r[0]]) * 1e-6 for r in rows],
+        )
+
+    @property
+    def scan_ids(self) -> list[str]:
+        return self._scan_ids
+
+    def __len__(self) -> int:
+        return len(self._scan_ids)
+
+    def __getitem__(self, index: int) -> Scan:
+        points, ring = read_nuscenes_scan(self._files[index])
+        label_path = self._labels[index]
+        labels = read_lidarseg_labels(label_path, len(points)) if label_path is not None else None
+        return Scan(self._scan_ids[index], points, ring, labels, self._stamps[index])
+
+    def sweep_path(self, index: int) -> Path:
+        return self._files[index]

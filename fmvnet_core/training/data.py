@@ -1,0 +1,203 @@
+"""Training samples: the paper's five input settings, built on demand from dataset adapters.
+
+A setting names projection, skewing and KNNI (sec:experiments, Fig. sp_su_dsk_sk_knni):
+
+============  ===========  ======================  =====
+setting       projection   points                  KNNI
+============  ===========  ======================  =====
+sp_dsk        SP           deskewed, as stored     no
+sp_sk         SP           skewed (skew.py)        no
+su_dsk        SU++         deskewed, as stored     no
+su_sk         SU++         skewed (skew.py)        no
+su_sk_knni    SU++         skewed (skew.py)        yes (the config's variant, A by default)
+============  ===========  ======================  =====
+
+(``su_dsk_knni`` / ``sp_sk_knni`` parse too; datasets without poses, whose scans carry their
+rings, train on ``su_dsk_knni``.) Skewing needs the sequence's LiDAR poses and times.
+
+Per sample: read the scan, map labels to train ids, skew, find the rings (RIG, Alg. 1, on the
+points in sensor order — before augmentation, which breaks that order), augment, project
+through :class:`fmvnet_core.pipeline.Pipeline`, then crop a random window of columns when
+training at a lower width. Samples without augmentation can be cached as ``.npz``; the cache
+key hashes the setting, the pipeline config, the crop-free sample identity and the size and
+mtime of every source file, and is stored in the file and checked again on load, so a cache
+never serves images made under other settings or from changed data.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ..config import dataset_config
+from ..datasets import ScanSequence
+from ..pipeline import Pipeline, PipelineConfig
+from ..readers import DataError
+from ..rings import ring_indices
+from .augment import AugmentConfig, LabelledPoints, augment
+from .setting import parse_setting, scan_points, setting_pipeline_config
+
+CACHE_FORMAT = 1
+
+
+def _file_stats(paths: list[Path]) -> list[list]:
+    out = []
+    for path in paths:
+        stat = os.stat(path)
+        out.append([str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns])
+    return out
+
+
+def _source_files(sequence: ScanSequence, index: int) -> list[Path]:
+    """Every file a sample is made from, for the cache key (scan, labels, tags, poses, times)."""
+    scan_id = sequence.scan_ids[index]
+    files: list[Path] = []
+    root = getattr(sequence, "path", None)
+    if root is not None:
+        for folder, ext in (("velodyne", "bin"), ("labels", "label"), ("tag", "tag")):
+            files.append(Path(root) / folder / f"{scan_id}.{ext}")
+        files += [Path(root) / "poses.txt", Path(root) / "times.txt", Path(root) / "calib.txt"]
+    elif hasattr(sequence, "sweep_path"):
+        files.append(sequence.sweep_path(index))
+    return [f for f in files if f.is_file()]
+
+
+class RangeImageDataset(Dataset):
+    """Range images + label images of the scans of one or more sequences, for one setting.
+
+    Items: ``{"input": (6, H, W') float32, "labels": (H, W') int64, "index": int}`` where W' is
+    ``crop_width`` (a random window of columns) when given, else the full width.
+    Augmentation draws from ``numpy.random.default_rng([seed, epoch, index])``: a sample is the
+    same whatever the worker, the rank or a resumed run (call :meth:`set_epoch` each epoch).
+    """
+
+    def __init__(
+        self,
+        sequences: list[ScanSequence],
+        setting: str,
+        pipeline_config: PipelineConfig,
+        augment_config: AugmentConfig | None = None,
+        crop_width: int | None = None,
+        cache_dir: str | Path | None = None,
+        seed: int = 123,
+    ):
+        if not sequences:
+            raise DataError("RangeImageDataset: no sequences given")
+        names = {s.dataset for s in sequences}
+        if len(names) != 1:
+            raise DataError(f"RangeImageDataset: sequences of several datasets {sorted(names)}")
+        self.dataset = names.pop()
+        self.classes = dataset_config(self.dataset).classes
+        self.setting = parse_setting(setting)
+        self.pipeline_config = setting_pipeline_config(pipeline_config, self.setting)
+        self.pipeline = Pipeline(self.pipeline_config)
+        self.augment_config = augment_config
+        if crop_width is not None and not 0 < crop_width <= self.pipeline_config.width:
+            raise ValueError(f"crop_width {crop_width} must lie in 1..{self.pipeline_config.width}")
+        self.crop_width = crop_width
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else None
+        self.seed = seed
+        self.epoch = 0
+        self.sequences = sequences
+        self.items = [(s, i) for s, seq in enumerate(sequences) for i in range(len(seq))]
+        names_to_ids = {n: i for i, n in enumerate(self.classes.names)}
+        classes = augment_config.polarmix_classes if augment_config is not None else ()
+        unknown = [c for c in classes if c not in names_to_ids]
+        if unknown:
+            raise ValueError(f"augment.polarmix_classes: {unknown} are not classes of {self.dataset}")
+        self.instance_classes = np.array([names_to_ids[c] for c in classes], dtype=np.uint16)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    # -- points ---------------------------------------------------------------------------
+    def labelled_points(self, item: int) -> LabelledPoints:
+        """The item's points (skewed as the setting says), train-id labels and ring indices."""
+        seq_index, index = self.items[item]
+        sequence = self.sequences[seq_index]
+        scan, points = scan_points(sequence, index, self.setting)
+        if scan.labels is None:
+            raise DataError(f"{self.dataset} scan {scan.scan_id}: no labels, cannot train on it")
+        labels = self.classes.to_train(scan.labels)
+        ring = scan.ring_index
+        if self.setting.projection == "su++" and ring is None:
+            ring = ring_indices(points, max_rings=self.pipeline_config.height).ring_index
+        return LabelledPoints(points, labels, ring)
+
+    # -- images ---------------------------------------------------------------------------
+    def cache_key(self, item: int) -> dict:
+        seq_index, index = self.items[item]
+        sequence = self.sequences[seq_index]
+        return {
+            "format": CACHE_FORMAT,
+            "setting": self.setting.name,
+            "pipeline": self.pipeline_config.to_dict(),
+            "dataset": self.dataset,
+            "scan": sequence.scan_ids[index],
+            "files": _file_stats(_source_files(sequence, index)),
+        }
+
+    def _image(self, points: LabelledPoints) -> tuple[np.ndarray, np.ndarray]:
+        prepared = self.pipeline.preprocess(points.points, points.ring_index, points.labels)
+        return prepared.tensor, prepared.image.labels
+
+    def _cached_image(self, item: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.cache_dir is None:
+            return self._image(self.labelled_points(item))
+        key = self.cache_key(item)
+        text = json.dumps(key, sort_keys=True)
+        path = self.cache_dir / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.npz"
+        if path.is_file():
+            with np.load(path) as stored:
+                if str(stored["key"]) == text:
+                    return stored["input"], stored["labels"]
+        tensor, labels = self._image(self.labelled_points(item))
+        self.cache_dir.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, input=tensor, labels=labels, key=np.array(text))
+        os.replace(tmp, path)
+        return tensor, labels
+
+    def sample(self, item: int) -> tuple[np.ndarray, np.ndarray]:
+        """(6, H, W') float32 input and (H, W') uint16 labels of one item (see the class doc)."""
+        rng = np.random.default_rng([self.seed, self.epoch, item])
+        if self.augment_config is None:
+            tensor, labels = self._cached_image(item)
+        else:
+            def draw_other() -> LabelledPoints:
+                return self.labelled_points(int(rng.integers(len(self.items))))
+
+            points = augment(self.labelled_points(item), rng, self.augment_config, draw_other, self.instance_classes)
+            tensor, labels = self._image(points)
+        if self.crop_width is not None and self.crop_width < tensor.shape[2]:
+            start = int(rng.integers(tensor.shape[2] - self.crop_width + 1))
+            tensor = tensor[:, :, start : start + self.crop_width]
+            labels = labels[:, start : start + self.crop_width]
+        return np.ascontiguousarray(tensor), np.ascontiguousarray(labels)
+
+    def __getitem__(self, item: int) -> dict:
+        tensor, labels = self.sample(item)
+        return {
+            "input": torch.from_numpy(tensor),
+            "labels": torch.from_numpy(labels.astype(np.int64)),
+            "index": item,
+        }
+
+    def label_counts(self) -> np.ndarray:
+        """Per-class point counts over the items' labels (train ids), for the WCE weights."""
+        counts = np.zeros(self.classes.num_classes, dtype=np.int64)
+        for seq_index, index in self.items:
+            scan = self.sequences[seq_index][index]
+            if scan.labels is None:
+                raise DataError(f"{self.dataset} scan {scan.scan_id}: no labels")
+            counts += np.bincount(self.classes.to_train(scan.labels), minlength=counts.size)
+        return counts

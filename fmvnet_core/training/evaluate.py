@@ -1,0 +1,62 @@
+"""Per-point evaluation of any predictor over dataset scans (numpy only; no torch here).
+
+The predictor maps a (6, H, W) network input to ((H, W) labels, (H, W) confidences): a torch
+model (``trainer.torch_predictor``) or an ONNX model (``InferenceEngine.run``). Every scan goes
+through the same :class:`~fmvnet_core.pipeline.Pipeline` as at run time — projection, KNNI,
+network input, then back to *all* points of the scan through the config's post-processing
+(NLA by default) — so the IoU is over points, as in the paper (eq:miou), not over pixels.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..config import dataset_config
+from ..datasets import ScanSequence
+from ..metrics import ConfusionMatrix
+from ..pipeline import Pipeline, PipelineConfig
+from ..readers import DataError
+from ..rings import ring_indices
+from .setting import parse_setting, scan_points
+
+Predictor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def evaluate_sequences(
+    sequences: list[ScanSequence],
+    setting: str,
+    pipeline_config: PipelineConfig,
+    predict: Predictor,
+    num_classes: int,
+    shard: tuple[int, int] = (0, 1),
+    on_scan: Callable[[str, ConfusionMatrix], None] | None = None,
+) -> ConfusionMatrix:
+    """Confusion matrix of ``predict`` over the labelled scans (scan k of all goes to rank k % world)."""
+    parsed = parse_setting(setting)
+    pipeline = Pipeline(pipeline_config)
+    matrix = ConfusionMatrix(num_classes)
+    rank, world = shard
+    position = 0
+    for sequence in sequences:
+        classes = dataset_config(sequence.dataset).classes
+        for index in range(len(sequence)):
+            position += 1
+            if (position - 1) % world != rank:
+                continue
+            scan, points = scan_points(sequence, index, parsed)
+            if scan.labels is None:
+                raise DataError(f"{sequence.dataset} scan {scan.scan_id}: no labels to evaluate against")
+            ring = scan.ring_index
+            if pipeline_config.projection == "su++" and ring is None:
+                ring = ring_indices(points, max_rings=pipeline_config.height).ring_index
+            prepared = pipeline.preprocess(points, ring)
+            label_image, confidence_image = predict(prepared.tensor)
+            labels, _ = pipeline.postprocess(prepared, label_image, confidence_image)
+            scan_matrix = ConfusionMatrix(num_classes)
+            scan_matrix.update(classes.to_train(scan.labels), labels)
+            matrix.counts += scan_matrix.counts
+            if on_scan is not None:
+                on_scan(scan.scan_id, scan_matrix)
+    return matrix

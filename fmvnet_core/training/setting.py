@@ -1,0 +1,58 @@
+"""The paper's input settings (numpy only; shared by training and evaluation).
+
+A setting names projection, skewing and KNNI (sec:experiments, Fig. sp_su_dsk_sk_knni):
+``sp_dsk``, ``sp_sk``, ``su_dsk``, ``su_sk``, ``su_sk_knni`` (see ``training/data.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..config import dataset_config
+from ..datasets import Scan, ScanSequence
+from ..pipeline import PipelineConfig
+from ..readers import DataError
+from ..skew import skew_sequence_scan
+
+PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    projection: str  # "sp" | "su++"
+    skewed: bool
+    knni: bool
+
+
+def parse_setting(name: str) -> Setting:
+    """``{sp|su}_{dsk|sk}[_knni]`` -> :class:`Setting`; anything else is an error naming it."""
+    parts = name.split("_")
+    ok = len(parts) in (2, 3) and parts[0] in ("sp", "su") and parts[1] in ("dsk", "sk")
+    if not ok or (len(parts) == 3 and parts[2] != "knni"):
+        raise ValueError(f"unknown input setting {name!r}; the paper's: {', '.join(PAPER_SETTINGS)}")
+    return Setting(name, "sp" if parts[0] == "sp" else "su++", parts[1] == "sk", len(parts) == 3)
+
+
+def setting_pipeline_config(base: PipelineConfig, setting: Setting) -> PipelineConfig:
+    """The pipeline config of a setting: projection and KNNI from the setting, the rest from ``base``."""
+    variant = (base.knni_variant if base.knni_variant != "none" else "A") if setting.knni else "none"
+    return replace(base, projection=setting.projection, knni_variant=variant)
+
+
+def scan_points(sequence: ScanSequence, index: int, setting: Setting) -> tuple[Scan, np.ndarray]:
+    """The scan and its points as the setting wants them (skewed for ``*_sk``)."""
+    scan = sequence[index]
+    if not setting.skewed:
+        return scan, scan.points
+    poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)
+    if poses is None or times is None:
+        raise DataError(
+            f"setting {setting.name!r} skews the scans, which needs poses and times; "
+            f"{type(sequence).__name__} {getattr(sequence, 'path', '')} has none (use a *_dsk setting)"
+        )
+    number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
+    period = dataset_config(sequence.dataset).sensor.scan_period_s
+    return scan, skew_sequence_scan(scan.points, poses, times, number, period)

@@ -1,0 +1,514 @@
+"""The trainer: one CPU .. many GPUs (torchrun, DistributedDataParallel), resumable bit for bit.
+
+Settings of sec:experiments: AdamW (lr 0.002, weight decay 0.0001), seed 123, batch 8, 50
+epochs; loss eq:loss_funcs. The schedule (not given by the paper) is a linear warm-up followed
+by a cosine decay to ``min_lr_ratio * lr``, stepped every iteration.
+
+Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) the process group comes from ``env://``,
+gloo on CPU and nccl on GPU; each rank draws its share of every epoch through a
+``DistributedSampler`` (``batch_size`` is the global batch, split evenly over the ranks), and
+losses and confusion matrices are summed over the ranks. The same code path runs with one
+process (a sampler of one replica), so a one-CPU run and a torchrun run differ only in size.
+
+Checkpoints (``<out>/checkpoints/last.pt``, the format of ``fmvnet_core.export``) hold the
+model, optimizer, scheduler, grad scaler, torch RNG states, the epoch, the global step and the
+epoch's running sums; the sample order and the augmentation draw from (seed, epoch, index), so
+a run resumed from a checkpoint continues exactly as an uninterrupted one would.
+Mixed precision on GPU: bf16 autocast where the GPU supports it, else fp16 autocast with a
+GradScaler (``run.amp: auto``); on CPU full fp32 unless ``run.amp: bf16``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler
+
+from .. import __version__
+from ..config import dataset_config
+from ..datasets import ScanSequence
+from ..datasets.nuscenes import NuScenesSequence
+from ..datasets.semantickitti import SemanticKittiSequence
+from ..datasets.semanticposs import SemanticPossSequence
+from ..metrics import ConfusionMatrix
+from ..models import create_model
+from ..pipeline import PipelineConfig
+from .augment import AugmentConfig
+from .data import RangeImageDataset
+from .evaluate import evaluate_sequences
+from .losses import LossWeights, SegmentationLoss, class_weights
+from .setting import parse_setting, setting_pipeline_config
+
+SECTIONS = ("model", "data", "augment", "optim", "loss", "run")
+
+
+# -- configuration ---------------------------------------------------------------------------
+@dataclass
+class TrainConfig:
+    """A training YAML: sections model, data, augment, optim, loss, run (see config/train/)."""
+
+    model: dict[str, Any] = field(default_factory=lambda: {"arch": "fast_fmvnet", "stem": "fmvnet"})
+    data: dict[str, Any] = field(default_factory=dict)
+    augment: dict[str, Any] | None = field(default_factory=dict)
+    optim: dict[str, Any] = field(default_factory=dict)
+    loss: dict[str, Any] = field(default_factory=dict)
+    run: dict[str, Any] = field(default_factory=dict)
+
+    OPTIM_DEFAULTS = {
+        "lr": 0.002, "weight_decay": 0.0001, "epochs": 50, "batch_size": 8,
+        "warmup_steps": 500, "min_lr_ratio": 0.01,
+    }
+    RUN_DEFAULTS = {
+        "out_dir": "runs/train", "seed": 123, "amp": "auto", "threads": None, "workers": 2,
+        "log_every": 20, "checkpoint_every": 500, "eval_every": 1, "stop_after": None, "device": "auto",
+    }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        unknown = set(data) - set(SECTIONS)
+        if unknown:
+            raise ValueError(f"training config: unknown sections {sorted(unknown)}; known: {', '.join(SECTIONS)}")
+        config = cls(**{k: v for k, v in data.items()})
+        for section, defaults in (("optim", cls.OPTIM_DEFAULTS), ("run", cls.RUN_DEFAULTS)):
+            values = getattr(config, section) or {}
+            bad = set(values) - set(defaults)
+            if bad:
+                raise ValueError(f"training config: unknown keys in {section}: {sorted(bad)}")
+            setattr(config, section, {**defaults, **values})
+        for key in ("dataset", "root", "train", "setting"):
+            if key not in config.data:
+                raise ValueError(f"training config: data.{key} is required")
+        parse_setting(config.data["setting"])
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        return {s: getattr(self, s) for s in SECTIONS}
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """``section.key=value`` overrides (value parsed as YAML) applied to a config dict."""
+    import yaml
+
+    out = json.loads(json.dumps(data))
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or "." not in key:
+            raise ValueError(f"override {item!r}: expected section.key=value")
+        *path, last = key.split(".")
+        node = out
+        for part in path:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"override {item!r}: {part} is not a section")
+        node[last] = yaml.safe_load(text)
+    return out
+
+
+def open_sequences(dataset: str, root: str | Path, entries: list) -> list[ScanSequence]:
+    """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}`` or ``{split: name}``.
+
+    SemanticKITTI / SemanticPOSS read ``<root>/sequences/NN``; a split name expands to the
+    sequences of ``config/datasets/<dataset>.yaml``. nuScenes takes ``{split: name, version: ...}``.
+    """
+    root = Path(root)
+    out: list[ScanSequence] = []
+    for entry in entries:
+        entry = {"sequence": entry} if isinstance(entry, str) else dict(entry)
+        if dataset == "nuscenes":
+            out.append(NuScenesSequence(root, entry.get("version", "v1.0-trainval"), entry.get("split"), entry.get("scans")))
+            continue
+        adapter = {"semantickitti": SemanticKittiSequence, "semanticposs": SemanticPossSequence}.get(dataset)
+        if adapter is None:
+            raise ValueError(f"no dataset adapter for {dataset!r}")
+        if "split" in entry:
+            names = dataset_config(dataset).splits[entry["split"]]
+        else:
+            names = [str(entry["sequence"])]
+        out += [adapter(root / "sequences" / name, entry.get("scans")) for name in names]
+    return out
+
+
+# -- distributed helpers ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class DistContext:
+    rank: int
+    world: int
+    local_rank: int
+    device: torch.device
+
+    @property
+    def distributed(self) -> bool:
+        return self.world > 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def all_sum(self, values: np.ndarray) -> np.ndarray:
+        if not self.distributed:
+            return values
+        tensor = torch.as_tensor(values, dtype=torch.float64, device=self.device)
+        dist.all_reduce(tensor)
+        return tensor.cpu().numpy()
+
+
+def init_distributed(device_name: str) -> DistContext:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    use_cuda = torch.cuda.is_available() if device_name == "auto" else device_name == "cuda"
+    device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if use_cuda else "gloo", init_method="env://")
+    return DistContext(rank, world, local_rank, device)
+
+
+# -- schedule, checkpoints -------------------------------------------------------------------
+def warmup_cosine(total_steps: int, warmup_steps: int, min_ratio: float) -> Callable[[int], float]:
+    """LR factor at a step: linear warm-up from 1/warmup to 1, then cosine down to ``min_ratio``."""
+    warmup_steps = min(warmup_steps, max(total_steps - 1, 0))
+
+    def factor(step: int) -> float:
+        if step < warmup_steps:
+            return (step + 1) / warmup_steps
+        progress = min((step - warmup_steps) / max(total_steps - warmup_steps, 1), 1.0)
+        return min_ratio + (1.0 - min_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+    return factor
+
+
+def save_atomic(obj: dict, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def rng_states() -> dict[str, Any]:
+    states = {"torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def set_rng_states(states: dict[str, Any]) -> None:
+    torch.set_rng_state(states["torch"])
+    if "cuda" in states and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(states["cuda"])
+
+
+# -- the trainer -----------------------------------------------------------------------------
+class Trainer:
+    def __init__(self, config: TrainConfig, resume: str | Path | None = None, stream=sys.stderr):
+        self.config = config
+        self.stream = stream
+        run, optim, data = config.run, config.optim, config.data
+        self.ctx = init_distributed(run["device"])
+        if run["threads"]:
+            torch.set_num_threads(int(run["threads"]))
+        self.out_dir = Path(run["out_dir"])
+        self.seed = int(run["seed"])
+        torch.manual_seed(self.seed)
+        np.random.seed(self.seed)
+
+        self.dataset_name = data["dataset"]
+        self.classes = dataset_config(self.dataset_name).classes
+        base = PipelineConfig.from_dataset(self.dataset_name, width=data.get("width"))
+        self.setting = parse_setting(data["setting"])
+        self.pipeline_config = setting_pipeline_config(base, self.setting)
+        augment_config = AugmentConfig.from_dict(config.augment) if config.augment is not None else None
+        self.train_set = RangeImageDataset(
+            open_sequences(self.dataset_name, data["root"], data["train"]), data["setting"], base,
+            augment_config, data.get("crop_width"), data.get("cache_dir"), self.seed,
+        )
+        self.val_sequences = open_sequences(self.dataset_name, data["root"], data.get("val") or [])
+
+        batch = int(optim["batch_size"])
+        if batch % self.ctx.world:
+            raise ValueError(f"batch_size {batch} is not divisible by the {self.ctx.world} ranks")
+        self.rank_batch = batch // self.ctx.world
+        self.sampler = DistributedSampler(
+            self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
+        )
+        self.steps_per_epoch = len(self.sampler) // self.rank_batch
+        if self.steps_per_epoch == 0:
+            raise ValueError(
+                f"{len(self.train_set)} training scans are fewer than one batch of {batch}; lower optim.batch_size"
+            )
+        self.epochs = int(optim["epochs"])
+        self.total_steps = self.epochs * self.steps_per_epoch
+
+        model_cfg = config.model
+        self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
+        model = create_model(self.arch, self.classes.num_classes, in_channels=6, stem=self.stem,
+                             drop_path_rate=model_cfg.get("drop_path_rate"))
+        model.to(self.ctx.device)
+        if self.ctx.distributed and self.ctx.device.type == "cuda":
+            model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
+        self.model = model
+        self.ddp = (
+            DistributedDataParallel(model, device_ids=[self.ctx.device] if self.ctx.device.type == "cuda" else None)
+            if self.ctx.distributed else model
+        )
+        self.optimizer = torch.optim.AdamW(model.parameters(), lr=float(optim["lr"]), weight_decay=float(optim["weight_decay"]))
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            self.optimizer, warmup_cosine(self.total_steps, int(optim["warmup_steps"]), float(optim["min_lr_ratio"]))
+        )
+        self.amp_dtype = self._amp_dtype(run["amp"])
+        self.scaler = torch.amp.GradScaler(self.ctx.device.type, enabled=self.amp_dtype == torch.float16)
+
+        self.step, self.epoch = 0, 0
+        self.epoch_sums: dict[str, float] = {}
+        self.history: list[dict[str, Any]] = []
+        weights = None
+        resume_path = self.out_dir / "checkpoints" / "last.pt" if resume == "auto" else resume
+        if resume_path is not None and Path(resume_path).is_file():
+            weights = self._load(Path(resume_path))
+        elif resume not in (None, "auto"):
+            raise FileNotFoundError(f"--resume {resume}: no such checkpoint")
+        if weights is None:
+            weights = self._class_weights(config.loss.get("weight_power", 0.5))
+        self.class_weights = weights
+        loss_weights = LossWeights(**{k: float(v) for k, v in config.loss.items() if k != "weight_power"})
+        self.criterion = SegmentationLoss(weights, loss_weights).to(self.ctx.device)
+
+    def _amp_dtype(self, amp: str) -> torch.dtype | None:
+        if amp == "none":
+            return None
+        if amp == "auto":
+            if self.ctx.device.type != "cuda":
+                return None
+            return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+        if amp in ("bf16", "fp16"):
+            return torch.bfloat16 if amp == "bf16" else torch.float16
+        raise ValueError(f"run.amp {amp!r}: expected auto, none, bf16 or fp16")
+
+    def _class_weights(self, power: float) -> np.ndarray:
+        """WCE weights from the training labels, counted on rank 0 and shared with the others."""
+        counts = [self.train_set.label_counts() if self.ctx.main else None]
+        if self.ctx.distributed:
+            dist.broadcast_object_list(counts, src=0)
+        return class_weights(np.asarray(counts[0]), power)
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "arch": self.arch,
+            "stem": self.stem,
+            "num_classes": self.classes.num_classes,
+            "dataset": self.dataset_name,
+            "pipeline": self.pipeline_config.to_dict(),
+            "setting": self.setting.name,
+            "epoch": self.epoch,
+            "step": self.step,
+            "training_data": self.training_data(),
+            "fmvnet_version": __version__,
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "scaler": self.scaler.state_dict(),
+            "rng": rng_states(),
+            "class_weights": torch.as_tensor(self.class_weights),
+            "epoch_sums": dict(self.epoch_sums),
+            "history": self.history,
+            "config": self.config.to_dict(),
+        }
+
+    def training_data(self) -> str:
+        scans = ", ".join(
+            f"{getattr(s, 'path', s.dataset)} [{s.scan_ids[0]}..{s.scan_ids[-1]}]" for s in self.train_set.sequences
+        )
+        return (
+            f"{self.dataset_name}: {len(self.train_set)} scans ({scans}); setting {self.setting.name}; "
+            f"crop width {self.config.data.get('crop_width') or 'full'}; {self.step} steps of batch "
+            f"{self.config.optim['batch_size']} ({self.step / self.steps_per_epoch:.1f} epochs)"
+        )
+
+    def save(self) -> Path:
+        path = self.out_dir / "checkpoints" / "last.pt"
+        if self.ctx.main:
+            save_atomic(self.checkpoint(), path)
+        return path
+
+    def _load(self, path: Path) -> np.ndarray:
+        state = torch.load(path, map_location=self.ctx.device, weights_only=True)
+        if state["arch"] != self.arch or state["dataset"] != self.dataset_name:
+            raise ValueError(f"{path}: checkpoint of {state['arch']}/{state['dataset']}, config wants {self.arch}/{self.dataset_name}")
+        if state["pipeline"] != self.pipeline_config.to_dict():
+            raise ValueError(f"{path}: checkpoint pipeline {state['pipeline']} differs from the config's")
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.scaler.load_state_dict(state["scaler"])
+        set_rng_states({k: (v.cpu() if k == "torch" else [t.cpu() for t in v]) for k, v in state["rng"].items()})
+        self.step, self.epoch = int(state["step"]), int(state["epoch"])
+        self.epoch_sums = dict(state["epoch_sums"])
+        self.history = list(state["history"])
+        self.log(f"resumed from {path} at epoch {self.epoch}, step {self.step}")
+        return state["class_weights"].cpu().numpy()
+
+    # -- logging -------------------------------------------------------------------------
+    def log(self, text: str) -> None:
+        if self.ctx.main:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+    def _progress(self, done: int, start_time: float, parts: dict[str, float]) -> None:
+        if not self.ctx.main:
+            return
+        width = 24
+        filled = width * done // self.steps_per_epoch
+        rate = (time.perf_counter() - start_time) / max(done - self._epoch_first_step, 1)
+        line = (
+            f"epoch {self.epoch + 1}/{self.epochs} [{'#' * filled}{'.' * (width - filled)}] "
+            f"{done}/{self.steps_per_epoch} step {self.step}/{self.total_steps} "
+            f"loss {parts['total']:.3f} (wce {parts['wce']:.3f} ls {parts['lovasz']:.3f} bd {parts['boundary']:.3f} "
+            f"aux {parts['aux']:.3f}) lr {self.scheduler.get_last_lr()[0]:.2e} {rate:.2f} s/step"
+        )
+        interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+        every = int(self.config.run["log_every"])
+        if interactive:
+            self.stream.write("\r" + line)
+            self.stream.flush()
+        elif done == self.steps_per_epoch or self.step % every == 0:
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+    # -- training ------------------------------------------------------------------------
+    def train_step(self, batch: dict) -> dict[str, float]:
+        inputs = batch["input"].to(self.ctx.device, non_blocking=True)
+        labels = batch["labels"].to(self.ctx.device, non_blocking=True)
+        self.ddp.train()
+        with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
+            logits, aux = self.ddp(inputs)
+        loss, parts = self.criterion(logits, aux, labels)
+        self.optimizer.zero_grad(set_to_none=True)
+        self.scaler.scale(loss).backward()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        self.scheduler.step()
+        self.step += 1
+        return parts
+
+    def _loader(self, skip_batches: int) -> DataLoader:
+        self.sampler.set_epoch(self.epoch)
+        self.train_set.set_epoch(self.epoch)
+        indices = list(self.sampler)[: self.steps_per_epoch * self.rank_batch][skip_batches * self.rank_batch :]
+        workers = int(self.config.run["workers"])
+        return DataLoader(
+            self.train_set, batch_size=self.rank_batch, sampler=indices, num_workers=workers,
+            pin_memory=self.ctx.device.type == "cuda", generator=torch.Generator().manual_seed(self.seed),
+            persistent_workers=False,
+        )
+
+    def fit(self) -> dict[str, Any]:
+        """Train to the configured epochs (or to ``run.stop_after`` steps); returns the last metrics."""
+        stop_after = self.config.run["stop_after"]
+        eval_every = int(self.config.run["eval_every"] or 0)
+        checkpoint_every = int(self.config.run["checkpoint_every"] or 0)
+        self.log(
+            f"training {self.arch} on {len(self.train_set)} scans ({self.setting.name}, "
+            f"{self.pipeline_config.height}x{self.config.data.get('crop_width') or self.pipeline_config.width}), "
+            f"{self.ctx.world} rank(s) on {self.ctx.device}, {self.steps_per_epoch} steps/epoch x {self.epochs} epochs"
+        )
+        while self.epoch < self.epochs:
+            done = self.step - self.epoch * self.steps_per_epoch
+            self._epoch_first_step = done
+            start = time.perf_counter()
+            for batch in self._loader(done):
+                parts = self.train_step(batch)
+                for key, value in parts.items():
+                    self.epoch_sums[key] = self.epoch_sums.get(key, 0.0) + value
+                done += 1
+                self._progress(done, start, parts)
+                if checkpoint_every and self.step % checkpoint_every == 0 and done < self.steps_per_epoch:
+                    self.save()
+                if stop_after is not None and self.step >= int(stop_after):
+                    if done < self.steps_per_epoch:
+                        self.save()
+                        self.log(f"stopped after step {self.step} (run.stop_after); resume with --resume")
+                        return {"step": self.step, "epoch": self.epoch, "stopped": True}
+                    break
+            seconds = time.perf_counter() - start
+            metrics = self._end_epoch(seconds, eval_every)
+            if stop_after is not None and self.step >= int(stop_after):
+                self.log(f"stopped after step {self.step} (run.stop_after)")
+                return metrics
+        return self.history[-1] if self.history else {}
+
+    def _end_epoch(self, seconds: float, eval_every: int) -> dict[str, Any]:
+        keys = sorted(self.epoch_sums)
+        sums = self.ctx.all_sum(np.array([self.epoch_sums[k] for k in keys]))
+        metrics: dict[str, Any] = {"epoch": self.epoch + 1, "step": self.step, "lr": self.scheduler.get_last_lr()[0],
+                                   "seconds": round(seconds, 2)}
+        metrics.update({f"loss_{k}": float(v) / (self.steps_per_epoch * self.ctx.world) for k, v in zip(keys, sums)})
+        self.epoch += 1
+        self.epoch_sums = {}
+        if self.val_sequences and eval_every and (self.epoch % eval_every == 0 or self.epoch == self.epochs):
+            matrix = self.evaluate(self.val_sequences)
+            metrics["val_miou"] = matrix.miou()
+            metrics["val_iou"] = dict(zip(self.classes.names[1:], [float(v) for v in matrix.iou()[1:]]))
+            self.log(matrix.table(self.classes.names))
+        self.history.append(metrics)
+        self.log(
+            f"epoch {metrics['epoch']}/{self.epochs} done in {seconds:.0f} s: loss {metrics.get('loss_total', float('nan')):.4f}"
+            + (f", val mIoU {100 * metrics['val_miou']:.2f} %" if "val_miou" in metrics else "")
+        )
+        self.write_metrics()
+        self.save()
+        return metrics
+
+    def write_metrics(self) -> None:
+        if not self.ctx.main:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "metrics.json").write_text(json.dumps(self.history, indent=1))
+        columns = sorted({k for row in self.history for k, v in row.items() if not isinstance(v, dict)})
+        with (self.out_dir / "metrics.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(self.history)
+
+    # -- evaluation ----------------------------------------------------------------------
+    def predictor(self) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        return torch_predictor(self.model, self.ctx.device, self.amp_dtype)
+
+    def evaluate(self, sequences: list[ScanSequence]) -> ConfusionMatrix:
+        """Per-point confusion over the sequences' scans (sharded over ranks, summed)."""
+        matrix = evaluate_sequences(
+            sequences, self.setting.name, self.pipeline_config, self.predictor(), self.classes.num_classes,
+            shard=(self.ctx.rank, self.ctx.world),
+        )
+        matrix.counts = np.rint(self.ctx.all_sum(matrix.counts)).astype(np.int64)
+        return matrix
+
+
+def torch_predictor(model: torch.nn.Module, device: torch.device, amp_dtype: torch.dtype | None = None):
+    """(6, H, W) float32 -> ((H, W) uint16 argmax labels, (H, W) float32 max softmax), eval mode."""
+
+    @torch.no_grad()
+    def predict(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        was_training = model.training
+        model.eval()
+        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+            logits = model(torch.from_numpy(tensor)[None].to(device))
+        model.train(was_training)
+        probs = logits.float().softmax(1)[0]
+        confidence, labels = probs.max(0)
+        return labels.to(torch.int32).cpu().numpy().astype(np.uint16), confidence.cpu().numpy()
+
+    return predict
