@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import os
 import signal
@@ -70,7 +71,7 @@ def cloud_message(points: np.ndarray, stamp_ns: int, frame_id: str, height: int 
     msg.header.frame_id = frame_id
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
     msg.fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields]
-    msg.data = data
+    msg.data = array.array("B", data)  # bytes would go through rclpy's per-byte check
     return msg
 
 
@@ -85,10 +86,13 @@ class NodeProcess:
     """``fmvnet_node`` in its own process; ``stderr_text()`` reads what it has logged so far."""
 
     def __init__(self, log_path: Path, parameters: dict[str, object], executable: Path = NODE_EXECUTABLE,
-                 param_file: Path = PARAM_FILE, env: dict[str, str] | None = None) -> None:
+                 param_file: Path = PARAM_FILE, env: dict[str, str] | None = None,
+                 remaps: dict[str, str] | None = None) -> None:
         args = [str(executable), "--ros-args", "--params-file", str(param_file)]
         for name, value in parameters.items():
             args += ["-p", f"{name}:={value}"]
+        for name, value in (remaps or {}).items():
+            args += ["-r", f"{name}:={value}"]
         self.log_path = log_path
         self._log = log_path.open("w")
         full_env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id()), "PYTHONUNBUFFERED": "1",

@@ -1,0 +1,383 @@
+"""fmvnet_node as its own process over real DDS: real scans in, labelled clouds out.
+
+The node runs as the installed ``fmvnet_node`` executable with the shipped parameter file, a
+random-init Fast FMVNet exported into tmp and reliable input QoS; this process publishes real
+SemanticKITTI / nuScenes scans and compares what comes back with the offline pipeline
+(``Pipeline`` + ``InferenceEngine`` on the same scan and model).
+"""
+
+from __future__ import annotations
+
+import ast
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
+from fmvnet_core.rings import ring_indices
+from fmvnet_ros.parameters import PARAMETERS
+
+from ros_helpers import (NODE_EXECUTABLE, NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, cloud_message,
+                         export_random_model, message_array)
+
+THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
+LABELS = f"/{NODE_NAME}/output/labels"
+FILTERED = f"/{NODE_NAME}/output/filtered"
+RANGE_IMAGE = f"/{NODE_NAME}/debug/range_image"
+LABEL_IMAGE = f"/{NODE_NAME}/debug/label_image"
+TOTAL_MS = f"/{NODE_NAME}/debug/processing_time/total_ms"
+LATENCY_MS = f"/{NODE_NAME}/debug/pipeline_latency_ms"
+
+# x y z intensity (f32), ring (u16): 18 bytes, padded to an odd 22 to exercise the byte copy.
+KITTI_DTYPE = np.dtype({"names": ["x", "y", "z", "intensity", "ring"],
+                        "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
+                        "offsets": [0, 4, 8, 12, 16], "itemsize": 22})
+
+
+# --- files that need no middleware -----------------------------------------------------------
+
+def _flatten(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def test_parameter_file_documents_every_parameter_with_its_default():
+    shipped = _flatten(yaml.safe_load(PARAM_FILE.read_text())["fmvnet_node"]["ros__parameters"])
+    assert shipped == {spec.name: spec.default for spec in PARAMETERS}
+    text = PARAM_FILE.read_text()
+    for spec in PARAMETERS:  # each parameter is preceded by its description
+        assert spec.description.split()[0] in text
+
+
+def test_launch_files_start_the_node_with_the_parameter_file():
+    root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
+    node = root.find("node")
+    assert (node.get("pkg"), node.get("exec"), node.get("name")) == ("fmvnet_ros", "fmvnet_node", NODE_NAME)
+    assert node.find("param[@from]").get("from") == "$(var params_file)"
+    assert node.find("remap").get("from") == "~/input/points"
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
+    assert args["params_file"].endswith("/config/fmvnet_node.yaml")
+
+    source = (REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.py").read_text()
+    tree = ast.parse(source)
+    functions = [n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]
+    assert "generate_launch_description" in functions
+    keywords = {k.arg: k.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", None) == "Node" for k in n.keywords}
+    assert ast.literal_eval(keywords["executable"]) == "fmvnet_node"
+    assert ast.literal_eval(keywords["package"]) == "fmvnet_ros"
+    assert "fmvnet_node.yaml" in source and "~/input/points" in source
+
+
+def test_runtime_path_never_imports_torch():
+    for path in (REPO / "fmvnet_ros").rglob("*.py"):
+        for line in path.read_text().splitlines():
+            stripped = line.strip()
+            assert not stripped.startswith(("import torch", "from torch")), f"{path}: {line}"
+
+
+# --- the node over DDS -------------------------------------------------------------------------
+
+rclpy = pytest.importorskip("rclpy")
+
+
+def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    cloud = np.zeros(len(points), dtype=KITTI_DTYPE)
+    for i, name in enumerate(("x", "y", "z", "intensity")):
+        cloud[name] = points[:, i]
+    cloud["ring"] = ring
+    return cloud
+
+
+def _offline(model: Path, points: np.ndarray, ring: np.ndarray | None):
+    from fmvnet_core.engine import InferenceEngine
+    from fmvnet_core.pipeline import Pipeline
+
+    engine = InferenceEngine(model, threads=THREADS)
+    pipeline = Pipeline(engine.pipeline_config)
+    prepared = pipeline.preprocess(points, ring)
+    label_image, confidence_image = engine.run(prepared.tensor)
+    labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+    return labels, confidence, engine.metadata.colors_array
+
+
+@pytest.fixture(scope="module")
+def kitti_scans(kitti_sequence):
+    scans = []
+    for name in ("000000", "000001", "000002"):
+        points = read_kitti_scan(kitti_sequence / "velodyne" / f"{name}.bin")
+        scans.append((points, ring_indices(points).ring_index))
+    return scans
+
+
+@pytest.fixture(scope="module")
+def kitti_model(tmp_path_factory, kitti_scans):
+    path = tmp_path_factory.mktemp("models") / "kitti_64x512.onnx"
+    return export_random_model(path, "semantickitti", 64, 512, [kitti_scans[0][0]], [kitti_scans[0][1]])
+
+
+def _topics():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Image, PointCloud2
+    from std_msgs.msg import Float64
+
+    return {LABELS: PointCloud2, FILTERED: PointCloud2, RANGE_IMAGE: Image, LABEL_IMAGE: Image,
+            TOTAL_MS: Float64, LATENCY_MS: Float64, "/diagnostics": DiagnosticArray}
+
+
+@pytest.fixture(scope="module")
+def kitti_node(tmp_path_factory, kitti_model):
+    log = tmp_path_factory.mktemp("node") / "fmvnet_node.log"
+    node = NodeProcess(log, {"model_path": kitti_model, "threads": THREADS, "qos.input.reliability": "reliable",
+                             "diagnostics.period_s": 0.5})
+    peer = Peer(_topics())
+    try:
+        connected = peer.wait_connected(LABELS, timeout=60)
+        assert connected, f"node did not come up:\n{node.stderr_text()}"
+        yield node, peer
+    finally:
+        peer.close()
+        rc = node.stop(signal.SIGTERM)
+        text = node.stderr_text()
+        assert rc == 0 and "Traceback" not in text, f"exit code {rc}:\n{text}"
+
+
+def _exchange(peer: Peer, msg, topic: str = LABELS, timeout: float = 60.0):
+    before = len(peer.received[topic])
+    peer.publisher.publish(msg)
+    received = peer.wait_for(topic, before + 1, timeout)
+    assert len(received) > before, f"no message on {topic} within {timeout} s"
+    return received[before]
+
+
+@pytest.mark.ros
+def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model, kitti_scans):
+    node, peer = kitti_node
+    for index, (points, ring) in enumerate(kitti_scans):
+        cloud = _kitti_cloud(points, ring)
+        stamp_ns = 1_600_000_000_000_000_000 + index * 100_000_000
+        out = _exchange(peer, cloud_message(cloud, stamp_ns, "velodyne"))
+        assert (out.header.frame_id, out.header.stamp.sec, out.header.stamp.nanosec) == (
+            "velodyne", *divmod(stamp_ns, 1_000_000_000))
+        assert (out.height, out.width) == (1, len(points))
+        result = message_array(out)
+        for name in KITTI_DTYPE.names:  # every input field, same points, same order, same bytes
+            assert result[name].tobytes() == cloud[name].tobytes(), name
+        labels, confidence, colors = _offline(kitti_model, points, ring)
+        np.testing.assert_array_equal(result["label"], labels)
+        np.testing.assert_allclose(result["confidence"], confidence, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(pc.unpack_rgb(result["rgb"]), colors[labels])
+        rgb = next(f for f in out.fields if f.name == "rgb")
+        assert rgb.datatype == pc.FLOAT32
+    # The optional outputs came too, since this peer subscribes to them.
+    filtered = peer.wait_for(FILTERED, 3, 10)[-1]
+    kept = message_array(filtered)
+    keep = labels != 0  # filtered_classes: [unlabeled]
+    records = cloud.view(np.dtype((np.void, KITTI_DTYPE.itemsize)))  # padding bytes included
+    assert kept.tobytes() == records[keep].tobytes()
+    range_image = peer.wait_for(RANGE_IMAGE, 3, 10)[-1]
+    assert (range_image.height, range_image.width, range_image.encoding) == (64, 512, "32FC1")
+    label_image = peer.wait_for(LABEL_IMAGE, 3, 10)[-1]
+    assert (label_image.height, label_image.width, label_image.encoding) == (64, 512, "rgb8")
+    totals = [m.data for m in peer.wait_for(TOTAL_MS, 3, 10)]
+    assert len(totals) >= 3 and all(t > 0 for t in totals)
+    assert len(peer.wait_for(LATENCY_MS, 3, 10)) >= 3
+
+
+@pytest.mark.ros
+def test_organised_cloud_uses_rows_as_rings_and_labels_missing_returns_0(kitti_node, kitti_model, kitti_scans):
+    node, peer = kitti_node
+    points, ring = kitti_scans[1]
+    # Organised 64 x W: row r holds ring r's points in order, the rest of the row missing returns
+    # (zeros like Ouster in even rows, NaN in odd rows).
+    per_ring = np.bincount(ring, minlength=64)
+    width = int(per_ring.max()) + 16
+    column = np.arange(len(points)) - np.repeat(np.cumsum(per_ring) - per_ring, per_ring)
+    flat = ring * width + column
+    dtype = np.dtype({"names": ["x", "y", "z", "intensity"], "formats": ["<f4"] * 4,
+                      "offsets": [0, 4, 8, 16], "itemsize": 32})
+    cloud = np.zeros(64 * width, dtype=dtype)
+    odd_rows = (np.arange(64 * width) // width) % 2 == 1
+    for name in ("x", "y", "z"):
+        cloud[name][odd_rows] = np.nan
+    for i, name in enumerate(dtype.names):
+        cloud[name][flat] = points[:, i]
+    out = _exchange(peer, cloud_message(cloud, 1_600_000_001_000_000_000, "os_lidar", height=64))
+    assert (out.height, out.width) == (64, width)
+    result = message_array(out)
+    for name in dtype.names:
+        assert result[name].tobytes() == cloud[name].tobytes(), name
+    labels, confidence, _ = _offline(kitti_model, points, ring)
+    np.testing.assert_array_equal(result["label"][flat], labels)
+    missing = np.ones(len(cloud), dtype=bool)
+    missing[flat] = False
+    assert not result["label"][missing].any() and not result["confidence"][missing].any()
+
+
+def _malformed_cases(points: np.ndarray, ring: np.ndarray):
+    """(kind in the node's log, message) for each way a scan can be broken."""
+    good = _kitti_cloud(points, ring)
+    cases = []
+    msg = cloud_message(good, 1, "velodyne")
+    msg.data = bytes(msg.data)[: -KITTI_DTYPE.itemsize]
+    cases.append(("[size] data has", msg))
+    no_z = good[["x", "y", "intensity", "ring"]]
+    cases.append(("[missing_xyz] no field z", cloud_message(no_z, 2, "velodyne")))
+    msg = cloud_message(good, 3, "velodyne")
+    msg.fields[4].datatype = 9
+    cases.append(("[datatype] field 'ring' has unsupported datatype 9", msg))
+    msg = cloud_message(good, 4, "velodyne")
+    msg.is_bigendian = True
+    cases.append(("[big_endian]", msg))
+    broken = good.copy()
+    broken["x"][100] = np.inf
+    broken["y"][200] = np.nan
+    cases.append(("[non_finite] 2 points", cloud_message(broken, 5, "velodyne")))
+    broken = good.copy()
+    broken["ring"][7] = 64
+    cases.append(("[ring_range] 1 points have 'ring' outside 0..63", cloud_message(broken, 6, "velodyne")))
+    cases.append(("[empty] the cloud has no points", cloud_message(good[:0], 7, "velodyne")))
+    cases.append(("[too_many_points]", cloud_message(np.tile(good, 10), 8, "velodyne")))
+    return cases
+
+
+@pytest.mark.ros
+def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kitti_node, kitti_scans):
+    node, peer = kitti_node
+    points, ring = kitti_scans[2]
+    for expected, msg in _malformed_cases(points, ring):
+        before = len(peer.received[LABELS])
+        peer.publisher.publish(msg)
+        log = node.wait_for_log(expected, timeout=30)
+        assert expected in log, f"no log line {expected!r}:\n{log}"
+        assert len(peer.received[LABELS]) == before  # skipped: nothing published
+    assert node.process.poll() is None
+    out = _exchange(peer, cloud_message(_kitti_cloud(points, ring), 9, "velodyne"))
+    assert out.width == len(points)
+    # Repeats are counted, not logged again.
+    peer.publisher.publish(_malformed_cases(points, ring)[3][1])
+    time.sleep(1.0)
+    assert node.stderr_text().count("[big_endian]") == 1
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        values = {kv.key: kv.value for m in peer.received["/diagnostics"] for s in m.status
+                  if s.name.startswith(NODE_NAME) for kv in s.values}
+        if values.get("malformed: big_endian") == "2":
+            break
+        time.sleep(0.2)
+    assert values.get("malformed: big_endian") == "2", values
+    assert values.get("malformed: size") == "1"
+
+
+@pytest.fixture(scope="module")
+def nuscenes_model(tmp_path_factory, nuscenes_scan):
+    points, ring = read_nuscenes_scan(nuscenes_scan)
+    path = tmp_path_factory.mktemp("models") / "nuscenes_32x512.onnx"
+    return export_random_model(path, "nuscenes", 32, 512, [points], [ring])
+
+
+@pytest.mark.ros
+def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nuscenes_scan, kitti_node):
+    points, ring = read_nuscenes_scan(nuscenes_scan)
+    dtype = np.dtype({"names": ["x", "y", "z", "intensity", "channel"],
+                      "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"], "offsets": [0, 4, 8, 12, 16],
+                      "itemsize": 18})
+    cloud = np.zeros(len(points), dtype=dtype)
+    for i, name in enumerate(("x", "y", "z", "intensity")):
+        cloud[name] = points[:, i]
+    cloud["channel"] = ring
+    _, peer = kitti_node  # same domain; the second node gets its own name
+    node = NodeProcess(tmp_path / "nuscenes.log", {
+        "model_path": nuscenes_model, "threads": THREADS, "qos.input.reliability": "reliable",
+        "ring_field": "channel", "sensor_profile": "hdl32e"}, remaps={"__node": "fmvnet_nuscenes"})
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    received = []
+    sub = peer.node.create_subscription(PointCloud2, "/fmvnet_nuscenes/output/labels", received.append, qos)
+    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_nuscenes/input/points", qos)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (pub.get_subscription_count() and sub.get_publisher_count()):
+            time.sleep(0.1)
+        time.sleep(0.5)
+        pub.publish(cloud_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not received:
+            time.sleep(0.1)
+        assert received, f"no labelled nuScenes cloud:\n{node.stderr_text()}"
+        result = message_array(received[0])
+        assert result["channel"].tobytes() == cloud["channel"].tobytes()
+        labels, _, _ = _offline(nuscenes_model, points, ring.astype(np.int32))
+        np.testing.assert_array_equal(result["label"], labels)
+        assert "32 rings" in node.stderr_text()
+    finally:
+        peer.node.destroy_subscription(sub)
+        peer.node.destroy_publisher(pub)
+        assert node.stop() == 0
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(
+    ("parameters", "message"),
+    [
+        ({"model_path": "/nonexistent/model.onnx"}, "parameter model_path: model file '/nonexistent/model.onnx' not found"),
+        ({"missing_ring": "guess"}, "parameter missing_ring: 'guess' is not one of rig, sp, reject"),
+        ({"intensity_scale": -1.0}, "parameter intensity_scale"),
+        ({"sensor_profile": "vlp16"}, "the model needs 64-row range images"),
+        ({"filtered_classes": "[cars]"}, "parameter filtered_classes: unknown class(es) cars"),
+    ],
+)
+def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, parameters, message):
+    node = NodeProcess(tmp_path / "node.log", {"model_path": kitti_model, **parameters})
+    try:
+        node.process.wait(60)
+    finally:
+        node.stop()
+    text = node.stderr_text()
+    assert node.process.returncode == 1, text
+    assert message in text and "Traceback" not in text, text
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_model):
+    colcon = Path(sys.executable).parent / "colcon"
+    package = tmp_path / "ws" / "src" / "fmvnet_ros"
+    for item in ("setup.py", "setup.cfg", "package.xml", "fmvnet_core", "fmvnet_ros", "config"):
+        source = REPO / item
+        if source.is_dir():
+            shutil.copytree(source, package / item, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(source, package / item)
+    build = subprocess.run([str(colcon), "build", "--base-paths", "src"], cwd=tmp_path / "ws",
+                           capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout + build.stderr
+    install = tmp_path / "ws" / "install" / "fmvnet_ros"
+    executable = install / "lib" / "fmvnet_ros" / "fmvnet_node"
+    assert executable.is_file()
+    assert (install / "share" / "fmvnet_ros" / "config" / "fmvnet_node.yaml").is_file()
+    assert (install / "share" / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").is_file()
+    site = next(install.glob("lib/python3*/site-packages"))
+    node = NodeProcess(tmp_path / "colcon_node.log", {"model_path": kitti_model}, executable=executable,
+                       param_file=install / "share" / "fmvnet_ros" / "config" / "fmvnet_node.yaml",
+                       env={"PYTHONPATH": str(site), "AMENT_PREFIX_PATH": str(install)})
+    text = node.wait_for_log("listening on", timeout=60)
+    assert "listening on /fmvnet_node/input/points" in text, text
+    assert node.stop(signal.SIGINT) == 0
+    assert "Traceback" not in node.stderr_text()
