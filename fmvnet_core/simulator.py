@@ -436,8 +436,9 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
     prim_material = np.array([list(MATERIALS).index(m) for m in prims.material], dtype=np.int64)
     material = np.where(best_id >= 0, prim_material[np.maximum(best_id, 0)], 0)
     ground = valid & (best_id < 0)
-    hit_xy = origin[None, :, :2] + best_t[..., None] * direction[..., :2]
-    material[ground] = _ground_material(scene, hit_xy[..., 0][ground], hit_xy[..., 1][ground])
+    ring_g, fire_g = np.nonzero(ground)
+    hit_xy = origin[fire_g, :2] + best_t[ring_g, fire_g, None] * direction[ring_g, fire_g, :2]
+    material[ground] = _ground_material(scene, hit_xy[:, 0], hit_xy[:, 1])
     raw_id = _material_raw_ids()
     instance = np.append(np.asarray(prims.instance, dtype=np.uint32), np.uint32(0))[best_id]  # -1 -> 0
     labels = raw_id[material] | (instance << np.uint32(16))
