@@ -22,6 +22,10 @@ from .projection import Projection
 from .readers import DataError
 
 
+#: Points searched at once by :func:`nla_pixels` (bounds its work arrays to a few MB).
+NLA_CHUNK_POINTS = 16384
+
+
 def lut_pixels(projection: Projection) -> np.ndarray:
     """(N,) int64 flat pixel ``v * W + u`` of each point (the LUT, eq:u_v_coords)."""
     return projection.pixel_index
@@ -39,18 +43,49 @@ def _check(range_image: np.ndarray, point_range: np.ndarray, projection: Project
         raise ValueError(f"{who}: window must be a positive odd number, got {window}")
 
 
-def _window_pixels(
-    v: np.ndarray, u: np.ndarray, height: int, width: int, window: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """(M, window^2) flat pixels of each ``(v, u)``'s window, row-major, and whether each row
-    exists (the image wraps in u, not in v). Rows outside are clamped; callers mask them."""
-    half = window // 2
-    offsets = np.arange(-half, half + 1)
-    rows = v[:, None, None] + offsets[None, :, None]
-    cols = (u[:, None, None] + offsets[None, None, :]) % width
-    inside = np.broadcast_to((rows >= 0) & (rows < height), (v.size, window, window))
-    flat = np.clip(rows, 0, height - 1) * width + cols
-    return flat.reshape(v.size, -1), inside.reshape(v.size, -1)
+class _Windows:
+    """``window x window`` neighbourhoods of pixels, as flat indices into a padded image.
+
+    Padding the image with ``window // 2`` rows above and below (filled with ``fill``: never
+    chosen) and the same number of columns wrapped around from the other side turns every
+    neighbourhood into ``base + offsets`` with no bounds checks or modulo per candidate.
+    """
+
+    def __init__(self, height: int, width: int, window: int):
+        if window // 2 > width:
+            raise ValueError(f"window {window} is wider than the image ({width} columns)")
+        self.height, self.width, self.half = height, width, window // 2
+        self.padded_width = width + 2 * self.half
+        steps = np.arange(-self.half, self.half + 1)
+        self.offsets = (steps[:, None] * self.padded_width + steps[None, :]).ravel().astype(np.intp)
+
+    def pad(self, image: np.ndarray, fill: float | int, keep: np.ndarray | None = None) -> np.ndarray:
+        """Flat padded copy of an (H, W) image; pixels where ``keep`` is False also get ``fill``."""
+        half, width = self.half, self.width
+        padded = np.full((self.height + 2 * half, self.padded_width), fill, dtype=image.dtype)
+        inner = padded[half : half + self.height]
+        np.copyto(inner[:, half : half + width], image, where=True if keep is None else keep)
+        if half:
+            inner[:, :half] = inner[:, width : width + half]
+            inner[:, half + width :] = inner[:, half : 2 * half]
+        return padded.reshape(-1)
+
+    def candidates(self, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(window^2, M) padded flat indices of the windows centred on ``(v, u)``, row-major
+        over the window (first axis) so that reductions over it run along whole rows."""
+        base = (v.astype(np.intp) + self.half) * self.padded_width + (u.astype(np.intp) + self.half)
+        return self.offsets[:, None] + base[None, :]
+
+    def to_image(self, padded_index: np.ndarray) -> np.ndarray:
+        """Padded flat indices (inside the rows of the image) -> (H, W) flat pixel indices."""
+        row, column = np.divmod(padded_index, self.padded_width)
+        return (row - self.half) * self.width + (column - self.half) % self.width
+
+
+def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
+    """Padded range with empty pixels (range <= 0) at +inf, so that no point is close to them."""
+    range_image = np.asarray(range_image, dtype=np.float32)
+    return windows.pad(range_image, np.inf, keep=range_image > 0)
 
 
 def nla_pixels(
@@ -64,28 +99,34 @@ def nla_pixels(
     A point whose range equals the range stored at its own pixel owns it and reads it. Any
     other point reads the non-empty pixel of its ``window x window`` neighbourhood whose
     range is closest to its own (first in row-major order on ties); a point with no
-    non-empty pixel around it reads its own pixel.
+    non-empty pixel around it reads its own pixel. Only the points that do not own their
+    pixel are searched (about 8 % at 64x2048 with SU++).
     """
     _check(range_image, point_range, projection, window, "nla_pixels")
-    range_flat = np.ascontiguousarray(range_image, dtype=np.float32).ravel()
     pixels = projection.pixel_index.copy()
+    range_flat = np.asarray(range_image, dtype=np.float32).reshape(-1)
     others = np.flatnonzero(range_flat[pixels] != point_range)
     if others.size == 0:
         return pixels
-    candidates, inside = _window_pixels(
-        projection.v[others].astype(np.int64),
-        projection.u[others].astype(np.int64),
-        projection.height,
-        projection.width,
-        window,
-    )
-    candidate_range = range_flat[candidates]
-    distance = np.abs(candidate_range - point_range[others, None])
-    distance[~inside | (candidate_range <= 0)] = np.inf
-    best = distance.argmin(axis=1)
-    rows = np.arange(others.size)
-    has_candidate = np.isfinite(distance[rows, best])
-    pixels[others[has_candidate]] = candidates[rows, best][has_candidate]
+    windows = _Windows(projection.height, projection.width, window)
+    padded_range = _padded_range(windows, range_image)
+    # Chunks keep the (window^2, chunk) work arrays in cache; at 64x2048 one chunk suffices.
+    for start in range(0, others.size, NLA_CHUNK_POINTS):
+        chunk = others[start : start + NLA_CHUNK_POINTS]
+        candidates = windows.candidates(projection.v[chunk], projection.u[chunk])
+        distance = padded_range[candidates]
+        distance -= point_range[chunk]
+        np.abs(distance, out=distance)
+        closest = distance.min(axis=0)
+        # First window position (row-major) at the smallest distance. argmin along the short
+        # window axis is slow in numpy; a backwards pass over the window positions is not.
+        hits = distance == closest
+        first = np.zeros(chunk.size, dtype=np.intp)
+        for position in range(window * window - 1, -1, -1):
+            np.copyto(first, position, where=hits[position])
+        found = np.isfinite(closest)
+        chosen = candidates[first[found], np.flatnonzero(found)]
+        pixels[chunk[found]] = windows.to_image(chosen)
     return pixels
 
 
@@ -122,22 +163,21 @@ def knn_vote(
         raise DataError(f"knn_vote: label image {label_image.shape} and range image {range_image.shape} differ")
     if not 1 <= k <= search * search:
         raise ValueError(f"knn_vote: k must be in 1..{search * search}, got {k}")
-    range_flat = np.ascontiguousarray(range_image, dtype=np.float32).ravel()
-    label_flat = np.ascontiguousarray(label_image).ravel().astype(np.int64)
-    if label_flat.size and (label_flat.min() < 0 or label_flat.max() >= num_classes):
+    labels = np.asarray(label_image)
+    if labels.size and (labels.min() < 0 or labels.max() >= num_classes):
         raise DataError(f"knn_vote: label image holds ids outside 0..{num_classes - 1}")
     num_points = projection.num_points
-    candidates, inside = _window_pixels(
-        projection.v.astype(np.int64), projection.u.astype(np.int64), projection.height, projection.width, search
-    )
-    candidate_range = range_flat[candidates]
-    distance = np.abs(candidate_range - point_range[:, None])
-    distance[~inside | (candidate_range <= 0)] = np.inf
+    windows = _Windows(projection.height, projection.width, search)
+    candidates = windows.candidates(projection.v, projection.u).T  # (N, search^2)
+    distance = _padded_range(windows, range_image)[candidates]
+    distance -= point_range[:, None]
+    np.abs(distance, out=distance)
     distance[:, (search * search) // 2] = 0.0  # a point is at distance 0 from its own pixel
     distance *= _inverse_gaussian(search, sigma)
     nearest = np.argpartition(distance, k - 1, axis=1)[:, :k]
     nearest_distance = np.take_along_axis(distance, nearest, axis=1)
-    votes = label_flat[np.take_along_axis(candidates, nearest, axis=1)]
+    padded_labels = windows.pad(labels.astype(np.intp), 0)
+    votes = padded_labels[np.take_along_axis(candidates, nearest, axis=1)]
     counts = np.isfinite(nearest_distance) & (votes != 0)
     if cutoff > 0:
         counts &= nearest_distance <= cutoff

@@ -44,6 +44,9 @@ def test_nla_owner_keeps_its_pixel_and_others_take_the_closest_range():
     assert pixels.tolist() == [1 * 5 + 2, 0 * 5 + 3]
     # with a 5 x 5 window (1, 4) at range 20 is the closest
     assert nla_pixels(range_image, projection.point_range, projection, window=5)[1] == 9
+    # equally close (21 and 20 for a point at 20.5): the first in row-major order, (0, 3)
+    tie = _projection([1], [2], [20.5], 3, 5, np.full((3, 5), -1))
+    assert nla_pixels(range_image, tie.point_range, tie, window=5).tolist() == [3]
 
 
 def test_nla_never_chooses_an_empty_pixel_wraps_columns_and_stops_at_rows():

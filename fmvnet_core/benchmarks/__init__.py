@@ -1,1 +1,1 @@
-"""Benchmark scripts (``python -m fmvnet_core.benchmarks.<name>``): they print medians; not tests."""
+"""Benchmark scripts (run as modules; they print medians, they are not tests)."""
