@@ -359,6 +359,7 @@ def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, p
 def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_model):
     colcon = Path(sys.executable).parent / "colcon"
     package = tmp_path / "ws" / "src" / "fmvnet_ros"
+    package.mkdir(parents=True)
     for item in ("setup.py", "setup.cfg", "package.xml", "fmvnet_core", "fmvnet_ros", "config"):
         source = REPO / item
         if source.is_dir():
