@@ -33,6 +33,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -215,17 +216,20 @@ def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) 
     image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {0: "batch"}
     pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {0: "batch"}
     axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}
-    torch.onnx.export(
-        InferenceGraph(model).eval(),
-        (dummy,),
-        str(path),
-        dynamo=False,  # the TorchScript exporter: no onnxscript dependency
-        opset_version=OPSET,
-        input_names=[INPUT_NAME],
-        output_names=list(OUTPUT_NAMES),
-        dynamic_axes=axes,
-        do_constant_folding=True,
-    )
+    with warnings.catch_warnings():
+        # the torch.export-based exporter needs onnxscript, which fmvnet does not depend on
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.onnx|fmvnet_core\.export")
+        torch.onnx.export(
+            InferenceGraph(model).eval(),
+            (dummy,),
+            str(path),
+            dynamo=False,  # the TorchScript exporter: no onnxscript dependency
+            opset_version=OPSET,
+            input_names=[INPUT_NAME],
+            output_names=list(OUTPUT_NAMES),
+            dynamic_axes=axes,
+            do_constant_folding=True,
+        )
 
 
 def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | None, workdir: Path) -> onnx.ModelProto:

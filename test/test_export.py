@@ -1,0 +1,158 @@
+"""``fmvnet export``: checkpoint -> ONNX with metadata, verified against torch on real scans.
+
+Models are randomly initialised (no trained model is needed to check that the ONNX graph
+computes what torch computes); they are exported at narrow widths (64x512, 64x256) for speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from fmvnet_core.config import dataset_config
+from fmvnet_core.engine import InferenceEngine, ModelError, read_metadata
+from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
+from fmvnet_core.models import create_model
+from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_ros.cli import main as fmvnet
+
+NUM_CLASSES = dataset_config("semantickitti").classes.num_classes
+
+
+def pipeline_at(width: int) -> PipelineConfig:
+    return PipelineConfig.from_dataset("semantickitti", width=width)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A checkpoint in the trainer's format (aux heads included), random weights."""
+    torch.manual_seed(1)
+    model = create_model("fast_fmvnet", NUM_CLASSES)
+    path = tmp_path_factory.mktemp("ckpt") / "fast.pt"
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "arch": "fast_fmvnet",
+            "num_classes": NUM_CLASSES,
+            "dataset": "semantickitti",
+            "pipeline": pipeline_at(512).to_dict(),
+            "epoch": 2,
+            "step": 40,
+            "training_data": "test checkpoint: random weights",
+            "optimizer": {"state": {}},
+        },
+        path,
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def exported(checkpoint, kitti_sequence):
+    out = checkpoint.parent / "fast.onnx"
+    assert fmvnet(["export", str(checkpoint), str(out), "--verify-scans", str(kitti_sequence)]) == 0
+    return out
+
+
+@pytest.mark.slow
+def test_checkpoint_export_carries_everything_the_node_needs(exported):
+    meta = read_metadata(exported)
+    classes = dataset_config("semantickitti").classes
+    assert (meta.architecture, meta.stem, meta.dataset, meta.precision) == ("fast_fmvnet", "fmvnet", "semantickitti", "fp32")
+    assert meta.class_names == classes.names and meta.raw_ids == classes.raw_ids
+    np.testing.assert_array_equal(meta.colors_array, classes.colors)
+    assert PipelineConfig.from_dict(meta.pipeline) == pipeline_at(512)
+    assert meta.trained and meta.training_data == "test checkpoint: random weights"
+    assert (meta.checkpoint["epoch"], meta.checkpoint["step"], meta.checkpoint["source"]) == (2, 40, "fast.pt")
+    check = meta.verification
+    assert check["scans"] == ["000000", "000001", "000002"] and check["passed"]
+    assert check["max_abs_dlogit"] <= 1e-3 and check["argmax_agreement"] >= 0.999
+    graph = onnx.load(str(exported))
+    assert max(o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")) >= 17
+    assert not [i.name for i in graph.graph.initializer if "aux_heads" in i.name]  # training-only heads dropped
+
+
+@pytest.mark.slow
+def test_engine_matches_torch_on_other_real_scans(exported, checkpoint, kitti_sequence):
+    model, _ = load_checkpoint(checkpoint)
+    engine = InferenceEngine(exported, threads=2)
+    _, tensors = scan_tensors(kitti_sequence, engine.pipeline_config, "3-4")
+    for tensor in tensors:
+        label, confidence = engine.run(tensor)
+        with torch.no_grad():
+            logits = model(torch.from_numpy(tensor)[None])[0]
+        assert (label == logits.argmax(0).numpy()).mean() >= 0.999
+        np.testing.assert_allclose(confidence, torch.softmax(logits, 0).max(0).values.numpy(), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_dynamic_export_runs_any_width(tmp_path, kitti_sequence):
+    torch.manual_seed(2)
+    model = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False).eval()
+    pipeline = pipeline_at(256)
+    meta = build_metadata("fast_fmvnet", "fmvnet", "semantickitti", pipeline, trained=False,
+                          training_data="untrained", precision="fp32", dynamic_shape=True)
+    ids, tensors = scan_tensors(kitti_sequence, pipeline, "0")
+    out = tmp_path / "dynamic.onnx"
+    assert export_model(model, meta, out, tensors, ids).passed
+    engine = InferenceEngine(out)
+    _, wide = scan_tensors(kitti_sequence, pipeline_at(512), "1")
+    label, _ = engine.run(wide[0])
+    with torch.no_grad():
+        expected = model(torch.from_numpy(wide[0])[None])[0].argmax(0).numpy()
+    assert label.shape == (64, 512) and (label == expected).mean() >= 0.999
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("precision", ["fp16", "int8"])
+def test_reduced_precision_exports_verify_and_report(precision, tmp_path, kitti_sequence, capsys):
+    out = tmp_path / f"fast_{precision}.onnx"
+    argv = ["export", "--random-init", "fast_fmvnet", str(out), "--width", "256", "--precision", precision,
+            "--verify-scans", str(kitti_sequence), "--verify-range", "0-1"]
+    if precision == "int8":
+        argv += ["--calib-scans", str(kitti_sequence), "--calib-range", "3-5"]
+    assert fmvnet(argv) == 0
+    printed = capsys.readouterr().out
+    assert f"verification {precision}: 2 scans" in printed and "UNTRAINED random init" in printed
+    meta = read_metadata(out)
+    assert meta.precision == precision and not meta.trained and meta.training_data.startswith("untrained")
+    assert meta.verification["argmax_agreement"] >= THRESHOLDS[precision].min_agreement
+    graph = onnx.load(str(out))
+    ops = {node.op_type for node in graph.graph.node}
+    if precision == "int8":
+        assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+    else:
+        assert any(i.data_type == onnx.TensorProto.FLOAT16 for i in graph.graph.initializer)
+    assert graph.graph.input[0].type.tensor_type.elem_type == onnx.TensorProto.FLOAT  # io stays fp32
+    label, confidence = InferenceEngine(out).run(np.zeros((6, 64, 256), np.float32))
+    assert label.shape == (64, 256) and confidence.dtype == np.float32
+
+
+@pytest.mark.slow
+def test_failed_verification_leaves_no_file(tmp_path, kitti_sequence, monkeypatch):
+    monkeypatch.setitem(THRESHOLDS, "fp32", dataclasses.replace(THRESHOLDS["fp32"], min_agreement=1.01))
+    model = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False)
+    pipeline = pipeline_at(256)
+    meta = build_metadata("fast_fmvnet", "fmvnet", "semantickitti", pipeline, trained=False,
+                          training_data="untrained", precision="fp32", dynamic_shape=False)
+    ids, tensors = scan_tensors(kitti_sequence, pipeline, "0")
+    out = tmp_path / "bad.onnx"
+    with pytest.raises(ExportError, match=r"disagrees with torch: fp32: 1 scans \(000000\).*FAIL"):
+        export_model(model, meta, out, tensors, ids)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_checkpoints_are_refused_naming_the_problem(tmp_path):
+    with pytest.raises(ModelError, match="checkpoint not found"):
+        load_checkpoint(tmp_path / "absent.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(ModelError, match="junk.pt: not a torch checkpoint"):
+        load_checkpoint(junk)
+    partial = tmp_path / "partial.pt"
+    torch.save({"model": {}, "arch": "fast_fmvnet"}, partial)
+    with pytest.raises(ModelError, match="checkpoint lacks num_classes, dataset"):
+        load_checkpoint(partial)
