@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import torch
 import yaml
 
 from ..training.trainer import TrainConfig, Trainer, apply_overrides
@@ -40,5 +41,9 @@ def run(args: argparse.Namespace) -> int:
     if trainer.ctx.main:
         trainer.out_dir.mkdir(parents=True, exist_ok=True)
         (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
-    trainer.fit()
+    try:
+        trainer.fit()
+    finally:
+        if torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
     return 0

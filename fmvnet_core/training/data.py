@@ -86,6 +86,7 @@ class RangeImageDataset(Dataset):
         crop_width: int | None = None,
         cache_dir: str | Path | None = None,
         seed: int = 123,
+        repeat: int = 1,
     ):
         if not sequences:
             raise DataError("RangeImageDataset: no sequences given")
@@ -105,7 +106,12 @@ class RangeImageDataset(Dataset):
         self.seed = seed
         self.epoch = 0
         self.sequences = sequences
-        self.items = [(s, i) for s, seq in enumerate(sequences) for i in range(len(seq))]
+        if repeat < 1:
+            raise ValueError(f"repeat must be >= 1, got {repeat}")
+        # repeat > 1 lists every scan that many times per epoch (each copy augmented apart),
+        # for datasets of a handful of scans.
+        self.scans = [(s, i) for s, seq in enumerate(sequences) for i in range(len(seq))]
+        self.items = self.scans * repeat
         names_to_ids = {n: i for i, n in enumerate(self.classes.names)}
         classes = augment_config.polarmix_classes if augment_config is not None else ()
         unknown = [c for c in classes if c not in names_to_ids]
@@ -195,7 +201,7 @@ class RangeImageDataset(Dataset):
     def label_counts(self) -> np.ndarray:
         """Per-class point counts over the items' labels (train ids), for the WCE weights."""
         counts = np.zeros(self.classes.num_classes, dtype=np.int64)
-        for seq_index, index in self.items:
+        for seq_index, index in self.scans:
             scan = self.sequences[seq_index][index]
             if scan.labels is None:
                 raise DataError(f"{self.dataset} scan {scan.scan_id}: no labels")

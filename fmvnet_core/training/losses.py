@@ -84,22 +84,24 @@ def boundary_loss(probs: torch.Tensor, labels: torch.Tensor, theta0: int = 3, th
     Per image and class: gt/pred boundaries (theta0 window), each dilated by a theta window;
     precision P = sum(pred_b * gt_b_ext) / sum(pred_b), recall R = sum(pred_b_ext * gt_b) /
     sum(gt_b), BF1 = 2PR / (P + R). Loss = mean of (1 - BF1) over the (image, class) pairs whose
-    class (>= 1) occurs in that image's labels. Predicted boundaries on ignored pixels are not
-    counted (what the model predicts there is not supervised).
+    class (>= 1) occurs in that image's labels. Ignored pixels (unlabelled points and the
+    range image's empty pixels) count as every class, for ground truth and prediction alike, so
+    no boundary forms against them: only borders between two labelled classes are scored.
     """
     num_classes = probs.shape[1]
-    valid = (labels != IGNORE).unsqueeze(1).to(probs.dtype)
-    one_hot = F.one_hot(labels, num_classes).permute(0, 3, 1, 2).to(probs.dtype)
-    probs, one_hot = probs[:, 1:], one_hot[:, 1:]
+    ignored = (labels == IGNORE).unsqueeze(1)
+    one_hot = F.one_hot(labels, num_classes).permute(0, 3, 1, 2).to(probs.dtype)[:, 1:]
+    present = one_hot.sum((2, 3)) > 0
+    one_hot = one_hot.masked_fill(ignored, 1.0)
+    probs = probs[:, 1:].masked_fill(ignored, 1.0)
     gt_b = _boundaries(one_hot, theta0)
-    pred_b = _boundaries(probs, theta0) * valid
+    pred_b = _boundaries(probs, theta0)
     gt_b_ext = F.max_pool2d(gt_b, theta, stride=1, padding=theta // 2)
     pred_b_ext = F.max_pool2d(pred_b, theta, stride=1, padding=theta // 2)
     eps = 1e-7
     precision = (pred_b * gt_b_ext).sum((2, 3)) / (pred_b.sum((2, 3)) + eps)
     recall = (pred_b_ext * gt_b).sum((2, 3)) / (gt_b.sum((2, 3)) + eps)
     bf1 = 2 * precision * recall / (precision + recall + eps)
-    present = one_hot.sum((2, 3)) > 0
     if not present.any():
         return probs.sum() * 0.0
     return (1.0 - bf1)[present].mean()

@@ -21,6 +21,7 @@ GradScaler (``run.amp: auto``); on CPU full fp32 unless ``run.amp: bf16``.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -233,7 +234,7 @@ class Trainer:
         augment_config = AugmentConfig.from_dict(config.augment) if config.augment is not None else None
         self.train_set = RangeImageDataset(
             open_sequences(self.dataset_name, data["root"], data["train"]), data["setting"], base,
-            augment_config, data.get("crop_width"), data.get("cache_dir"), self.seed,
+            augment_config, data.get("crop_width"), data.get("cache_dir"), self.seed, int(data.get("repeat", 1)),
         )
         self.val_sequences = open_sequences(self.dataset_name, data["root"], data.get("val") or [])
 
@@ -241,6 +242,9 @@ class Trainer:
         if batch % self.ctx.world:
             raise ValueError(f"batch_size {batch} is not divisible by the {self.ctx.world} ranks")
         self.rank_batch = batch // self.ctx.world
+        if self.rank_batch < 2:
+            # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
+            raise ValueError(f"batch_size {batch} over {self.ctx.world} rank(s) leaves {self.rank_batch} per rank; need >= 2")
         self.sampler = DistributedSampler(
             self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
         )
@@ -447,8 +451,26 @@ class Trainer:
             metrics = self._end_epoch(seconds, eval_every)
             if stop_after is not None and self.step >= int(stop_after):
                 self.log(f"stopped after step {self.step} (run.stop_after)")
-                return metrics
+                break
+        self.check_replicas()
         return self.history[-1] if self.history else {}
+
+    def parameter_digest(self) -> str:
+        """SHA-256 of every parameter's bytes, in state-dict order."""
+        digest = hashlib.sha256()
+        for tensor in self.model.parameters():
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+        return digest.hexdigest()
+
+    def check_replicas(self) -> None:
+        """DDP keeps the replicas equal; verify it (a desync would silently train garbage)."""
+        if not self.ctx.distributed:
+            return
+        digests: list[str | None] = [None] * self.ctx.world
+        dist.all_gather_object(digests, self.parameter_digest())
+        self.log(f"weights digest per rank: {' '.join(d[:16] for d in digests)}")
+        if len(set(digests)) != 1:
+            raise RuntimeError(f"the {self.ctx.world} ranks ended with different weights: {digests}")
 
     def _end_epoch(self, seconds: float, eval_every: int) -> dict[str, Any]:
         keys = sorted(self.epoch_sums)
