@@ -16,6 +16,7 @@ to the lower point index. Empty pixels are ``-1`` so that point 0 is never taken
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -26,6 +27,8 @@ from .rings import azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
+#: Which int32 half of an int64 holds its high bits.
+_HIGH = 1 if sys.byteorder == "little" else 0
 
 
 @dataclass(frozen=True)
@@ -88,12 +91,15 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
     num_points = v.shape[0]
     if num_points >= 2**31 - 1:
         raise DataError(f"{num_points} points do not fit the int32 point indices of the LUT")
-    flat = v.astype(np.int64)
+    flat = v.astype(np.intp)
     flat *= width
     flat += u
-    key = point_range.view(np.int32).astype(np.int64)
-    key <<= 32
-    key |= np.arange(num_points, dtype=np.int64)
+    # Build the keys through an int32 view of the int64 array: two strided writes instead of
+    # a widening cast, a shift and an or.
+    key = np.empty(num_points, dtype=np.int64)
+    halves = key.view(np.int32).reshape(num_points, 2)
+    halves[:, _HIGH] = point_range.view(np.int32)
+    halves[:, 1 - _HIGH] = np.arange(num_points, dtype=np.int32)
     best = np.full(height * width, -1, dtype=np.int64)  # all bits set: > every key as uint64
     np.minimum.at(best.view(np.uint64), flat, key.view(np.uint64))
     return best.astype(np.int32).reshape(height, width)  # low 32 bits: the point, or -1

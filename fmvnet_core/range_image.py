@@ -134,8 +134,8 @@ def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: boo
         neighbour_range = range_flat[neighbour]
         closer = neighbour_range < nearest_range
         closer &= valid
-        nearest[closer] = neighbour[closer]
-        nearest_range[closer] = neighbour_range[closer]
+        np.copyto(nearest, neighbour, where=closer)
+        np.copyto(nearest_range, neighbour_range, where=closer)
         if variant == "B":
             value_sum += np.take(values_flat, neighbour, axis=1) * valid
             count += valid
