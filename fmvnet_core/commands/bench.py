@@ -1,0 +1,233 @@
+"""``fmvnet bench``: per-scan latency of every stage, over real scans or the clouds of a bag.
+
+Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat``:
+
+* **pre-processing** (the paper's ``tab:time_consumed``, side by side): ``sp`` (spherical
+  projection + range image + tensor), ``su++`` (RIG + scan unfolding + range image + tensor) and
+  ``su++_knni`` (the same with KNNI-A), with the stages of
+  :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_image``, ``knni``, ``tensor``,
+  ``sp_image``) and ``nla`` (7x7 back-projection), at ``--height`` x ``--width``;
+* **node path** (with a model): the ROS node's own per-scan work on each PointCloud2, as
+  ``fmvnet replay`` runs it without ROS: ``convert`` (decode the buffer), ``project``,
+  ``knni``, ``inference``, ``nla``, ``publish`` (encode the labelled cloud) and ``total``
+  (end to end), at the model's image size.
+
+Without a model (``--model``, else the shipped one if present), or with ``--no-inference``, only
+pre- and post-processing are timed and the output says that inference was not. ``--png`` draws a histogram of the
+end-to-end (or, without a model, the SU++ +KNNI pre-processing) latency.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..bags import (
+    CLOUD_TYPE,
+    BagError,
+    cloud_from_message,
+    cloud_message,
+    cloud_topics,
+    deserialize,
+    read_raw_messages,
+    scan_cloud,
+)
+from ..benchmarks.preprocess import stage_times
+from ..config import dataset_config
+from ..datasets.semantickitti import SemanticKittiSequence
+from ..engine import ModelError
+from ..pipeline import PipelineConfig
+from ..png import write_png
+from ..readers import DataError
+from ..rings import ring_indices
+from .kitti2bag import sweep_time
+
+PREPROCESS_TOTALS = {
+    "sp": ("sp_image", "tensor"),
+    "su++": ("rings", "su_image", "tensor"),
+    "su++_knni": ("rings", "su_image", "knni", "tensor"),
+}
+PREPROCESS_STAGES = ("rings", "su_image", "knni", "tensor", "sp_image", "nla")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--kitti", type=Path, help="KITTI / SemanticKITTI sequence folder")
+    source.add_argument("--bag", type=Path, help="bag with PointCloud2 clouds (e.g. from fmvnet kitti2bag)")
+    parser.add_argument("--scans", help="--kitti: inclusive scan range A-B")
+    parser.add_argument("--topic", help="--bag: cloud topic (default: its only one)")
+    parser.add_argument("--height", type=int, help="pre-processing image height (default: the model's, else the sensor's rings)")
+    parser.add_argument("--width", type=int, help="pre-processing image width (default: the model's, else the sensor's)")
+    parser.add_argument("--model", help="ONNX model to time inference with (default: the shipped one, if present)")
+    parser.add_argument("--no-inference", action="store_true", help="time pre- and post-processing only, even with a model")
+    parser.add_argument("--providers", nargs="+", help="ONNX Runtime providers in order, e.g. cuda cpu")
+    parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime intra-op threads (0 = its default)")
+    parser.add_argument("--repeat", type=int, default=3, help="times each scan is processed (default 3)")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="node parameter override")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
+
+
+def stats(values) -> dict[str, float]:
+    v = np.asarray(values, dtype=np.float64)
+    return {
+        "n": int(v.size),
+        "min": float(v.min()),
+        "median": float(np.median(v)),
+        "p90": float(np.percentile(v, 90)),
+        "p99": float(np.percentile(v, 99)),
+        "max": float(v.max()),
+    }
+
+
+def _kitti_clouds(path: Path, scans: str | None) -> list:
+    """PointCloud2 messages of real scans, in the ``fmvnet kitti2bag`` layout (ring from RIG)."""
+    sequence = SemanticKittiSequence(path, scans)
+    sensor = dataset_config(sequence.dataset).sensor
+
+    messages = []
+    for index in range(len(sequence)):
+        points = sequence[index].points
+        cloud = scan_cloud(points, ring_indices(points, sensor.num_rings).ring_index, sweep_time(points, sensor))
+        messages.append(cloud_message(cloud, index, "velodyne"))
+    return messages
+
+
+def _bag_clouds(bag: Path, topic: str | None) -> list:
+    topics = cloud_topics(bag)
+    if topic is None:
+        if len(topics) != 1:
+            raise BagError(f"{bag}: {len(topics)} PointCloud2 topics ({', '.join(topics)}); choose one with --topic")
+        topic = topics[0]
+    return [deserialize(m.data, CLOUD_TYPE) for m in read_raw_messages(bag, [topic])]
+
+
+def _points(msg) -> np.ndarray:
+    """(N, 4) float32 x, y, z, intensity of the returns of a cloud (no NaN, no (0, 0, 0))."""
+    cloud = cloud_from_message(msg)
+    points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
+    keep = np.isfinite(points).all(axis=1) & (points[:, :3] != 0).any(axis=1)
+    return points[keep]
+
+
+def histogram_png(values_ms, path: Path, bins: int = 40, size: tuple[int, int] = (240, 640)) -> Path:
+    """A bar histogram (no text: axes from min to max ms, the median as a red line) as PNG."""
+    height, width = size
+    values = np.asarray(values_ms, dtype=np.float64)
+    lo, hi = float(values.min()), float(values.max())
+    counts, edges = np.histogram(values, bins=bins, range=(lo, hi if hi > lo else lo + 1e-3))
+    image = np.full((height, width, 3), 255, dtype=np.uint8)
+    bar_width = width // bins
+    tops = (height - 1 - (counts / max(counts.max(), 1)) * (height - 10)).astype(int)
+    rows = np.arange(height)[:, None]
+    columns = np.minimum(np.arange(width) // bar_width, bins - 1)
+    filled = rows >= tops[columns][None, :]
+    filled[:, np.arange(width) % bar_width == bar_width - 1] = False  # gaps between bars
+    image[filled] = (60, 110, 200)
+    median_column = int((np.median(values) - edges[0]) / (edges[-1] - edges[0]) * (bins * bar_width - 1))
+    image[:, max(0, min(width - 1, median_column))] = (220, 30, 30)
+    return write_png(path, image)
+
+
+def run_bench(args: argparse.Namespace) -> dict:
+    # The node's own per-scan path (numpy + onnxruntime; no rclpy is imported by these modules).
+    from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model
+    from fmvnet_ros.scan_io import ScanRejected
+
+    messages = _kitti_clouds(args.kitti, args.scans) if args.kitti else _bag_clouds(args.bag, args.topic)
+    if not messages:
+        raise DataError("no clouds to time")
+    if args.repeat < 1:
+        raise DataError(f"--repeat must be >= 1, got {args.repeat}")
+    model, why = None, "--no-inference"
+    if not args.no_inference:
+        try:
+            model = resolve_model(args.model)
+        except ModelError as err:
+            if args.model is not None:
+                raise
+            why = str(err)
+    labeller = None
+    if model is not None:
+        overrides = parse_overrides(args.param)
+        if args.providers:
+            overrides["providers"] = list(args.providers)
+        overrides["threads"] = args.threads
+        labeller = OfflineLabeller(model, node_parameters(None, overrides))
+        config = labeller.pipeline.config
+    else:
+        config = PipelineConfig.from_dataset("semantickitti")
+    if args.height or args.width:
+        config = dataclasses.replace(config, height=args.height or config.height, width=args.width or config.width)
+
+    pre: dict[str, list[float]] = {}
+    node: dict[str, list[float]] = {}
+    scans = [_points(m) for m in messages]
+    for _ in range(args.repeat):
+        for msg, points in zip(messages, scans):
+            for stage, times in stage_times(points, config, repeats=1).items():
+                pre.setdefault(stage, []).extend(times)
+            if labeller is not None:
+                try:
+                    _, timings = labeller.label(msg)
+                except ScanRejected as err:
+                    raise DataError(f"the node would skip this scan: [{err.kind}] {err}") from err
+                for stage, value in timings.items():
+                    node.setdefault(stage, []).append(value)
+    totals = {name: list(np.sum([pre[s] for s in parts], axis=0)) for name, parts in PREPROCESS_TOTALS.items()}
+    result = {
+        "scans": len(messages),
+        "repeat": args.repeat,
+        "points_median": int(np.median([len(p) for p in scans])),
+        "preprocess_size": f"{config.height}x{config.width}",
+        "preprocess": {name: stats(v) for name, v in totals.items()},
+        "preprocess_stages": {s: stats(pre[s]) for s in PREPROCESS_STAGES},
+        "inference_timed": labeller is not None,
+    }
+    if labeller is not None:
+        model_config = labeller.pipeline.config
+        result["model"] = str(model)
+        result["model_size"] = f"{model_config.height}x{model_config.width}"
+        result["providers"] = labeller.engine.providers
+        result["node"] = {stage: stats(v) for stage, v in node.items()}
+    else:
+        result["inference_not_timed_because"] = why
+    if args.png is not None:
+        values = node["total"] if labeller is not None else totals["su++_knni"]
+        result["png"] = str(histogram_png(values, args.png))
+    return result
+
+
+def format_report(result: dict) -> str:
+    def table(title: str, rows: dict[str, dict[str, float]]) -> list[str]:
+        lines = [title, f"  {'stage':<12}{'min':>9}{'median':>9}{'p90':>9}{'p99':>9}{'max':>9}"]
+        for name, s in rows.items():
+            lines.append(f"  {name:<12}" + "".join(f"{s[k]:9.2f}" for k in ("min", "median", "p90", "p99", "max")))
+        return lines
+
+    lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
+    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed)", result["preprocess"])
+    lines += table("pre-/post-processing stages", result["preprocess_stages"])
+    if result["inference_timed"]:
+        lines += table(f"node path at {result['model_size']} on {', '.join(result['providers'])} ({result['model']})",
+                       result["node"])
+    else:
+        lines.append(f"inference NOT timed: {result['inference_not_timed_because']}")
+    if "png" in result:
+        lines.append(f"histogram: {result['png']}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        result = run_bench(args)
+    except (DataError, BagError, ModelError) as err:
+        print(f"fmvnet bench: {err}", file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=2) if args.json else format_report(result))
+    return 0
