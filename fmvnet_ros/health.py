@@ -36,7 +36,6 @@ class HealthMonitor:
 
     def _reset_window(self) -> None:
         self._window: Counter[str] = Counter()
-        self._rejected: Counter[str] = Counter()
         self._processing_ms: list[float] = []
         self._latency_ms: list[float] = []
 
@@ -61,7 +60,6 @@ class HealthMonitor:
     def rejected(self, kind: str) -> None:
         with self._lock:
             self._count("rejected")
-            self._rejected[kind] += 1
             self._rejected_totals[kind] += 1
 
     def processed(self, processing_ms: float, latency_ms: float) -> None:
@@ -73,7 +71,7 @@ class HealthMonitor:
     def report(self) -> HealthReport:
         """The verdict on the period since the last report; starts the next period."""
         with self._lock:
-            window, rejected = self._window, self._rejected
+            window = self._window
             processing, latency = self._processing_ms, self._latency_ms
             totals, rejected_totals = Counter(self._totals), Counter(self._rejected_totals)
             self._reset_window()

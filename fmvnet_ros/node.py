@@ -29,7 +29,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image, PointCloud2, PointField
+from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64
 
 from fmvnet_core import pointcloud as pc
@@ -38,6 +38,7 @@ from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline
 from fmvnet_ros import health
+from fmvnet_ros.messages import cloud_message, message_fields
 from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
 from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_filtered, write_labelled
 
@@ -313,9 +314,8 @@ class FmvnetNode(Node):
 
     def _process(self, msg: PointCloud2) -> None:
         start = time.perf_counter()
-        fields = tuple(pc.Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
         scan = read_scan(
-            msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian, self._settings
+            msg.data, message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian, self._settings
         )
         self._check_intensity(scan)
         points = self._skewed(scan)
@@ -372,12 +372,13 @@ class FmvnetNode(Node):
     def _publish(self, msg, scan, labels, confidence, range_image, label_image) -> None:
         if self._labels_pub.get_subscription_count():
             layout, buffer = write_labelled(scan, labels, confidence, self._packed_colors)
-            self._labels_pub.publish(self._cloud(msg, layout.fields, layout.point_step, buffer))
+            self._labels_pub.publish(
+                cloud_message(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height, msg.is_dense)
+            )
         if self._filtered_pub.get_subscription_count():
             keep = self._keep_mask(scan, labels)
             count, buffer = write_filtered(scan, keep)
-            filtered = self._cloud(msg, scan.fields, scan.point_step, buffer, width=count, height=1)
-            self._filtered_pub.publish(filtered)
+            self._filtered_pub.publish(cloud_message(msg.header, scan.fields, scan.point_step, buffer, count))
         if self._range_pub.get_subscription_count():
             values = np.ascontiguousarray(range_image, dtype=np.float32)
             self._range_pub.publish(self._image(msg, values, "32FC1"))
@@ -393,23 +394,6 @@ class FmvnetNode(Node):
         if 0 not in self._filtered_ids:  # missing returns carry label 0
             keep[~scan.valid] = True
         return keep
-
-    @staticmethod
-    def _cloud(msg, fields, point_step, buffer, width=None, height=None) -> PointCloud2:
-        width = msg.width if width is None else width
-        height = msg.height if height is None else height
-        out = PointCloud2(
-            header=msg.header,
-            height=height,
-            width=width,
-            fields=[PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields],
-            is_bigendian=False,
-            point_step=point_step,
-            row_step=width * point_step,
-            is_dense=msg.is_dense,
-        )
-        out.data = buffer
-        return out
 
     @staticmethod
     def _image(msg, values: np.ndarray, encoding: str) -> Image:

@@ -2,7 +2,6 @@
 
 - :func:`export_random_model`: a random-init Fast FMVNet exported (and self-verified) with
   ``fmvnet_core.export`` -- cheap on CPU at 64x512 or 32x512;
-- :func:`cloud_message`: a ``sensor_msgs/PointCloud2`` from a numpy structured array;
 - :class:`NodeProcess`: the installed ``fmvnet_node`` executable with the shipped parameter file,
   its stderr captured to a file, stopped with SIGINT;
 - :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
@@ -11,7 +10,6 @@
 
 from __future__ import annotations
 
-import array
 import dataclasses
 import os
 import signal
@@ -23,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core import pointcloud as pc
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
 
 REPO = Path(__file__).resolve().parent.parent
@@ -58,28 +55,6 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
     )
     export_model(model, metadata, path, tensors, [f"scan{i}" for i in range(len(tensors))])
     return path
-
-
-def cloud_message(points: np.ndarray, stamp_ns: int, frame_id: str, height: int = 1):
-    """PointCloud2 holding the structured array ``points`` (organised when ``height`` > 1)."""
-    from sensor_msgs.msg import PointCloud2, PointField
-
-    fields, point_step, data = pc.array_to_cloud(points)
-    width = len(points) // height
-    msg = PointCloud2(height=height, width=width, is_bigendian=False, point_step=point_step,
-                      row_step=width * point_step, is_dense=False)
-    msg.header.frame_id = frame_id
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    msg.fields = [PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields]
-    msg.data = array.array("B", data)  # bytes would go through rclpy's per-byte check
-    return msg
-
-
-def message_array(msg) -> np.ndarray:
-    """Structured view of a received PointCloud2."""
-    fields = [pc.Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    return pc.cloud_to_array(msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step,
-                             msg.is_bigendian)
 
 
 class NodeProcess:

@@ -26,8 +26,7 @@ from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.rings import ring_indices
 from fmvnet_ros.parameters import PARAMETERS
 
-from ros_helpers import (NODE_EXECUTABLE, NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, cloud_message,
-                         export_random_model, message_array)
+from ros_helpers import NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, export_random_model
 
 THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
 LABELS = f"/{NODE_NAME}/output/labels"
@@ -93,6 +92,7 @@ def test_runtime_path_never_imports_torch():
 # --- the node over DDS -------------------------------------------------------------------------
 
 rclpy = pytest.importorskip("rclpy")
+from fmvnet_ros.messages import array_message, message_array  # noqa: E402
 
 
 def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
@@ -170,7 +170,7 @@ def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model
     for index, (points, ring) in enumerate(kitti_scans):
         cloud = _kitti_cloud(points, ring)
         stamp_ns = 1_600_000_000_000_000_000 + index * 100_000_000
-        out = _exchange(peer, cloud_message(cloud, stamp_ns, "velodyne"))
+        out = _exchange(peer, array_message(cloud, stamp_ns, "velodyne"))
         assert (out.header.frame_id, out.header.stamp.sec, out.header.stamp.nanosec) == (
             "velodyne", *divmod(stamp_ns, 1_000_000_000))
         assert (out.height, out.width) == (1, len(points))
@@ -216,7 +216,7 @@ def test_organised_cloud_uses_rows_as_rings_and_labels_missing_returns_0(kitti_n
         cloud[name][odd_rows] = np.nan
     for i, name in enumerate(dtype.names):
         cloud[name][flat] = points[:, i]
-    out = _exchange(peer, cloud_message(cloud, 1_600_000_001_000_000_000, "os_lidar", height=64))
+    out = _exchange(peer, array_message(cloud, 1_600_000_001_000_000_000, "os_lidar", height=64))
     assert (out.height, out.width) == (64, width)
     result = message_array(out)
     for name in dtype.names:
@@ -232,26 +232,26 @@ def _malformed_cases(points: np.ndarray, ring: np.ndarray):
     """(kind in the node's log, message) for each way a scan can be broken."""
     good = _kitti_cloud(points, ring)
     cases = []
-    msg = cloud_message(good, 1, "velodyne")
+    msg = array_message(good, 1, "velodyne")
     msg.data = bytes(msg.data)[: -KITTI_DTYPE.itemsize]
     cases.append(("[size] data has", msg))
     no_z = good[["x", "y", "intensity", "ring"]]
-    cases.append(("[missing_xyz] no field z", cloud_message(no_z, 2, "velodyne")))
-    msg = cloud_message(good, 3, "velodyne")
+    cases.append(("[missing_xyz] no field z", array_message(no_z, 2, "velodyne")))
+    msg = array_message(good, 3, "velodyne")
     msg.fields[4].datatype = 9
     cases.append(("[datatype] field 'ring' has unsupported datatype 9", msg))
-    msg = cloud_message(good, 4, "velodyne")
+    msg = array_message(good, 4, "velodyne")
     msg.is_bigendian = True
     cases.append(("[big_endian]", msg))
     broken = good.copy()
     broken["x"][100] = np.inf
     broken["y"][200] = np.nan
-    cases.append(("[non_finite] 2 points", cloud_message(broken, 5, "velodyne")))
+    cases.append(("[non_finite] 2 points", array_message(broken, 5, "velodyne")))
     broken = good.copy()
     broken["ring"][7] = 64
-    cases.append(("[ring_range] 1 points have 'ring' outside 0..63", cloud_message(broken, 6, "velodyne")))
-    cases.append(("[empty] the cloud has no points", cloud_message(good[:0], 7, "velodyne")))
-    cases.append(("[too_many_points]", cloud_message(np.tile(good, 10), 8, "velodyne")))
+    cases.append(("[ring_range] 1 points have 'ring' outside 0..63", array_message(broken, 6, "velodyne")))
+    cases.append(("[empty] the cloud has no points", array_message(good[:0], 7, "velodyne")))
+    cases.append(("[too_many_points]", array_message(np.tile(good, 10), 8, "velodyne")))
     return cases
 
 
@@ -266,7 +266,7 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
         assert expected in log, f"no log line {expected!r}:\n{log}"
         assert len(peer.received[LABELS]) == before  # skipped: nothing published
     assert node.process.poll() is None
-    out = _exchange(peer, cloud_message(_kitti_cloud(points, ring), 9, "velodyne"))
+    out = _exchange(peer, array_message(_kitti_cloud(points, ring), 9, "velodyne"))
     assert out.width == len(points)
     # Repeats are counted, not logged again.
     peer.publisher.publish(_malformed_cases(points, ring)[3][1])
@@ -316,7 +316,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         while time.monotonic() < deadline and not (pub.get_subscription_count() and sub.get_publisher_count()):
             time.sleep(0.1)
         time.sleep(0.5)
-        pub.publish(cloud_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
+        pub.publish(array_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not received:
             time.sleep(0.1)
