@@ -11,8 +11,8 @@ from .config import Normalization
 from .projection import EMPTY, Projection
 from .readers import DataError
 
-#: Channels of :attr:`RangeImage.values`, in order.
-CHANNELS = ("range", "x", "y", "z", "intensity")
+#: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
+INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
 KNNI_VARIANTS = ("A", "B", "C")
 
 
@@ -179,7 +179,7 @@ def network_input(image: RangeImage, normalization: Normalization) -> np.ndarray
     height, width = image.height, image.width
     means = np.asarray(normalization.means, dtype=np.float32).reshape(5, 1, 1)
     inv_stds = (1.0 / np.asarray(normalization.stds, dtype=np.float32)).reshape(5, 1, 1)
-    tensor = np.empty((6, height, width), dtype=np.float32)
+    tensor = np.empty((len(INPUT_CHANNELS), height, width), dtype=np.float32)
     channels = tensor[:5]
     np.subtract(image.values, means, out=channels)
     np.multiply(channels, inv_stds, out=channels)

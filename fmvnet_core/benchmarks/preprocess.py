@@ -61,7 +61,8 @@ def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dic
         "su_image": time_call(
             lambda: build_range_image(points, scan_unfolding(points, rings, height, width)), repeats
         ),
-        # KNNI works on a fresh copy each time in the pipeline; here on the same unfilled image.
+        # Copies the image (inplace=False) so that every repetition starts unfilled; the
+        # pipeline fills in place and saves that copy, so su_total slightly overstates it.
         "knni": time_call(lambda: knni(image, config.knni_window, "A"), repeats),
         "tensor": time_call(lambda: network_input(filled, config.normalization), repeats),
         "pipeline": time_call(lambda: pipeline.preprocess(points), repeats),

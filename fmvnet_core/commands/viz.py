@@ -4,6 +4,10 @@ Writes ``sp_range.png``, ``su_range.png`` and ``su_knni_range.png`` (range colou
 bright, empty pixels black) and, with ``--labels``, the same three as ``*_labels.png`` in the
 dataset's class colours, plus ``overview.png`` stacking them all. Rows are repeated
 ``--row-scale`` times so the 64-row images are easy to look at.
+
+The two projections lay columns out differently, each as its source defines it: SP
+(RangeNet++) puts the forward direction in the middle with yaw decreasing to the right;
+SU++ (eq:u_v_coords) starts at azimuth 0 (forward) on the left, increasing to the right.
 """
 
 from __future__ import annotations
