@@ -1,0 +1,144 @@
+"""The node's numpy side (fmvnet_ros.scan_io, fmvnet_ros.health) on real scans, without ROS."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core.readers import read_kitti_scan
+from fmvnet_core.rings import ring_indices
+from fmvnet_ros import health
+from fmvnet_ros.scan_io import InputSettings, ScanRejected, read_scan, write_filtered, write_labelled
+
+SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
+                         time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,
+                         missing_ring="rig")
+
+
+def _layout(names, formats, offsets, itemsize):
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": itemsize})
+
+
+def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
+    fields, step, data = pc.array_to_cloud(cloud)
+    width = len(cloud) // height
+    return read_scan(data, fields, width, height, step, width * step, False, settings)
+
+
+@pytest.fixture(scope="module")
+def kitti(kitti_sequence):
+    points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")
+    return points, ring_indices(points).ring_index
+
+
+def _xyzi(points, dtype):
+    cloud = np.zeros(len(points), dtype=dtype)
+    for i, name in enumerate(("x", "y", "z", "intensity")):
+        cloud[name] = points[:, i]
+    return cloud
+
+
+def test_ring_field_cloud_gives_points_and_rings_unchanged(kitti):
+    points, ring = kitti
+    dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 20)
+    cloud = _xyzi(points, dtype)
+    cloud["ring"] = ring
+    scan = _read(cloud)
+    assert scan.valid is None and scan.ring_source == "field" and scan.rel_time is None
+    np.testing.assert_array_equal(scan.points, points)
+    np.testing.assert_array_equal(scan.ring_index, ring)
+
+
+@pytest.mark.parametrize(("policy", "source"), [("rig", "rig"), ("sp", "none")])
+def test_cloud_without_rings_follows_missing_ring(kitti, policy, source):
+    points, ring = kitti
+    dtype = _layout(["x", "y", "z", "i"], ["<f4"] * 4, [0, 4, 8, 12], 16)  # kitti2bag names it i
+    cloud = _xyzi(points, _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)).view(dtype)
+    scan = _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring=policy))
+    assert scan.ring_source == source
+    if policy == "rig":
+        np.testing.assert_array_equal(scan.ring_index, ring)
+    else:
+        assert scan.ring_index is None
+    with pytest.raises(ScanRejected) as err:
+        _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring="reject"))
+    assert err.value.kind == "missing_ring"
+    with pytest.raises(ScanRejected, match="no intensity field 'intensity'") as err:
+        _read(cloud)
+    assert err.value.kind == "missing_intensity"
+
+
+def test_organised_cloud_rows_are_rings_and_missing_returns_are_left_out(kitti):
+    points, _ = kitti
+    height, width = 64, 100
+    dtype = _layout(["x", "y", "z", "intensity", "t"], ["<f4", "<f4", "<f4", "<u2", "<u4"], [0, 4, 8, 12, 16], 24)
+    cloud = np.zeros(height * width, dtype=dtype)
+    picked = points[: height * width]
+    cloud["x"], cloud["y"], cloud["z"] = picked[:, 0], picked[:, 1], picked[:, 2]
+    cloud["intensity"] = np.arange(height * width) % 256
+    cloud["t"] = np.arange(height * width) * 1000  # ns
+    cloud[["x", "y", "z"]][::3] = (0.0, 0.0, 0.0)  # Ouster: missing return = zeros
+    cloud["x"][1::3], cloud["y"][1::3], cloud["z"][1::3] = np.nan, np.nan, np.nan  # others: NaN
+    settings = dataclasses.replace(SETTINGS, intensity_scale=1 / 255, time_field="t", time_scale=1e-9)
+    scan = _read(cloud, settings, height)
+    expected_valid = np.arange(height * width) % 3 == 2
+    np.testing.assert_array_equal(scan.valid, expected_valid)
+    assert scan.ring_source == "row"
+    np.testing.assert_array_equal(scan.ring_index, (np.arange(height * width) // width)[expected_valid])
+    np.testing.assert_allclose(scan.points[:, 3], (np.arange(height * width) % 256)[expected_valid] / 255, rtol=1e-6)
+    np.testing.assert_allclose(scan.rel_time, (np.arange(height * width)[expected_valid] - 2) * 1e-6)
+    with pytest.raises(ScanRejected, match="organised cloud has 32 rows") as err:
+        _read(cloud[: 32 * width], settings, 32)
+    assert err.value.kind == "organised_rows"
+
+
+def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kitti):
+    points, ring = kitti
+    dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 22)
+    cloud = _xyzi(points, dtype)
+    cloud["ring"] = ring
+    raw = cloud.view(np.uint8).reshape(len(cloud), 22)
+    raw[:, 18:] = np.arange(4, dtype=np.uint8) + 200  # padding bytes must survive too
+    cloud["x"][5] = cloud["y"][5] = cloud["z"][5] = np.nan
+    scan = _read(cloud)
+    valid_labels = (np.arange(len(points) - 1) % 20).astype(np.uint16)
+    confidence = np.linspace(0.1, 1.0, len(points) - 1, dtype=np.float32)
+    colors = np.arange(60, dtype=np.uint8).reshape(20, 3)
+    layout, buffer = write_labelled(scan, valid_labels, confidence, pc.pack_rgb(colors))
+    assert layout.point_step == 36 and [f.name for f in layout.fields][-3:] == ["rgb", "confidence", "label"]
+    out = np.frombuffer(buffer, dtype=layout.dtype)
+    np.testing.assert_array_equal(out.view(np.uint8).reshape(len(cloud), 36)[:, :22], raw)
+    assert out["label"][5] == 0 and out["confidence"][5] == 0
+    np.testing.assert_array_equal(np.delete(out["label"], 5), valid_labels)
+    np.testing.assert_array_equal(np.delete(out["confidence"], 5), confidence)
+    np.testing.assert_array_equal(pc.unpack_rgb(out["rgb"]), colors[out["label"]])
+    keep = out["label"] % 2 == 1
+    count, filtered = write_filtered(scan, keep)
+    assert count == keep.sum() and bytes(filtered) == raw[keep].tobytes()
+
+
+def test_health_levels():
+    monitor = health.HealthMonitor(max_processing_ms=50.0, max_drop_ratio=0.2)
+    assert monitor.report().level == health.WARN  # no input
+    for _ in range(10):
+        monitor.received()
+        monitor.processed(30.0, 40.0)
+    report = monitor.report()
+    assert report.level == health.OK and report.values["processed"] == "10"
+    for _ in range(10):
+        monitor.received()
+        monitor.processed(70.0, 80.0)
+    assert monitor.report().level == health.WARN
+    for _ in range(10):
+        monitor.received()
+        monitor.processed(120.0, 130.0)
+    assert monitor.report().level == health.ERROR
+    for _ in range(10):
+        monitor.received()
+        monitor.rejected("size")
+    report = monitor.report()
+    assert report.level == health.ERROR and report.values["malformed: size"] == "10"
+    assert report.values["total processed"] == "30"
