@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 
 from fmvnet_core import bags
-from fmvnet_core.config import config_dir, dataset_config
+from fmvnet_core.config import config_dir, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline
 from fmvnet_core.pointcloud import Field, pack_rgb
@@ -141,13 +141,17 @@ class OfflineLabeller:
         providers = None if values["providers"] == ["auto"] else list(values["providers"])
         self.engine = InferenceEngine(model, providers, int(values["threads"]) or None)
         config = self.engine.pipeline_config
-        sensor = dataset_config(self.engine.metadata.dataset).sensor
+        # The sensor as the node resolves it: sensor_profile, else the model's training sensor.
+        name = str(values["sensor_profile"])
+        sensor = sensor_profile(name) if name else dataset_config(self.engine.metadata.dataset).sensor
         num_rings = int(values["num_rings"]) or sensor.num_rings
+        if values["fov_up_deg"] or values["fov_down_deg"]:
+            fov = (float(values["fov_up_deg"]), float(values["fov_down_deg"]))
+        else:
+            fov = (sensor.fov_up_deg, sensor.fov_down_deg)
         self.pipeline = Pipeline(config)
         # As the node: clouds without rings (missing_ring: sp) go through spherical projection.
-        self.sp_pipeline = Pipeline(
-            dataclasses.replace(config, projection="sp", fov_up_deg=sensor.fov_up_deg, fov_down_deg=sensor.fov_down_deg)
-        )
+        self.sp_pipeline = Pipeline(dataclasses.replace(config, projection="sp", fov_up_deg=fov[0], fov_down_deg=fov[1]))
         self.settings = InputSettings(
             ring_field=str(values["ring_field"]),
             intensity_field=str(values["intensity_field"]),
