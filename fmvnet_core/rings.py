@@ -50,8 +50,8 @@ class RingReport:
 
 def azimuth_deg(points: np.ndarray) -> np.ndarray:
     """Horizontal angle in [0, 360) degrees (Alg. 1 lines 1-4), float32."""
-    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0])).astype(np.float32)
-    theta[theta < 0] += np.float32(360.0)
+    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0])).astype(np.float32, copy=False)
+    np.add(theta, np.float32(360.0), out=theta, where=theta < 0)
     # arctan2 of a tiny negative y can round to exactly 360 after the shift.
     theta[theta >= 360.0] = 0.0
     return theta
@@ -72,10 +72,11 @@ def ring_indices(
     if len(points) == 0:
         raise DataError("ring_indices: the scan has no points")
     theta = azimuth_deg(points)
-    starts_ring = np.empty(len(points), dtype=bool)
-    starts_ring[0] = False
-    starts_ring[1:] = (theta[:-1] - theta[1:]) > threshold_deg
-    ring = np.cumsum(starts_ring, dtype=np.int32)
+    # Ring boundaries -> ring lengths -> ring index by repeat: cheaper than a cumsum over
+    # the points and a bincount to count them again.
+    starts = np.flatnonzero((theta[:-1] - theta[1:]) > threshold_deg) + 1
+    counts = np.diff(np.concatenate(([0], starts, [len(points)])))
+    ring = np.repeat(np.arange(counts.size, dtype=np.int32), counts)
 
     fixed_up = 0
     if ring[-1] >= max_rings:
@@ -86,7 +87,7 @@ def ring_indices(
         if tail <= max(1, len(points) // (100 * max_rings)):
             ring[first_excess:] = max_rings - 1
             fixed_up = tail
-    counts = np.bincount(ring)
+            counts = np.bincount(ring)
     return RingReport(
         ring_index=ring,
         num_rings=int(ring[-1]) + 1,
