@@ -1,7 +1,7 @@
 """Pre-processing latency per scan, stage by stage (tab:time_consumed), on real KITTI scans.
 
     python -m fmvnet_core.benchmarks.preprocess --kitti SEQUENCE_DIR [--widths 512,1024,2048]
-        [--repeats 50] [--scans A-B] [--json]
+        [--repeats 50] [--scans A-B] [--json] [--cpu-time]
 
 Stages at each width: ``rings`` (RIG, Alg. 1), ``su_image`` (SU++ LUT + range image),
 ``knni`` (KNNI-A), ``tensor`` (normalised 6-channel input), their sum ``su_total`` (what a
@@ -37,18 +37,27 @@ SU_STAGES = ("rings", "su_image", "knni", "tensor")
 TARGETS_MS = {("su_total", 2048): 3.0, ("nla", 2048): 5.0}
 
 
-def time_call(fn: Callable[[], Any], repeats: int) -> list[float]:
-    """Milliseconds of ``repeats`` calls of ``fn`` (after one untimed warm-up call)."""
+Clock = Callable[[], float]
+
+
+def time_call(fn: Callable[[], Any], repeats: int, clock: Clock = time.perf_counter) -> list[float]:
+    """Milliseconds of ``repeats`` calls of ``fn`` (after one untimed warm-up call).
+
+    ``clock`` is wall time by default; ``time.process_time`` counts only this process's CPU
+    time, which leaves out the time a shared, overloaded machine spends running others.
+    """
     fn()
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         fn()
-        times.append((time.perf_counter() - start) * 1e3)
+        times.append((clock() - start) * 1e3)
     return times
 
 
-def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dict[str, list[float]]:
+def stage_times(
+    points: np.ndarray, config: PipelineConfig, repeats: int, clock: Clock = time.perf_counter
+) -> dict[str, list[float]]:
     """Per-stage times (ms) of one scan under ``config`` (its width, normalisation, windows)."""
     height, width = config.height, config.width
     rings = ring_indices(points, max_rings=height).ring_index
@@ -57,23 +66,26 @@ def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dic
     filled = knni(image, config.knni_window, "A")
     pipeline = Pipeline(config)
     times = {
-        "rings": time_call(lambda: ring_indices(points, max_rings=height), repeats),
+        "rings": time_call(lambda: ring_indices(points, max_rings=height), repeats, clock),
         "su_image": time_call(
-            lambda: build_range_image(points, scan_unfolding(points, rings, height, width)), repeats
+            lambda: build_range_image(points, scan_unfolding(points, rings, height, width)), repeats, clock
         ),
         # Copies the image (inplace=False) so that every repetition starts unfilled; the
         # pipeline fills in place and saves that copy, so su_total slightly overstates it.
-        "knni": time_call(lambda: knni(image, config.knni_window, "A"), repeats),
-        "tensor": time_call(lambda: network_input(filled, config.normalization), repeats),
-        "pipeline": time_call(lambda: pipeline.preprocess(points), repeats),
+        "knni": time_call(lambda: knni(image, config.knni_window, "A"), repeats, clock),
+        "tensor": time_call(lambda: network_input(filled, config.normalization), repeats, clock),
+        "pipeline": time_call(lambda: pipeline.preprocess(points), repeats, clock),
         "sp_image": time_call(
             lambda: build_range_image(
                 points, spherical_projection(points, height, width, config.fov_up_deg, config.fov_down_deg)
             ),
             repeats,
+            clock,
         ),
         "nla": time_call(
-            lambda: nla_pixels(filled.values[0], projection.point_range, projection, config.nla_window), repeats
+            lambda: nla_pixels(filled.values[0], projection.point_range, projection, config.nla_window),
+            repeats,
+            clock,
         ),
     }
     times["su_total"] = list(np.sum([times[s] for s in SU_STAGES], axis=0))
@@ -81,7 +93,11 @@ def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dic
 
 
 def run_benchmark(
-    scans: list[np.ndarray], widths: list[int], repeats: int, dataset: str = "semantickitti"
+    scans: list[np.ndarray],
+    widths: list[int],
+    repeats: int,
+    dataset: str = "semantickitti",
+    clock: Clock = time.perf_counter,
 ) -> dict[int, dict[str, float]]:
     """Median ms per stage and width over all scans and repetitions."""
     results = {}
@@ -89,7 +105,7 @@ def run_benchmark(
         config = PipelineConfig.from_dataset(dataset, width=width)
         collected: dict[str, list[float]] = {}
         for points in scans:
-            for stage, times in stage_times(points, config, repeats).items():
+            for stage, times in stage_times(points, config, repeats, clock).items():
                 collected.setdefault(stage, []).extend(times)
         results[width] = {stage: float(np.median(times)) for stage, times in collected.items()}
     return results
@@ -119,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--widths", default="512,1024,2048")
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--json", action="store_true", help="print the medians as JSON")
+    parser.add_argument(
+        "--cpu-time", action="store_true", help="time with this process's CPU time instead of wall time"
+    )
     args = parser.parse_args(argv)
     try:
         widths = [int(w) for w in args.widths.split(",")]
@@ -127,12 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     except (DataError, ValueError) as err:
         print(f"benchmark: {err}", file=sys.stderr)
         return 1
-    results = run_benchmark(scans, widths, args.repeats, sequence.dataset)
+    clock = time.process_time if args.cpu_time else time.perf_counter
+    results = run_benchmark(scans, widths, args.repeats, sequence.dataset, clock)
     if args.json:
         print(json.dumps({str(w): r for w, r in results.items()}, indent=2))
     else:
         height = dataset_config(sequence.dataset).sensor.num_rings
-        print(f"{len(scans)} scans x {args.repeats} repetitions, median per scan")
+        kind = "CPU time" if args.cpu_time else "wall time"
+        print(f"{len(scans)} scans x {args.repeats} repetitions, median per scan ({kind})")
         print(format_table(results, height))
     return 0
 
