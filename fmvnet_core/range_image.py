@@ -66,9 +66,9 @@ def build_range_image(
         labels = np.asarray(labels)
         if labels.shape != (num_points,):
             raise DataError(f"build_range_image: {labels.shape} labels for {num_points} points")
-        if labels.size and int(labels.max()) > np.iinfo(np.uint16).max:
+        if labels.size and (int(labels.max()) > np.iinfo(np.uint16).max or int(labels.min()) < 0):
             raise DataError(
-                "build_range_image: labels exceed uint16; pass train ids, not raw labels "
+                "build_range_image: labels outside 0..65535; pass train ids, not raw labels "
                 "with instance bits (ClassMap.to_train)"
             )
         point_labels = np.zeros(num_points + 1, dtype=np.uint16)

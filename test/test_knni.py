@@ -9,6 +9,7 @@ from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.config import dataset_config
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import RangeImage, build_range_image, knni
+from fmvnet_core.readers import DataError
 from fmvnet_core.rings import ring_indices
 
 
@@ -87,6 +88,14 @@ def test_bad_arguments():
         knni(image, window=4)
     with pytest.raises(ValueError, match="unknown variant 'D'"):
         knni(image, variant="D")
+
+
+def test_build_range_image_rejects_raw_labels_with_instance_bits(kitti_sequence):
+    scan = SemanticKittiSequence(kitti_sequence, scans="0")[0]
+    projection = scan_unfolding(scan.points, ring_indices(scan.points).ring_index, 64, 512)
+    assert (scan.labels > 0xFFFF).any()  # instance ids in the high 16 bits
+    with pytest.raises(DataError, match="pass train ids, not raw labels"):
+        build_range_image(scan.points, projection, scan.labels)
 
 
 def test_inplace_writes_into_the_given_arrays():
