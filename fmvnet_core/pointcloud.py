@@ -201,7 +201,7 @@ def cloud_buffer(dtype: np.dtype, num_points: int) -> tuple[array.array, np.ndar
     The buffer is an ``array.array('B')``, the type rclpy stores in ``PointCloud2.data``, so the
     filled buffer is handed to the message without another copy or per-byte check.
     """
-    buffer = array.array("B", bytes(dtype.itemsize * num_points))
+    buffer = array.array("B", [0]) * (dtype.itemsize * num_points)  # one zeroed allocation
     return buffer, np.frombuffer(buffer, dtype=dtype)
 
 

@@ -63,6 +63,31 @@ class InputScan:
     rel_time: np.ndarray | None  # (M,) float64 seconds since the first point, from the time field
 
 
+def _xyzi(cloud: np.ndarray, intensity_field: str) -> np.ndarray:
+    """(N, 4) float32 x, y, z, intensity of a structured cloud view.
+
+    Drivers nearly always store x, y, z (and often intensity) as consecutive little-endian
+    float32; those bytes are then copied as one opaque block per point, ~10x faster than four
+    strided column conversions (point steps like 22 bytes leave the floats unaligned).
+    """
+    num_points = cloud.shape[0]
+    points = np.empty((num_points, 4), dtype=np.float32)
+    names = ("x", "y", "z", intensity_field)
+    dtypes = [cloud.dtype.fields[n][0] for n in names]
+    offsets = [cloud.dtype.fields[n][1] for n in names]
+    f32 = np.dtype("<f4")
+    block = 0
+    if all(d == f32 for d in dtypes[:3]) and offsets[1:3] == [offsets[0] + 4, offsets[0] + 8]:
+        block = 4 if dtypes[3] == f32 and offsets[3] == offsets[0] + 12 else 3
+        record = np.dtype((np.void, 4 * block))
+        source = np.ndarray((num_points,), dtype=record, buffer=cloud.view(np.uint8), offset=offsets[0],
+                            strides=(cloud.dtype.itemsize,))
+        np.ndarray((num_points,), dtype=record, buffer=points, strides=(16,))[...] = source
+    for column in range(block, 4):
+        points[:, column] = _coordinate(cloud, names[column])
+    return points
+
+
 def _coordinate(cloud: np.ndarray, name: str) -> np.ndarray:
     values = cloud[name]
     if values.ndim != 1:
@@ -123,21 +148,17 @@ def read_scan(
             f"the input already has field(s) {', '.join(clash)}, which the labelled output adds",
         )
 
-    points = np.empty((num_points, 4), dtype=np.float32)
-    for column, name in enumerate("xyz"):
-        points[:, column] = _coordinate(cloud, name)
-    points[:, 3] = _coordinate(cloud, settings.intensity_field)
+    points = _xyzi(cloud, settings.intensity_field)
     if settings.intensity_scale != 1.0:
         points[:, 3] *= np.float32(settings.intensity_scale)
 
-    xyz = points[:, :3]
-    finite = np.isfinite(points)
-    if finite.all():
-        valid = xyz.any(axis=1)
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    if np.isfinite(points.ravel()).all():
+        valid = (x != 0) | (y != 0) | (z != 0)
     else:
-        nan_xyz = np.isnan(xyz)
-        missing_return = nan_xyz.all(axis=1)
-        corrupt = ~missing_return & ~finite.all(axis=1)
+        missing_return = np.isnan(x) & np.isnan(y) & np.isnan(z)
+        finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(points[:, 3])
+        corrupt = ~missing_return & ~finite
         if corrupt.any():
             first = int(np.flatnonzero(corrupt)[0])
             raise ScanRejected(
@@ -145,7 +166,7 @@ def read_scan(
                 f"{int(corrupt.sum())} points have inf, or NaN in only some of x, y, z, or a "
                 f"non-finite intensity (first at index {first}: {points[first].tolist()})",
             )
-        valid = ~missing_return & xyz.any(axis=1)
+        valid = finite & ((x != 0) | (y != 0) | (z != 0))
     num_valid = int(np.count_nonzero(valid))
     if num_valid == 0:
         raise ScanRejected("no_valid_points", f"all {num_points} points are missing returns")
@@ -176,8 +197,8 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
     rings = settings.num_rings
     if settings.ring_field in cloud.dtype.names:
         ring = select(_coordinate(cloud, settings.ring_field)).astype(np.int32)
-        bad = (ring < 0) | (ring >= rings)
-        if bad.any():
+        if ring.min() < 0 or ring.max() >= rings:
+            bad = (ring < 0) | (ring >= rings)
             first = int(np.flatnonzero(bad)[0])
             raise ScanRejected(
                 "ring_range",
@@ -264,7 +285,7 @@ def write_labelled(
         all_confidence[scan.valid] = confidence
     out["label"] = all_labels
     out["confidence"] = all_confidence
-    out["rgb"] = packed_colors[all_labels].view(np.float32)
+    out["rgb"] = np.take(packed_colors, all_labels).view(np.float32)
     return layout, buffer
 
 
