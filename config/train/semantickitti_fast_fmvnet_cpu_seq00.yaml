@@ -1,5 +1,5 @@
 # The shipped CPU model (models/fast_fmvnet_semantickitti.onnx): Fast FMVNet on the only
-# labelled scans available here, SemanticKITTI seq 00 scans 0-1, scan 2 held out. 64x512 random
+# labelled scans available here, SemanticKITTI seq 00 scans 0-1, scan 2 held out. 64x256 random
 # crops of the 64x2048 SU++ +SK +KNNI images (the model is fully convolutional; it is exported
 # and evaluated at 64x2048). Paths are relative to the repository root (shared/ beside it).
 # This is a smoke-scale model, NOT a substitute for training on the full dataset.
@@ -12,7 +12,7 @@ data:
   train: [{sequence: "00", scans: "0-1"}]
   val: [{sequence: "00", scans: "2"}]
   setting: su_sk_knni
-  crop_width: 512
+  crop_width: 256
 augment:
   scaling: [0.95, 1.05]
   flip: 0.5
@@ -22,8 +22,8 @@ augment:
 optim:
   lr: 0.002
   weight_decay: 0.0001
-  epochs: 140          # two steps of one crop per epoch: 280 steps
-  batch_size: 1
+  epochs: 150          # one step of two crops per epoch (BN in the PPM needs >= 2 samples)
+  batch_size: 2
   warmup_steps: 20
   min_lr_ratio: 0.01
 run:
@@ -33,4 +33,4 @@ run:
   workers: 0
   log_every: 5
   checkpoint_every: 10
-  eval_every: 35
+  eval_every: 50

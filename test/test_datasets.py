@@ -1,0 +1,103 @@
+"""SemanticPOSS and nuScenes adapters behind the ScanSequence interface."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmvnet_core.datasets.nuscenes import NuScenesSequence, read_lidarseg_labels
+from fmvnet_core.datasets.semanticposs import SemanticPossSequence, read_poss_rings
+from fmvnet_core.readers import DataError
+
+
+def _poss_sequence(root: Path, rings_cols: list[tuple[int, int]]) -> Path:
+    """A SemanticPOSS-layout sequence with one scan whose points sit at the given cells.
+
+    There is no real SemanticPOSS data here; the tag layout (40 x 1800 bytes, row-major, ring 0
+    on top) is the format documented in fmvnet_core.datasets.semanticposs.
+    """
+    seq = root / "sequences" / "02"
+    for folder in ("velodyne", "labels", "tag"):
+        (seq / folder).mkdir(parents=True)
+    cells = sorted(r * 1800 + c for r, c in rings_cols)
+    n = len(cells)
+    points = np.column_stack([np.arange(n) + 1.0, np.zeros(n), np.zeros(n), np.full(n, 0.5)]).astype(np.float32)
+    points.tofile(seq / "velodyne" / "000000.bin")
+    np.full(n, 22, dtype=np.uint32).tofile(seq / "labels" / "000000.label")  # 22: ground
+    tag = np.zeros(40 * 1800, dtype=np.uint8)
+    tag[cells] = 1
+    tag.tofile(seq / "tag" / "000000.tag")
+    return seq
+
+
+def test_semanticposs_rings_from_tag_file(tmp_path):
+    cells = [(0, 5), (0, 1799), (3, 0), (39, 100), (17, 900)]
+    seq = SemanticPossSequence(_poss_sequence(tmp_path, cells))
+    scan = seq[0]
+    assert seq.dataset == "semanticposs" and seq.scan_ids == ["000000"]
+    np.testing.assert_array_equal(scan.ring_index, [0, 0, 3, 17, 39])  # row-major order of the cells
+    assert scan.ring_index.dtype == np.int32 and len(scan.points) == 5
+    assert (scan.labels == 22).all()
+
+
+def test_semanticposs_tag_mismatch_is_an_error(tmp_path):
+    seq = _poss_sequence(tmp_path, [(0, 1), (1, 1)])
+    with pytest.raises(DataError, match="2 set cells for a scan of 3 points"):
+        read_poss_rings(seq / "tag" / "000000.tag", 3, 40, 1800)
+    with pytest.raises(DataError, match="expected 64 x 2048"):
+        read_poss_rings(seq / "tag" / "000000.tag", 2, 64, 2048)
+
+
+def test_nuscenes_folder_mode_reads_the_real_sweep(nuscenes_scan):
+    seq = NuScenesSequence(nuscenes_scan.parent)
+    scan = seq[0]
+    assert seq.dataset == "nuscenes" and len(seq) == 1
+    assert scan.points.shape == (34688, 4) and scan.labels is None
+    assert scan.ring_index.min() == 0 and scan.ring_index.max() == 31
+
+
+def _nuscenes_tables(root: Path, sweep: Path, labels: np.ndarray) -> None:
+    """Minimal nuScenes tables: two scenes, one keyframe each, the real sweep under both names."""
+    version = root / "v1.0-mini"
+    version.mkdir(parents=True)
+    (root / "samples" / "LIDAR_TOP").mkdir(parents=True)
+    (root / "lidarseg" / "v1.0-mini").mkdir(parents=True)
+    sample_data, samples, scenes, lidarseg = [], [], [], []
+    for i, scene in enumerate(["scene-0001", "scene-0002"]):
+        name = f"samples/LIDAR_TOP/sweep{i}.pcd.bin"
+        shutil.copy(sweep, root / name)
+        label_name = f"lidarseg/v1.0-mini/sd{i}_lidarseg.bin"
+        labels.astype(np.uint8).tofile(root / label_name)
+        scenes.append({"token": f"sc{i}", "name": scene})
+        samples.append({"token": f"s{i}", "scene_token": f"sc{i}", "timestamp": 1000 + i})
+        sample_data.append({"token": f"sd{i}", "sample_token": f"s{i}", "filename": name, "is_key_frame": True,
+                            "timestamp": 1_000_000 * (i + 1)})
+        lidarseg.append({"token": f"ls{i}", "sample_data_token": f"sd{i}", "filename": label_name})
+    sample_data.append({"token": "cam", "sample_token": "s0", "filename": "samples/CAM_FRONT/x.jpg", "is_key_frame": True,
+                        "timestamp": 5})
+    for table, rows in (("sample_data", sample_data), ("sample", samples), ("scene", scenes), ("lidarseg", lidarseg)):
+        (version / f"{table}.json").write_text(json.dumps(rows))
+    (root / "splits").mkdir()
+    (root / "splits" / "val.txt").write_text("scene-0002\n")
+
+
+def test_nuscenes_tables_labels_and_split(tmp_path, nuscenes_scan):
+    # The real sweep has no lidarseg label; these labels are synthetic (ids 0..31 cycling).
+    labels = np.arange(34688) % 32
+    _nuscenes_tables(tmp_path, nuscenes_scan, labels)
+    everything = NuScenesSequence(tmp_path, version="v1.0-mini")
+    assert len(everything) == 2  # the camera record is not a LIDAR_TOP sweep
+    val = NuScenesSequence(tmp_path, version="v1.0-mini", split="val")
+    assert len(val) == 1 and val.sweep_path(0).name == "sweep1.pcd.bin"
+    scan = val[0]
+    np.testing.assert_array_equal(scan.labels, labels)
+    assert scan.labels.dtype == np.uint32 and scan.stamp == 0.0
+    with pytest.raises(DataError, match="no scene list for split 'train'"):
+        NuScenesSequence(tmp_path, version="v1.0-mini", split="train")
+    with pytest.raises(DataError, match="3 labels for a sweep of 34688 points"):
+        np.zeros(3, np.uint8).tofile(tmp_path / "bad.bin")
+        read_lidarseg_labels(tmp_path / "bad.bin", 34688)
