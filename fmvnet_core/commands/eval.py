@@ -9,7 +9,7 @@ Dispatch on the first argument:
   apart by their ``confidence`` field). ``fmvnet eval TRUTH_BAG PREDICTION_BAG`` takes them
   from two bags.
 * a **checkpoint or ONNX model** with a dataset folder: ``fmvnet eval MODEL DATA [--scans A-B]``
-  (training engineer's part).
+  (``fmvnet_core.commands.eval_model``).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from ..bags import BagError, cloud_topics, read_clouds
 from ..config import dataset_config
 from ..metrics import ConfusionMatrix
 from ..readers import DataError
+from .eval_model import run_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth-topic", help="bag topic with the ground-truth label field (default: found)")
     parser.add_argument("--prediction-topic", help="bag topic with the predicted label field (default: found)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON")
+    parser.add_argument("--setting", help="with a model: input setting, e.g. su_sk_knni (default: from the model and the data)")
 
 
 def is_bag(path: Path) -> bool:
@@ -114,12 +116,6 @@ def run_bag(args: argparse.Namespace) -> int:
         print(f"{scans} scans, {int(matrix.counts.sum())} labelled points")
         print(matrix.table(names))
     return 0
-
-
-def run_model(args: argparse.Namespace) -> int:
-    print("fmvnet eval: evaluating a checkpoint or ONNX model on a dataset folder is not available yet; "
-          "evaluate a labelled bag instead (fmvnet replay BAG --out LABELLED, then fmvnet eval LABELLED)", file=sys.stderr)
-    return 2
 
 
 def run(args: argparse.Namespace) -> int:
