@@ -257,8 +257,11 @@ def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | No
             _CalibrationReader(calibration),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
-            activation_type=QuantType.QInt8,
+            # u8 activations x s8 weights: the fast pairing of onnxruntime's x86 int8 kernels;
+            # only the convolutions and matrix products, where the time goes
+            activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
+            op_types_to_quantize=["Conv", "MatMul"],
         )
         return onnx.load(str(quantized))
     raise ExportError(f"unknown precision {precision!r}; expected fp32, fp16 or int8")
