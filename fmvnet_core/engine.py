@@ -215,11 +215,8 @@ class InferenceEngine:
     def _provider_entry(self, provider: str) -> str | tuple[str, dict[str, Any]]:
         if provider == "TensorrtExecutionProvider":
             cache = Path(os.environ.get("FMVNET_TRT_CACHE", Path.home() / ".cache" / "fmvnet" / "tensorrt"))
-            return provider, {
-                "trt_engine_cache_enable": True,
-                "trt_engine_cache_path": str(cache),
-                "trt_fp16_enable": True,
-            }
+            # no trt_fp16_enable: TensorRT keeps the precision the file was exported and verified in
+            return provider, {"trt_engine_cache_enable": True, "trt_engine_cache_path": str(cache)}
         return provider
 
     @property

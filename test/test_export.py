@@ -61,7 +61,8 @@ def exported(checkpoint, kitti_sequence):
 def test_checkpoint_export_carries_everything_the_node_needs(exported):
     meta = read_metadata(exported)
     classes = dataset_config("semantickitti").classes
-    assert (meta.architecture, meta.stem, meta.dataset, meta.precision) == ("fast_fmvnet", "fmvnet", "semantickitti", "fp32")
+    assert (meta.architecture, meta.stem, meta.dataset) == ("fast_fmvnet", "fmvnet", "semantickitti")
+    assert meta.precision == "fp32" and not meta.dynamic_shape
     assert meta.class_names == classes.names and meta.raw_ids == classes.raw_ids
     np.testing.assert_array_equal(meta.colors_array, classes.colors)
     assert PipelineConfig.from_dict(meta.pipeline) == pipeline_at(512)

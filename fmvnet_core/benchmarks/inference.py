@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"  done 64x{width} {precision} {engine.providers[0]}", flush=True)
     print(f"\n{'image':>8} {'runtime':<12} {'prec':<5} {'median ms':>10} {'p90 ms':>8} {'FPS':>7}  verification")
     for width, runtime, precision, median, p90, note in rows:
-        print(f"{'64x' + str(width):>8} {runtime:<12} {precision:<5} {median:10.1f} {p90:8.1f} {1e3 / median:7.1f}  {note}")
+        image = f"64x{width}"
+        print(f"{image:>8} {runtime:<12} {precision:<5} {median:10.1f} {p90:8.1f} {1e3 / median:7.1f}  {note}")
     for width in args.widths:
         best = min((r for r in rows if r[0] == width), key=lambda r: r[3])
         print(f"best at 64x{width}: {best[1]} {best[2]} ({best[3]:.1f} ms)")

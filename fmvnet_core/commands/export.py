@@ -61,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
         except ModelError as err:
             raise SystemExit(f"fmvnet export: {err}") from err
         dataset = args.dataset or info["dataset"]
-        pipeline = PipelineConfig.from_dict(info["pipeline"]) if "pipeline" in info else PipelineConfig.from_dataset(dataset)
+        if "pipeline" in info:
+            pipeline = PipelineConfig.from_dict(info["pipeline"])
+        else:
+            pipeline = PipelineConfig.from_dataset(dataset)
         arch, stem, trained = info["arch"], info.get("stem", "fmvnet"), True
         info = {k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))}
         info["source"] = checkpoint.name
