@@ -151,7 +151,8 @@ class Pipeline:
 
         def unfold(points: np.ndarray, ring_index: np.ndarray | None) -> Projection:
             if ring_index is None:  # KITTI-style scans in sensor order: RIG (Alg. 1)
-                ring_index = ring_indices(points, max_rings=config.height).ring_index
+                rings = ring_indices(points, max_rings=config.height)
+                return scan_unfolding(points, rings.ring_index, config.height, config.width, rings.azimuth)
             return scan_unfolding(points, ring_index, config.height, config.width)
 
         return unfold

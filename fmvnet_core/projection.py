@@ -143,11 +143,13 @@ def scan_unfolding(
     ring_index: np.ndarray,
     height: int,
     width: int,
+    azimuth: np.ndarray | None = None,
 ) -> Projection:
     """SU++ (eq:u_v_coords): ``u = floor(theta / 360 * W)``, ``v = ring index``.
 
-    ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`); the image has
-    one row per laser, so ``height`` must exceed every ring index.
+    ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`), computed here
+    unless given (RIG computes it too: ``RingReport.azimuth``); the image has one row per
+    laser, so ``height`` must exceed every ring index.
     """
     who = "scan_unfolding"
     _check_points(points, who)
@@ -168,7 +170,12 @@ def scan_unfolding(
             f"(the scan has at least {highest + 1} rings)"
         )
     point_range = point_ranges(points)
-    theta = azimuth_deg(points)
+    if azimuth is None:
+        theta = azimuth_deg(points)
+    elif azimuth.shape != (points.shape[0],):
+        raise DataError(f"{who}: azimuth has shape {azimuth.shape}, expected ({points.shape[0]},)")
+    else:
+        theta = azimuth
     u = np.minimum((theta * np.float32(width / 360.0)).astype(np.int32), width - 1)
     v = ring_index.astype(np.int32, copy=False)
     return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)

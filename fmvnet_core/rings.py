@@ -35,6 +35,7 @@ class RingReport:
     num_rings: int
     max_ring_points: int
     fixed_up_points: int  # trailing points folded into the last ring (the paper's fix-up)
+    azimuth: np.ndarray | None = None  # (N,) float32 azimuth_deg(points), for reuse by SU++
 
     def problems(self, max_rings: int, max_ring_points: int) -> list[str]:
         """The validation rules of Sec. ``LiDAR Ring Index`` that this scan breaks."""
@@ -93,4 +94,5 @@ def ring_indices(
         num_rings=int(ring[-1]) + 1,
         max_ring_points=int(counts.max()),
         fixed_up_points=fixed_up,
+        azimuth=theta,
     )

@@ -63,6 +63,17 @@ def test_spherical_projection_matches_rangenet_formula():
     assert projection.v.tolist() == [int(np.floor((1 - 25 / 28) * 64)), 0, 63, 6]
 
 
+def test_scan_unfolding_reuses_the_azimuths_rig_computed(kitti_sequence):
+    points = SemanticKittiSequence(kitti_sequence, scans="0")[0].points
+    rings = ring_indices(points)
+    given = scan_unfolding(points, rings.ring_index, 64, 2048, rings.azimuth)
+    computed = scan_unfolding(points, rings.ring_index, 64, 2048)
+    np.testing.assert_array_equal(given.u, computed.u)
+    np.testing.assert_array_equal(given.pixel_point, computed.pixel_point)
+    with pytest.raises(DataError, match=r"azimuth has shape \(3,\)"):
+        scan_unfolding(points, rings.ring_index, 64, 2048, rings.azimuth[:3])
+
+
 def test_projection_errors_name_the_problem():
     points = _points([[1, 0, 0], [0, 1, 0]])
     with pytest.raises(DataError, match="ring index 4 does not fit a range image of height 4"):

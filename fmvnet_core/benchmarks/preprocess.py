@@ -3,7 +3,8 @@
     python -m fmvnet_core.benchmarks.preprocess --kitti SEQUENCE_DIR [--widths 512,1024,2048]
         [--repeats 50] [--scans A-B] [--json] [--cpu-time]
 
-Stages at each width: ``rings`` (RIG, Alg. 1), ``su_image`` (SU++ LUT + range image),
+Stages at each width: ``rings`` (RIG, Alg. 1), ``su_image`` (SU++ LUT + range image, reusing
+RIG's azimuths as the pipeline does),
 ``knni`` (KNNI-A), ``tensor`` (normalised 6-channel input), their sum ``su_total`` (what a
 ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048), ``pipeline`` (the
 same through :class:`~fmvnet_core.pipeline.Pipeline`), ``sp_image`` (SP LUT + range image,
@@ -60,15 +61,19 @@ def stage_times(
 ) -> dict[str, list[float]]:
     """Per-stage times (ms) of one scan under ``config`` (its width, normalisation, windows)."""
     height, width = config.height, config.width
-    rings = ring_indices(points, max_rings=height).ring_index
-    projection = scan_unfolding(points, rings, height, width)
+    rings = ring_indices(points, max_rings=height)
+    projection = scan_unfolding(points, rings.ring_index, height, width, rings.azimuth)
     image = build_range_image(points, projection)
     filled = knni(image, config.knni_window, "A")
     pipeline = Pipeline(config)
     times = {
         "rings": time_call(lambda: ring_indices(points, max_rings=height), repeats, clock),
         "su_image": time_call(
-            lambda: build_range_image(points, scan_unfolding(points, rings, height, width)), repeats, clock
+            lambda: build_range_image(
+                points, scan_unfolding(points, rings.ring_index, height, width, rings.azimuth)
+            ),
+            repeats,
+            clock,
         ),
         # Copies the image (inplace=False) so that every repetition starts unfilled; the
         # pipeline fills in place and saves that copy, so su_total slightly overstates it.
