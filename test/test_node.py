@@ -9,6 +9,7 @@ SemanticKITTI / nuScenes scans and compares what comes back with the offline pip
 from __future__ import annotations
 
 import ast
+import functools
 import shutil
 import signal
 import subprocess
@@ -103,12 +104,17 @@ def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return cloud
 
 
-def _offline(model: Path, points: np.ndarray, ring: np.ndarray | None):
+@functools.lru_cache(maxsize=4)
+def _engine(model: Path):
     from fmvnet_core.engine import InferenceEngine
     from fmvnet_core.pipeline import Pipeline
 
     engine = InferenceEngine(model, threads=THREADS)
-    pipeline = Pipeline(engine.pipeline_config)
+    return engine, Pipeline(engine.pipeline_config)
+
+
+def _offline(model: Path, points: np.ndarray, ring: np.ndarray | None):
+    engine, pipeline = _engine(model)
     prepared = pipeline.preprocess(points, ring)
     label_image, confidence_image = engine.run(prepared.tensor)
     labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
@@ -382,3 +388,51 @@ def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_mode
     assert "listening on /fmvnet_node/input/points" in text, text
     assert node.stop(signal.SIGINT) == 0
     assert "Traceback" not in node.stderr_text()
+
+
+@pytest.mark.ros
+def test_odometry_twist_skews_deskewed_scans_before_projection(tmp_path, kitti_model, kitti_scans, kitti_node):
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+
+    from fmvnet_core.skew import relative_time_from_azimuth, skew
+
+    points, ring = kitti_scans[0]
+    angular, linear = np.array([0.0, 0.0, 0.5]), np.array([10.0, 0.0, 0.0])
+    _, peer = kitti_node
+    node = NodeProcess(tmp_path / "skew.log", {
+        "model_path": kitti_model, "threads": THREADS, "qos.input.reliability": "reliable",
+        "skew.odometry_topic": "/odom"}, remaps={"__node": "fmvnet_skew"})
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    received = []
+    sub = peer.node.create_subscription(PointCloud2, "/fmvnet_skew/output/labels", received.append, qos)
+    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_skew/input/points", qos)
+    odom_pub = peer.node.create_publisher(Odometry, "/odom", 10)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (pub.get_subscription_count() and sub.get_publisher_count()
+                                                   and odom_pub.get_subscription_count()):
+            time.sleep(0.1)
+        odom = Odometry()
+        odom.twist.twist.angular.z, odom.twist.twist.linear.x = angular[2], linear[0]
+        for _ in range(5):
+            odom_pub.publish(odom)
+            time.sleep(0.1)
+        cloud = _kitti_cloud(points, ring)
+        pub.publish(array_message(cloud, 1_600_000_002_000_000_000, "velodyne"))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not received:
+            time.sleep(0.1)
+        assert received, f"no labelled cloud:\n{node.stderr_text()}"
+        result = message_array(received[0])
+        assert result["x"].tobytes() == cloud["x"].tobytes()  # the output keeps the input points
+        skewed = skew(points, relative_time_from_azimuth(points, 0.1), angular, linear)
+        labels, _, _ = _offline(kitti_model, skewed, ring)
+        np.testing.assert_array_equal(result["label"], labels)
+        assert not np.array_equal(labels, _offline(kitti_model, points, ring)[0])
+        assert "skewing deskewed input back with the twist of /odom" in node.stderr_text()
+    finally:
+        for entity in (sub, pub, odom_pub):
+            (peer.node.destroy_subscription if entity is sub else peer.node.destroy_publisher)(entity)
+        assert node.stop() == 0
