@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("fmvnet_demo"), help="output folder (default ./fmvnet_demo)")
     parser.add_argument("--model", help="ONNX model (default: the shipped models/fast_fmvnet_semantickitti.onnx)")
     parser.add_argument("--kitti", type=Path, help="use this KITTI sequence folder instead of the simulator")
-    parser.add_argument("--scans", type=int, default=4, help="number of scans (default 4)")
+    parser.add_argument("--scans", type=int, default=3, help="number of scans (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default 100 + pid %% 100: a graph of its own)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="node parameter override")

@@ -422,8 +422,9 @@ def replay_live(
             published_at[stamp] = time.perf_counter()
             recorder.publisher.publish(message.data)
             summary.published += 1
-            if lockstep:
-                recorder.wait_for(stamp, timeout)
+            if lockstep and not recorder.wait_for(stamp, timeout) and process.poll() is not None:
+                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
+                                   f"{node_log.read_text()[-3000:]}")
             with recorder.lock:
                 progress.update(len(recorder.outputs))
         if clouds:  # the last results may still be on their way
