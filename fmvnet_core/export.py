@@ -45,8 +45,8 @@ import torch
 from torch import nn
 
 from fmvnet_core import __version__
+from fmvnet_core.commands.eval_model import open_folder
 from fmvnet_core.config import dataset_config
-from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
 from fmvnet_core.models import FMVNet, create_model
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
@@ -160,10 +160,10 @@ def build_metadata(
 
 
 def scan_tensors(
-    sequence_dir: str | os.PathLike, pipeline: PipelineConfig, scans: str | None = None
+    folder: str | os.PathLike, pipeline: PipelineConfig, scans: str | None = None, dataset: str = "semantickitti"
 ) -> tuple[list[str], list[np.ndarray]]:
-    """Network inputs (6, H, W) of real scans of a SemanticKITTI-layout sequence folder."""
-    sequence = SemanticKittiSequence(sequence_dir, scans)
+    """Network inputs (6, H, W) of real scans: a sequence folder (a nuScenes root for "nuscenes")."""
+    sequence = open_folder(dataset, Path(folder), scans)
     runner = Pipeline(pipeline)
     ids, tensors = [], []
     for i in range(len(sequence)):

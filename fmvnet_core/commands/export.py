@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dynamic", action="store_true", help="accept any image height and width")
     parser.add_argument("--precision", choices=sorted(THRESHOLDS), default="fp32")
     parser.add_argument("--verify-scans", type=Path, required=True, metavar="DIR",
-                        help="SemanticKITTI-layout sequence folder (velodyne/*.bin) to verify the export on")
+                        help="sequence folder of the dataset (nuScenes: its root) to verify the export on")
     parser.add_argument("--verify-range", default="0-2", metavar="A-B", help="scans of DIR to verify on")
     parser.add_argument("--calib-scans", type=Path, metavar="DIR", help="int8: sequence folder to calibrate on")
     parser.add_argument("--calib-range", default="0-31", metavar="A-B", help="int8: scans of the calibration DIR")
@@ -74,12 +74,12 @@ def run(args: argparse.Namespace) -> int:
     metadata = build_metadata(arch, stem, dataset, pipeline, trained=trained, training_data=training_data,
                               precision=args.precision, dynamic_shape=args.dynamic, checkpoint=info)
     try:
-        verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range)
+        verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range, dataset)
         calibration = None
         if args.precision == "int8":
             if args.calib_scans is None:
                 raise SystemExit("fmvnet export: --precision int8 needs --calib-scans DIR")
-            calibration = scan_tensors(args.calib_scans, pipeline, args.calib_range)[1]
+            calibration = scan_tensors(args.calib_scans, pipeline, args.calib_range, dataset)[1]
         result = export_model(model, metadata, out, verify_tensors, verify_ids, calibration)
     except (ExportError, DataError) as err:
         print(f"fmvnet export: {err}")
