@@ -16,7 +16,7 @@ import torch
 from fmvnet_core.config import dataset_config
 from fmvnet_core.engine import InferenceEngine, ModelError, read_metadata
 from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
-from fmvnet_core.models import create_model
+from fmvnet_core.models import ArchConfig, FMVNet, create_model
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_ros.cli import main as fmvnet
 
@@ -130,6 +130,21 @@ def test_reduced_precision_exports_verify_and_report(precision, tmp_path, kitti_
     assert graph.graph.input[0].type.tensor_type.elem_type == onnx.TensorProto.FLOAT  # io stays fp32
     label, confidence = InferenceEngine(out).run(np.zeros((6, 64, 256), np.float32))
     assert label.shape == (64, 256) and confidence.dtype == np.float32
+
+
+@pytest.mark.slow
+def test_layernorm_variant_and_grouped_stem_export_exactly(tmp_path, kitti_sequence):
+    """FMVNet's channels-last path (permutes, LayerNorm, Linear) and an MM stem, on a narrow config
+    of the same network (the 59 M-parameter FMVNet itself is too slow for CI)."""
+    torch.manual_seed(3)
+    config = ArchConfig((1, 1, 1, 1), (24, 48, 48, 48), "ln", head_channels=32, aux_channels=16)
+    model = FMVNet(config, NUM_CLASSES, in_channels=6, stem="mm_c", aux_heads=False).eval()
+    pipeline = pipeline_at(256)
+    meta = build_metadata("fmvnet", "mm_c", "semantickitti", pipeline, trained=False,
+                          training_data="untrained", precision="fp32", dynamic_shape=False)
+    ids, tensors = scan_tensors(kitti_sequence, pipeline, "0")
+    check = export_model(model, meta, tmp_path / "ln.onnx", tensors, ids)
+    assert check.passed and check.max_abs_dlogit <= 1e-4 and check.argmax_agreement >= 0.999
 
 
 @pytest.mark.slow
