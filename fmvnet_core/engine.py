@@ -84,6 +84,10 @@ class ModelMetadata:
         ]
         if len(self.input_means) != 5 or len(self.input_stds) != 5:
             problems.append("input_means and input_stds need 5 values (range, x, y, z, intensity)")
+        norm = self.pipeline.get("normalization", {})
+        in_pipeline = (tuple(map(float, norm.get("means", ()))), tuple(map(float, norm.get("stds", ()))))
+        if in_pipeline != (tuple(map(float, self.input_means)), tuple(map(float, self.input_stds))):
+            problems.append("input_means/input_stds differ from the pipeline's normalization")
         if self.precision not in ("fp32", "fp16", "int8"):
             problems.append(f"precision {self.precision!r} is not fp32, fp16 or int8")
         if problems:

@@ -152,6 +152,8 @@ def test_bad_metadata_is_refused_naming_the_problem():
         ModelMetadata.from_json(json.dumps({**data, "format_version": 7}))
     with pytest.raises(ModelError, match="class_names has 2 entries, expected 20"):
         ModelMetadata.from_json(json.dumps({**data, "class_names": ["a", "b"]}))
+    with pytest.raises(ModelError, match="input_means/input_stds differ from the pipeline's normalization"):
+        ModelMetadata.from_json(json.dumps({**data, "input_means": [0.0] * 5}))
     with pytest.raises(ModelError, match="not valid JSON"):
         ModelMetadata.from_json("{")
 
