@@ -46,6 +46,9 @@ fmvnet_node:
     # Class names (model metadata) removed from ~/output/filtered; points without a label (missing
     # returns) have class 0, 'unlabeled' in SemanticKITTI.
     filtered_classes: ["unlabeled"]
+    # [x_min, y_min, z_min, x_max, y_max, z_max] in the cloud's frame: points inside are also
+    # removed from ~/output/filtered (the robot's own body); all zeros = no box.
+    filtered_crop_box: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
     skew:
       # nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back before

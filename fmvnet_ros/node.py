@@ -40,7 +40,8 @@ from fmvnet_core.pipeline import Pipeline
 from fmvnet_ros import health
 from fmvnet_ros.messages import cloud_message, message_fields
 from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
-from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_filtered, write_labelled
+from fmvnet_ros.scan_io import (InputScan, InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
+                                write_labelled)
 
 NODE_NAME = "fmvnet_node"
 STAGES = ("convert", "project", "knni", "inference", "nla", "publish", "total")
@@ -121,6 +122,7 @@ class FmvnetNode(Node):
         self._colors = meta.colors_array
         self._packed_colors = pc.pack_rgb(self._colors)
         self._filtered_ids = self._class_ids(params["filtered_classes"])
+        self._crop_box = self._box(params["filtered_crop_box"])
 
         num_rings, max_ring_points, fov, scan_period = self._sensor(params, config, meta.dataset)
         self._pipeline = Pipeline(config)
@@ -215,6 +217,17 @@ class FmvnetNode(Node):
                 + ", ".join(self._class_names)
             )
         return np.array([self._class_names.index(n) for n in names if n], dtype=np.int64)
+
+    @staticmethod
+    def _box(values: list[float]) -> np.ndarray | None:
+        box = np.asarray(values, dtype=np.float32)
+        if box.shape != (6,):
+            raise StartupError(f"parameter filtered_crop_box: expected 6 numbers, got {len(values)}")
+        if not box.any():
+            return None
+        if (box[:3] >= box[3:]).any():
+            raise StartupError(f"parameter filtered_crop_box: minimum {box[:3].tolist()} not below maximum {box[3:].tolist()}")
+        return box
 
     def _sensor(self, params, config, dataset: str) -> tuple[int, int, tuple[float, float], float]:
         """(rings, max points per ring, (fov up, fov down), scan period) from params or the model."""
@@ -376,7 +389,7 @@ class FmvnetNode(Node):
                 cloud_message(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height, msg.is_dense)
             )
         if self._filtered_pub.get_subscription_count():
-            keep = self._keep_mask(scan, labels)
+            keep = filtered_mask(scan, labels, self._filtered_ids, self._crop_box)
             count, buffer = write_filtered(scan, keep)
             self._filtered_pub.publish(cloud_message(msg.header, scan.fields, scan.point_step, buffer, count))
         if self._range_pub.get_subscription_count():
@@ -384,16 +397,6 @@ class FmvnetNode(Node):
             self._range_pub.publish(self._image(msg, values, "32FC1"))
         if self._label_image_pub.get_subscription_count():
             self._label_image_pub.publish(self._image(msg, self._colors[label_image], "rgb8"))
-
-    def _keep_mask(self, scan: InputScan, labels: np.ndarray) -> np.ndarray:
-        keep_valid = ~np.isin(labels, self._filtered_ids)
-        if scan.valid is None:
-            return keep_valid
-        keep = np.zeros(scan.valid.shape, dtype=bool)
-        keep[scan.valid] = keep_valid
-        if 0 not in self._filtered_ids:  # missing returns carry label 0
-            keep[~scan.valid] = True
-        return keep
 
     @staticmethod
     def _image(msg, values: np.ndarray, encoding: str) -> Image:

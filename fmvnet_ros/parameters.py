@@ -98,6 +98,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "(missing returns) have class 0, 'unlabeled' in SemanticKITTI.",
     ),
     ParameterSpec(
+        "filtered_crop_box",
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "[x_min, y_min, z_min, x_max, y_max, z_max] in the cloud's frame: points inside are also "
+        "removed from ~/output/filtered (the robot's own body); all zeros = no box.",
+    ),
+    ParameterSpec(
         "skew.odometry_topic",
         "",
         "nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back "

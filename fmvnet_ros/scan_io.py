@@ -276,17 +276,39 @@ def write_labelled(
     record = np.dtype((np.void, scan.point_step))
     raw = np.ndarray((num_points,), dtype=record, buffer=buffer, strides=(layout.point_step,))
     raw[...] = scan.cloud.view(record)
-    if scan.valid is None:
-        all_labels, all_confidence = labels, confidence
-    else:
-        all_labels = np.zeros(num_points, dtype=np.uint16)
-        all_labels[scan.valid] = labels
-        all_confidence = np.zeros(num_points, dtype=np.float32)
-        all_confidence[scan.valid] = confidence
+    all_labels = _every_point(scan, labels)
     out["label"] = all_labels
-    out["confidence"] = all_confidence
+    out["confidence"] = _every_point(scan, confidence)
     out["rgb"] = np.take(packed_colors, all_labels).view(np.float32)
     return layout, buffer
+
+
+def _every_point(scan: InputScan, values: np.ndarray) -> np.ndarray:
+    """Per-pipeline-point values spread over all N points of the cloud, 0 at missing returns."""
+    if scan.valid is None:
+        return values
+    out = np.zeros(scan.valid.shape, dtype=values.dtype)
+    out[scan.valid] = values
+    return out
+
+
+def filtered_mask(
+    scan: InputScan, labels: np.ndarray, removed_classes: np.ndarray, crop_box: np.ndarray | None
+) -> np.ndarray:
+    """(N,) True for the points ``~/output/filtered`` keeps.
+
+    Removed: points whose label is in ``removed_classes`` (missing returns have label 0) and,
+    when ``crop_box`` = (x_min, y_min, z_min, x_max, y_max, z_max) is given, points inside it
+    (the robot's own body, in the cloud's frame).
+    """
+    keep = ~np.isin(labels, removed_classes)
+    if crop_box is not None:
+        xyz = scan.points[:, :3]
+        keep &= ~((xyz >= crop_box[:3]) & (xyz <= crop_box[3:])).all(axis=1)
+    keep = _every_point(scan, keep)  # False at missing returns
+    if scan.valid is not None and 0 not in removed_classes:
+        keep[~scan.valid] = True
+    return keep
 
 
 def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]:

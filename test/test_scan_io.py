@@ -11,7 +11,8 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan
 from fmvnet_core.rings import ring_indices
 from fmvnet_ros import health
-from fmvnet_ros.scan_io import InputSettings, ScanRejected, read_scan, write_filtered, write_labelled
+from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
+                               write_labelled)
 
 SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
                          time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,
@@ -118,6 +119,28 @@ def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kit
     keep = out["label"] % 2 == 1
     count, filtered = write_filtered(scan, keep)
     assert count == keep.sum() and bytes(filtered) == raw[keep].tobytes()
+
+
+def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
+    points, _ = kitti
+    dtype = _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)
+    cloud = _xyzi(points, dtype)
+    cloud["x"][:10] = np.nan
+    cloud["y"][:10] = np.nan
+    cloud["z"][:10] = np.nan
+    scan = _read(cloud, dataclasses.replace(SETTINGS, missing_ring="sp"))
+    labels = (np.arange(len(points) - 10) % 3).astype(np.uint16)
+    keep = filtered_mask(scan, labels, np.array([0]), None)
+    assert not keep[:10].any()
+    np.testing.assert_array_equal(keep[10:], labels != 0)
+    keep = filtered_mask(scan, labels, np.array([2]), None)
+    assert keep[:10].all()
+    box = np.array([-5.0, -3.0, -3.0, 5.0, 3.0, 3.0], dtype=np.float32)
+    keep = filtered_mask(scan, labels, np.array([2]), box)
+    xyz = points[10:, :3]
+    inside = (np.abs(xyz[:, 0]) <= 5) & (np.abs(xyz[:, 1]) <= 3) & (np.abs(xyz[:, 2]) <= 3)
+    assert inside.any()
+    np.testing.assert_array_equal(keep[10:], (labels != 2) & ~inside)
 
 
 def test_health_levels():
