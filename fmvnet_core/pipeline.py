@@ -19,6 +19,7 @@ from .config import ConfigError, Normalization, dataset_config
 from .postprocess import knn_vote, lut_pixels, nla_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, RangeImage, build_range_image, knni, network_input
+from .readers import DataError
 from .rings import ring_indices
 
 PROJECTIONS = ("su++", "sp")
@@ -199,6 +200,10 @@ class Pipeline:
         start = time.perf_counter()
         config = self.config
         projection = prepared.projection
+        size = (projection.height, projection.width)
+        for name, image in (("label image", label_image), ("confidence image", confidence_image)):
+            if image is not None and image.shape != size:
+                raise DataError(f"Pipeline.postprocess: {name} has shape {image.shape}, the range image is {size}")
         range_image = prepared.image.values[0]
         own_pixels = lut_pixels(projection)
         if config.postprocess == "knn":

@@ -91,6 +91,16 @@ def test_real_scan_preprocess_and_postprocess_with_true_labels(kitti_sequence, p
     assert pipeline.postprocess(prepared, prepared.image.labels)[1] is None
 
 
+def test_postprocess_rejects_images_of_the_wrong_size(kitti_sequence):
+    scan = SemanticKittiSequence(kitti_sequence, scans="0")[0]
+    pipeline = Pipeline(PipelineConfig.from_dataset("semantickitti", width=512))
+    prepared = pipeline.preprocess(scan.points)
+    with pytest.raises(DataError, match=r"label image has shape \(64, 1024\), the range image is \(64, 512\)"):
+        pipeline.postprocess(prepared, np.zeros((64, 1024), np.uint16))
+    with pytest.raises(DataError, match="confidence image"):
+        pipeline.postprocess(prepared, np.zeros((64, 512), np.uint16), np.zeros((32, 512), np.float32))
+
+
 def test_su_without_rings_uses_rig_and_too_many_rings_is_an_error(kitti_sequence):
     scan = SemanticKittiSequence(kitti_sequence, scans="0")[0]
     config = PipelineConfig.from_dataset("semantickitti", width=512)
