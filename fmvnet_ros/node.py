@@ -118,6 +118,8 @@ class FmvnetNode(Node):
             f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
             f"{config.postprocess} {config.nla_window}x{config.nla_window}"
         )
+        if not meta.trained:
+            log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
         self._class_names = meta.class_names
         self._colors = meta.colors_array
         self._packed_colors = pc.pack_rgb(self._colors)
