@@ -365,6 +365,8 @@ def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, p
 @pytest.mark.slow
 def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_model):
     colcon = Path(sys.executable).parent / "colcon"
+    if not colcon.is_file():
+        pytest.skip(f"colcon is not installed beside {sys.executable} (pip install colcon-common-extensions)")
     package = tmp_path / "ws" / "src" / "fmvnet_ros"
     package.mkdir(parents=True)
     for item in ("setup.py", "setup.cfg", "package.xml", "fmvnet_core", "fmvnet_ros", "config"):
