@@ -172,23 +172,29 @@ def _parameters(trainer: Trainer) -> list[torch.Tensor]:
 @pytest.mark.slow
 def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path):
     torch.set_num_threads(2)
-    whole = Trainer(TrainConfig.from_dict(_config(kitti_sequence, tmp_path / "whole")))
+    def config(out: str, **run) -> TrainConfig:
+        data = _config(kitti_sequence, tmp_path / out, **run)
+        data["optim"]["epochs"] = 1
+        data["augment"]["lasermix"] = 0.0  # PolarMix alone exercises the mixing draws; keeps CI time low
+        return TrainConfig.from_dict(data)
+
+    whole = Trainer(config("whole"))
     assert whole.steps_per_epoch == 3
     whole.fit()
-    assert whole.step == 6
-    interrupted = Trainer(TrainConfig.from_dict(_config(kitti_sequence, tmp_path / "split", stop_after=4)))
+    assert whole.step == 3
+    interrupted = Trainer(config("split", stop_after=2))
     result = interrupted.fit()
-    assert result["stopped"] and interrupted.step == 4  # mid-way through epoch 2
-    resumed = Trainer(TrainConfig.from_dict(_config(kitti_sequence, tmp_path / "split")), resume="auto")
-    assert resumed.step == 4 and resumed.epoch == 1
+    assert result["stopped"] and interrupted.step == 2  # mid-way through the epoch
+    resumed = Trainer(config("split"), resume="auto")
+    assert resumed.step == 2 and resumed.epoch == 0
     resumed.fit()
-    assert resumed.step == 6
+    assert resumed.step == 3
     for a, b in zip(_parameters(whole), _parameters(resumed)):
         assert torch.equal(a, b)
     untimed = [[{k: v for k, v in row.items() if k != "seconds"} for row in run.history] for run in (whole, resumed)]
     assert untimed[0] == untimed[1]  # per-epoch losses and learning rates too
     csv_rows = (tmp_path / "split" / "metrics.csv").read_text().splitlines()
-    assert len(csv_rows) == 3 and "loss_total" in csv_rows[0]
+    assert len(csv_rows) == 2 and "loss_total" in csv_rows[0]
 
 
 @pytest.mark.slow

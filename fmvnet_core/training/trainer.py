@@ -74,6 +74,7 @@ class TrainConfig:
     RUN_DEFAULTS = {
         "out_dir": "runs/train", "seed": 123, "amp": "auto", "threads": None, "workers": 2,
         "log_every": 20, "checkpoint_every": 500, "eval_every": 1, "stop_after": None, "device": "auto",
+        "channels_last": True,
     }
 
     @classmethod
@@ -260,7 +261,10 @@ class Trainer:
         self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
         model = create_model(self.arch, self.classes.num_classes, in_channels=6, stem=self.stem,
                              drop_path_rate=model_cfg.get("drop_path_rate"))
-        model.to(self.ctx.device)
+        # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
+        # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
+        self.memory_format = torch.channels_last if run["channels_last"] else torch.contiguous_format
+        model.to(self.ctx.device, memory_format=self.memory_format)
         if self.ctx.distributed and self.ctx.device.type == "cuda":
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         self.model = model
@@ -394,7 +398,7 @@ class Trainer:
 
     # -- training ------------------------------------------------------------------------
     def train_step(self, batch: dict) -> dict[str, float]:
-        inputs = batch["input"].to(self.ctx.device, non_blocking=True)
+        inputs = batch["input"].to(self.ctx.device, non_blocking=True).contiguous(memory_format=self.memory_format)
         labels = batch["labels"].to(self.ctx.device, non_blocking=True)
         self.ddp.train()
         with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
@@ -527,7 +531,7 @@ def torch_predictor(model: torch.nn.Module, device: torch.device, amp_dtype: tor
         was_training = model.training
         model.eval()
         with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-            logits = model(torch.from_numpy(tensor)[None].to(device))
+            logits = model(torch.from_numpy(tensor)[None].to(device).contiguous(memory_format=torch.channels_last))
         model.train(was_training)
         probs = logits.float().softmax(1)[0]
         confidence, labels = probs.max(0)
