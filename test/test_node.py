@@ -394,7 +394,7 @@ def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_mode
 
 
 @pytest.mark.ros
-def test_odometry_twist_skews_deskewed_scans_before_projection(tmp_path, kitti_model, kitti_scans, kitti_node):
+def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_projection(tmp_path, kitti_model, kitti_scans, kitti_node):
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import PointCloud2
@@ -409,20 +409,32 @@ def test_odometry_twist_skews_deskewed_scans_before_projection(tmp_path, kitti_m
         "skew.odometry_topic": "/odom"}, remaps={"__node": "fmvnet_skew"})
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     received = []
-    sub = peer.node.create_subscription(PointCloud2, "/fmvnet_skew/output/labels", received.append, qos)
     pub = peer.node.create_publisher(PointCloud2, "/fmvnet_skew/input/points", qos)
     odom_pub = peer.node.create_publisher(Odometry, "/odom", 10)
+    sub = None
+    cloud = _kitti_cloud(points, ring)
     try:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (pub.get_subscription_count() and sub.get_publisher_count()
-                                                   and odom_pub.get_subscription_count()):
+        while time.monotonic() < deadline and not (pub.get_subscription_count() and odom_pub.get_subscription_count()):
             time.sleep(0.1)
+        # Nobody subscribes to any output yet: the scan is counted as idle and not processed.
+        pub.publish(array_message(cloud, 1_600_000_001_900_000_000, "velodyne"))
+        deadline = time.monotonic() + 10
+        idle = None
+        while time.monotonic() < deadline and idle != "1":
+            idle = next((kv.value for m in peer.received["/diagnostics"] for st in m.status
+                         if st.name.startswith("fmvnet_skew") for kv in st.values if kv.key == "total idle"), None)
+            time.sleep(0.2)
+        assert idle == "1", node.stderr_text()
+        sub = peer.node.create_subscription(PointCloud2, "/fmvnet_skew/output/labels", received.append, qos)
+        while time.monotonic() < deadline + 30 and not sub.get_publisher_count():
+            time.sleep(0.1)
+        time.sleep(0.5)
         odom = Odometry()
         odom.twist.twist.angular.z, odom.twist.twist.linear.x = angular[2], linear[0]
         for _ in range(5):
             odom_pub.publish(odom)
             time.sleep(0.1)
-        cloud = _kitti_cloud(points, ring)
         pub.publish(array_message(cloud, 1_600_000_002_000_000_000, "velodyne"))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not received:
@@ -436,6 +448,8 @@ def test_odometry_twist_skews_deskewed_scans_before_projection(tmp_path, kitti_m
         assert not np.array_equal(labels, _offline(kitti_model, points, ring)[0])
         assert "skewing deskewed input back with the twist of /odom" in node.stderr_text()
     finally:
-        for entity in (sub, pub, odom_pub):
-            (peer.node.destroy_subscription if entity is sub else peer.node.destroy_publisher)(entity)
+        if sub is not None:
+            peer.node.destroy_subscription(sub)
+        peer.node.destroy_publisher(pub)
+        peer.node.destroy_publisher(odom_pub)
         assert node.stop() == 0
