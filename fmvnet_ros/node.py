@@ -30,7 +30,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
@@ -38,7 +38,7 @@ from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline
 from fmvnet_ros import health
-from fmvnet_ros.messages import cloud_message, message_fields
+from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
 from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
 from fmvnet_ros.scan_io import (InputScan, InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
                                 write_labelled)
@@ -182,10 +182,12 @@ class FmvnetNode(Node):
             )
 
         self._lock = threading.Condition()
-        self._pending: PointCloud2 | None = None
+        self._pending: bytes | None = None
         self._running = True
         in_qos = _qos(params["qos.input.reliability"], params["qos.input.depth"])
-        self._subscription = self.create_subscription(PointCloud2, "~/input/points", self._on_cloud, in_qos)
+        self._subscription = self.create_subscription(
+            PointCloud2, "~/input/points", self._on_cloud, in_qos, raw=True
+        )
         self.create_timer(params["diagnostics.period_s"], self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
         self._worker.start()
@@ -283,7 +285,8 @@ class FmvnetNode(Node):
             np.array([twist.linear.x, twist.linear.y, twist.linear.z]),
         )
 
-    def _on_cloud(self, msg: PointCloud2) -> None:
+    def _on_cloud(self, raw: bytes) -> None:
+        """Keep the newest serialized scan; the worker parses it (a view of these bytes, no copy)."""
         self._health.received()
         if not any(pub.get_subscription_count() for pub in self._outputs):
             self._health.idle()
@@ -291,7 +294,7 @@ class FmvnetNode(Node):
         with self._lock:
             if self._pending is not None:
                 self._health.dropped()
-            self._pending = msg
+            self._pending = raw
             self._lock.notify()
 
     def _work(self) -> None:
@@ -301,13 +304,19 @@ class FmvnetNode(Node):
                     self._lock.wait(0.2)
                 if not self._running:
                     return
-                msg, self._pending = self._pending, None
+                raw, self._pending = self._pending, None
+            start = time.perf_counter()
             try:
-                self._process(msg)
+                cloud = parse_cloud(raw)
+            except CdrError as err:
+                self._reject(None, "cdr", str(err))
+                continue
+            try:
+                self._process(cloud, start)
             except ScanRejected as err:
-                self._reject(msg, err.kind, str(err))
+                self._reject(cloud.header, err.kind, str(err))
             except Exception:  # keep serving the next scan; the first failure is shown in full
-                self._reject(msg, "processing_error", traceback.format_exc())
+                self._reject(cloud.header, "processing_error", traceback.format_exc())
 
     def stop(self) -> None:
         with self._lock:
@@ -315,22 +324,23 @@ class FmvnetNode(Node):
             self._lock.notify()
         self._worker.join(timeout=10.0)
 
-    def _reject(self, msg: PointCloud2, kind: str, reason: str) -> None:
+    def _reject(self, header: Header | None, kind: str, reason: str) -> None:
         self._health.rejected(kind)
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if kind not in self._logged_kinds:
             self._logged_kinds.add(kind)
+            scan = "scan" if header is None else (
+                f"scan (stamp {header.stamp.sec + header.stamp.nanosec * 1e-9:.6f}, frame '{header.frame_id}')")
             self.get_logger().error(
-                f"skipped scan (stamp {stamp:.6f}, frame '{msg.header.frame_id}'): [{kind}] {reason} "
+                f"skipped {scan}: [{kind}] {reason} "
                 f"-- later scans with this problem are only counted in /diagnostics"
             )
 
     # --- processing ---------------------------------------------------------------------------
 
-    def _process(self, msg: PointCloud2) -> None:
-        start = time.perf_counter()
+    def _process(self, cloud: RawCloud, start: float) -> None:
         scan = read_scan(
-            msg.data, message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian, self._settings
+            cloud.data, cloud.fields, cloud.width, cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian,
+            self._settings,
         )
         self._check_intensity(scan)
         points = self._skewed(scan)
@@ -342,7 +352,7 @@ class FmvnetNode(Node):
         inferred = time.perf_counter()
         labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
         assigned = time.perf_counter()
-        self._publish(msg, scan, labels, confidence, prepared.image.values[0], label_image)
+        self._publish(cloud, scan, labels, confidence, prepared.image.values[0], label_image)
         done = time.perf_counter()
 
         timings = {
@@ -355,7 +365,7 @@ class FmvnetNode(Node):
             "total": (done - start) * 1e3,
         }
         now = self.get_clock().now().nanoseconds * 1e-9
-        latency_ms = (now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)) * 1e3
+        latency_ms = (now - (cloud.header.stamp.sec + cloud.header.stamp.nanosec * 1e-9)) * 1e3
         self._health.processed(timings["total"], latency_ms)
         if self._timing_pubs:
             for stage, value in timings.items():
@@ -384,25 +394,25 @@ class FmvnetNode(Node):
             rel_time = skewing.relative_time_from_azimuth(scan.points, self._scan_period)
         return skewing.skew(scan.points, rel_time, *self._twist)
 
-    def _publish(self, msg, scan, labels, confidence, range_image, label_image) -> None:
+    def _publish(self, cloud, scan, labels, confidence, range_image, label_image) -> None:
         if self._labels_pub.get_subscription_count():
             layout, buffer = write_labelled(scan, labels, confidence, self._packed_colors)
             self._labels_pub.publish(
-                cloud_message(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height, msg.is_dense)
+                cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.width, cloud.height, cloud.is_dense)
             )
         if self._filtered_pub.get_subscription_count():
             keep = filtered_mask(scan, labels, self._filtered_ids, self._crop_box)
             count, buffer = write_filtered(scan, keep)
-            self._filtered_pub.publish(cloud_message(msg.header, scan.fields, scan.point_step, buffer, count))
+            self._filtered_pub.publish(cloud_message(cloud.header, scan.fields, scan.point_step, buffer, count))
         if self._range_pub.get_subscription_count():
             values = np.ascontiguousarray(range_image, dtype=np.float32)
-            self._range_pub.publish(self._image(msg, values, "32FC1"))
+            self._range_pub.publish(self._image(cloud, values, "32FC1"))
         if self._label_image_pub.get_subscription_count():
-            self._label_image_pub.publish(self._image(msg, self._colors[label_image], "rgb8"))
+            self._label_image_pub.publish(self._image(cloud, self._colors[label_image], "rgb8"))
 
     @staticmethod
-    def _image(msg, values: np.ndarray, encoding: str) -> Image:
-        image = Image(header=msg.header, height=values.shape[0], width=values.shape[1], encoding=encoding,
+    def _image(cloud, values: np.ndarray, encoding: str) -> Image:
+        image = Image(header=cloud.header, height=values.shape[0], width=values.shape[1], encoding=encoding,
                       is_bigendian=0, step=values.strides[0])
         image.data = values.tobytes()
         return image

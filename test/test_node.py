@@ -96,6 +96,29 @@ rclpy = pytest.importorskip("rclpy")
 from fmvnet_ros.messages import array_message, message_array  # noqa: E402
 
 
+@pytest.mark.parametrize("frame_id", ["", "a", "abc", "velodyne_top"])  # every string alignment
+def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, frame_id):
+    from rclpy.serialization import serialize_message
+
+    from fmvnet_ros.messages import CdrError, parse_cloud
+
+    points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")[:5000]
+    cloud = _kitti_cloud(points, np.arange(len(points)) % 64)
+    msg = array_message(cloud, 1_600_000_000_123_456_789, frame_id)
+    msg.is_dense = True
+    raw = serialize_message(msg)
+    parsed = parse_cloud(raw)
+    assert (parsed.header.frame_id, parsed.header.stamp.sec, parsed.header.stamp.nanosec) == (
+        frame_id, 1_600_000_000, 123_456_789)
+    assert (parsed.height, parsed.width, parsed.point_step, parsed.row_step, parsed.is_bigendian,
+            parsed.is_dense) == (1, len(points), 22, 22 * len(points), False, True)
+    assert [(f.name, f.offset, f.datatype, f.count) for f in parsed.fields] == [
+        (f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    assert parsed.data.obj is raw and bytes(parsed.data) == bytes(msg.data)
+    with pytest.raises(CdrError, match="ends after"):
+        parse_cloud(raw[:-100])
+
+
 def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     cloud = np.zeros(len(points), dtype=KITTI_DTYPE)
     for i, name in enumerate(("x", "y", "z", "intensity")):
