@@ -171,6 +171,7 @@ class FmvnetNode(Node):
         )
         self._logged_kinds: set[str] = set()
         self._intensity_warned = False
+        self._renamed_logged = False
 
         self._twist: tuple[np.ndarray, np.ndarray] | None = None
         if params["skew.odometry_topic"]:
@@ -397,6 +398,12 @@ class FmvnetNode(Node):
     def _publish(self, cloud, scan, labels, confidence, range_image, label_image) -> None:
         if self._labels_pub.get_subscription_count():
             layout, buffer = write_labelled(scan, labels, confidence, self._packed_colors)
+            if layout.renamed and not self._renamed_logged:
+                self._renamed_logged = True
+                self.get_logger().info(
+                    f"input field(s) {', '.join(layout.renamed)} kept in ~/output/labels as "
+                    + ", ".join(f"input_{name}" for name in layout.renamed)
+                )
             self._labels_pub.publish(
                 cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.width, cloud.height, cloud.is_dense)
             )

@@ -12,6 +12,7 @@ Nothing here imports ROS: the functions take the message's layout fields as plai
 from __future__ import annotations
 
 import array
+import dataclasses
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Sequence
@@ -141,13 +142,6 @@ def read_scan(
             f"no intensity field '{settings.intensity_field}' (parameter intensity_field; "
             f"fields: {', '.join(names)})",
         )
-    clash = [name for name in OUTPUT_FIELDS if name in names]
-    if clash:
-        raise ScanRejected(
-            "field_clash",
-            f"the input already has field(s) {', '.join(clash)}, which the labelled output adds",
-        )
-
     points = _xyzi(cloud, settings.intensity_field)
     if settings.intensity_scale != 1.0:
         points[:, 3] *= np.float32(settings.intensity_scale)
@@ -239,6 +233,7 @@ class LabelledLayout:
     fields: tuple[pc.Field, ...]
     point_step: int
     input_step: int
+    renamed: tuple[str, ...] = ()  # input fields published as input_<name> (e.g. a ground-truth label)
 
     @cached_property
     def dtype(self) -> np.dtype:
@@ -249,15 +244,25 @@ class LabelledLayout:
 def labelled_layout(fields: tuple[pc.Field, ...], input_step: int) -> LabelledLayout:
     """The input fields at their offsets, then FLOAT32 rgb, FLOAT32 confidence, UINT16 label.
 
-    The appended block starts 4-byte aligned; the point is padded to a multiple of 4 bytes.
+    An input field that has one of those names (kitti2bag's ground-truth ``label``, a coloured
+    cloud's ``rgb``) keeps its bytes and is declared as ``input_<name>``. The appended block
+    starts 4-byte aligned; the point is padded to a multiple of 4 bytes.
     """
+    renamed = tuple(f.name for f in fields if f.name in OUTPUT_FIELDS)
+    fields = tuple(dataclasses.replace(f, name=f"input_{f.name}") if f.name in renamed else f for f in fields)
+    names = [f.name for f in fields]
+    if len(set(names)) != len(names):
+        raise ScanRejected(
+            "field_clash", f"renaming input field(s) {', '.join(renamed)} to input_<name> clashes with "
+            f"fields already there ({', '.join(names)})"
+        )
     base = -(-input_step // 4) * 4
     extra = (
         pc.Field("rgb", base, pc.FLOAT32),
         pc.Field("confidence", base + 4, pc.FLOAT32),
         pc.Field("label", base + 8, pc.UINT16),
     )
-    return LabelledLayout(fields=tuple(fields) + extra, point_step=base + 12, input_step=input_step)
+    return LabelledLayout(fields=fields + extra, point_step=base + 12, input_step=input_step, renamed=renamed)
 
 
 def write_labelled(

@@ -121,6 +121,25 @@ def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kit
     assert count == keep.sum() and bytes(filtered) == raw[keep].tobytes()
 
 
+def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
+    from fmvnet_core.readers import read_kitti_labels
+
+    points, ring = kitti
+    truth = read_kitti_labels(kitti_sequence / "labels" / "000000.label", len(points)) & 0xFFFF
+    dtype = _layout(["x", "y", "z", "intensity", "ring", "label"], ["<f4"] * 4 + ["<u2", "<u2"],
+                    [0, 4, 8, 12, 16, 18], 20)  # kitti2bag: ground truth in a uint16 'label'
+    cloud = _xyzi(points, dtype)
+    cloud["ring"], cloud["label"] = ring, truth
+    scan = _read(cloud)
+    predicted = (np.arange(len(points)) % 20).astype(np.uint16)
+    layout, buffer = write_labelled(scan, predicted, np.ones(len(points), np.float32),
+                                    pc.pack_rgb(np.zeros((20, 3), np.uint8)))
+    assert layout.renamed == ("label",)
+    out = np.frombuffer(buffer, dtype=layout.dtype)
+    np.testing.assert_array_equal(out["input_label"], truth)
+    np.testing.assert_array_equal(out["label"], predicted)
+
+
 def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
     points, _ = kitti
     dtype = _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)
