@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
 import re
 import subprocess
@@ -14,6 +16,7 @@ import pytest
 import torch
 import yaml
 
+from fmvnet_core.commands.eval_model import run_model
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
@@ -170,7 +173,7 @@ def _parameters(trainer: Trainer) -> list[torch.Tensor]:
 
 
 @pytest.mark.slow
-def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path):
+def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path, capsys):
     torch.set_num_threads(2)
     def config(out: str, **run) -> TrainConfig:
         data = _config(kitti_sequence, tmp_path / out, **run)
@@ -195,6 +198,15 @@ def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path):
     assert untimed[0] == untimed[1]  # per-epoch losses and learning rates too
     csv_rows = (tmp_path / "split" / "metrics.csv").read_text().splitlines()
     assert len(csv_rows) == 2 and "loss_total" in csv_rows[0]
+    # fmvnet eval on the checkpoint: per-point IoU of all 19 classes on a real labelled scan.
+    args = argparse.Namespace(source=tmp_path / "split" / "checkpoints" / "last.pt", data=kitti_sequence,
+                              scans="2", json=True, setting=None)
+    capsys.readouterr()
+    assert run_model(args) == 0
+    scores = json.loads(capsys.readouterr().out)
+    assert scores["scans"] == ["000002"] and scores["setting"] == "su_sk_knni" and len(scores["iou"]) == 19
+    assert scores["points"] == int((dataset_config("semantickitti").classes.to_train(SemanticKittiSequence(kitti_sequence, "2")[0].labels) > 0).sum())
+    assert 0.0 <= scores["miou"] <= 1.0
 
 
 @pytest.mark.slow

@@ -18,7 +18,6 @@ from ..datasets import ScanSequence
 from ..metrics import ConfusionMatrix
 from ..pipeline import Pipeline, PipelineConfig
 from ..readers import DataError
-from ..rings import ring_indices
 from .setting import parse_setting, scan_points
 
 Predictor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -48,10 +47,8 @@ def evaluate_sequences(
             scan, points = scan_points(sequence, index, parsed)
             if scan.labels is None:
                 raise DataError(f"{sequence.dataset} scan {scan.scan_id}: no labels to evaluate against")
-            ring = scan.ring_index
-            if pipeline_config.projection == "su++" and ring is None:
-                ring = ring_indices(points, max_rings=pipeline_config.height).ring_index
-            prepared = pipeline.preprocess(points, ring)
+            # Without stored rings the pipeline runs RIG (Alg. 1) on the points in sensor order.
+            prepared = pipeline.preprocess(points, scan.ring_index)
             label_image, confidence_image = predict(prepared.tensor)
             labels, _ = pipeline.postprocess(prepared, label_image, confidence_image)
             scan_matrix = ConfusionMatrix(num_classes)

@@ -261,6 +261,11 @@ class Trainer:
         self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
         model = create_model(self.arch, self.classes.num_classes, in_channels=6, stem=self.stem,
                              drop_path_rate=model_cfg.get("drop_path_rate"))
+        if model_cfg.get("init"):  # start from another run's weights (fine-tuning), not a resume
+            init = torch.load(model_cfg["init"], map_location="cpu", weights_only=True)
+            if (init["arch"], init["num_classes"]) != (self.arch, self.classes.num_classes):
+                raise ValueError(f"model.init {model_cfg['init']}: a {init['arch']} of {init['num_classes']} classes")
+            model.load_state_dict(init["model"])
         # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
         # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
         self.memory_format = torch.channels_last if run["channels_last"] else torch.contiguous_format
