@@ -42,21 +42,23 @@ def is_bag(path: Path) -> bool:
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
-def _first_fields(bag: Path, topic: str) -> tuple[str, ...]:
+def _holds(bag: Path, topic: str, wanted: str) -> bool:
+    """Whether some cloud of ``topic`` has ground truth (``label``, no ``confidence``) or
+    predictions (``label`` and ``confidence``); unlabelled scans may come first."""
     for cloud in read_clouds(bag, topic):
-        return cloud.cloud.dtype.names
-    return ()
+        names = cloud.cloud.dtype.names
+        if "confidence" in names:
+            return wanted == "prediction"  # a labelled-output topic: its clouds all look alike
+        if "label" in names:
+            return wanted == "truth"
+    return False
 
 
 def _find_topic(bag: Path, wanted: str, chosen: str | None) -> str:
-    """The cloud topic holding ground truth (``label`` without ``confidence``) or predictions."""
+    """The cloud topic holding ground truth or predictions (see :func:`_holds`)."""
     if chosen is not None:
         return chosen
-    found = []
-    for topic in cloud_topics(bag):
-        names = _first_fields(bag, topic)
-        if "label" in names and (("confidence" in names) == (wanted == "prediction")):
-            found.append(topic)
+    found = [topic for topic in cloud_topics(bag) if _holds(bag, topic, wanted)]
     if len(found) != 1:
         kind = "predicted labels (label + confidence fields)" if wanted == "prediction" else "ground-truth labels (a label field, no confidence)"
         raise BagError(
@@ -76,8 +78,8 @@ def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_top
     matrix = ConfusionMatrix(classes.num_classes)
     scans = 0
     for truth in read_clouds(truth_bag, truth_topic):
-        if truth.stamp_ns not in predictions:
-            continue
+        if truth.stamp_ns not in predictions or "label" not in truth.cloud.dtype.names:
+            continue  # a scan without a prediction, or without ground truth (KITTI scans 3-5 here)
         predicted = predictions[truth.stamp_ns]
         if len(predicted) != len(truth.cloud):
             raise DataError(

@@ -53,6 +53,8 @@ STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"
 NODE_PARAMS_FILE = "fmvnet_node.yaml"
 #: The node must come up (load the model, warm up, match topics) within this many seconds.
 STARTUP_TIMEOUT_S = 120.0
+#: After the last labelled cloud, how long to wait for the node's last per-stage timings.
+STAGE_WAIT_S = 3.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -331,6 +333,7 @@ class _Recorder:
         self.float_type = Float64
         from fmvnet_ros.node import STAGES
 
+        self.stage_names = STAGES
         for stage in STAGES:
             node.create_subscription(Float64, STAGE_TOPIC + f"{stage}_ms", self._stage_callback(stage), 50)
 
@@ -344,11 +347,22 @@ class _Recorder:
         def record(msg) -> None:
             with self.lock:
                 self.stages.setdefault(stage, []).append(float(msg.data))
+                self.lock.notify_all()
 
         return record
 
     def ready(self) -> bool:
         return self.publisher.get_subscription_count() > 0 and self.subscription.get_publisher_count() > 0
+
+    def wait_for_stages(self, timeout: float) -> None:
+        """Wait until every stage topic has one figure per labelled cloud received (or timeout)."""
+        deadline = time.perf_counter() + timeout
+        with self.lock:
+            while any(len(self.stages.get(s, ())) < len(self.outputs) for s in self.stage_names):
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return
+                self.lock.wait(min(left, 0.05))
 
     def wait_for(self, stamp: int, timeout: float) -> bool:
         deadline = time.perf_counter() + timeout
@@ -430,6 +444,7 @@ def replay_live(
         if clouds:  # the last results may still be on their way
             last = bags.header_stamp_ns(clouds[-1].data)
             recorder.wait_for(last, timeout)
+        recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
         with recorder.lock:
             outputs = dict(recorder.outputs)
             summary.stage_ms = {k: list(v) for k, v in recorder.stages.items()}

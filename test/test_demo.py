@@ -1,0 +1,72 @@
+"""``fmvnet demo``: simulated sequence -> bag -> live node -> labelled bag, latency, IoU, PNGs."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bag_helpers import random_model
+from fmvnet_core.bags import bag_topics, read_clouds
+from fmvnet_core.engine import read_metadata
+from fmvnet_ros.commands.replay import OUTPUT_TOPIC, SHIPPED_MODEL
+from ros_helpers import REPO, domain_id
+
+
+def _png_size(path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["random_init", "shipped"])
+def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which):
+    if which == "shipped":
+        if not (REPO / SHIPPED_MODEL).is_file():
+            pytest.skip(f"{SHIPPED_MODEL} is not there yet (the training engineer ships it)")
+        model_args, width = [], int(read_metadata(REPO / SHIPPED_MODEL).pipeline["width"])
+    else:
+        model_args, width = ["--model", str(random_model(tmp_path_factory, kitti_sequence)), "-p", "max_points:=200000"], 256
+    out = tmp_path / "demo"
+    started = time.monotonic()
+    # As a user runs it: the CLI in its own process, from the source tree (finds the shipped model).
+    result = subprocess.run(
+        [sys.executable, "-m", "fmvnet_ros.cli", "demo", "--out", str(out), "--scans", "3",
+         "--domain-id", str(domain_id()), *model_args],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    elapsed = time.monotonic() - started
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert elapsed < 120, f"the demo took {elapsed:.0f} s"
+    summary = json.loads((out / "latency.json").read_text())
+    assert (summary["published"], summary["received"], summary["dropped"]) == (3, 3, 0)
+    assert summary["latency_ms"]["n"] == 3
+    topics = bag_topics(out / "labelled_bag")
+    assert topics[OUTPUT_TOPIC] == ("sensor_msgs/msg/PointCloud2", 3)
+    assert topics["/velodyne_points"][1] == 3 and topics["/tf"][1] == 3
+    for labelled, source in zip(read_clouds(out / "labelled_bag", OUTPUT_TOPIC), read_clouds(out / "input_bag")):
+        assert len(labelled.cloud) == len(source.cloud) > 100_000
+        assert (labelled.cloud["ring"] == source.cloud["ring"]).all()
+    for name in ("range", "predicted_labels", "ground_truth"):
+        assert _png_size(out / f"{name}.png") == (width, 64 * 4)
+    assert "mIoU" in (out / "iou.txt").read_text()
+    for text in ("labelled bag:", "latency table:", "range image:", "end-to-end"):
+        assert text in result.stdout
+
+
+def test_demo_without_the_shipped_model_says_so(tmp_path, monkeypatch, capsys):
+    from fmvnet_ros.cli import main as fmvnet
+
+    if (REPO / SHIPPED_MODEL).is_file():
+        pytest.skip(f"{SHIPPED_MODEL} exists: the demo runs with it")
+    monkeypatch.chdir(tmp_path)
+    assert fmvnet(["demo", "--out", str(tmp_path / "demo")]) == 1
+    err = capsys.readouterr().err
+    assert SHIPPED_MODEL in err and "--model" in err
+    assert not (tmp_path / "demo").exists()

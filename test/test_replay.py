@@ -1,0 +1,143 @@
+"""fmvnet replay on the six real scans: offline, and live through the node process over DDS."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bag_helpers import random_model
+from fmvnet_core.bags import read_clouds
+from fmvnet_core.config import dataset_config
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.engine import InferenceEngine
+from fmvnet_core.metrics import ConfusionMatrix
+from fmvnet_core.pipeline import Pipeline
+from fmvnet_core.pointcloud import pack_rgb
+from fmvnet_core.rings import ring_indices
+from fmvnet_ros.cli import main as fmvnet
+from fmvnet_ros.commands.replay import OUTPUT_TOPIC
+from ros_helpers import domain_id
+
+INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")
+# 64 x 256 test models see all ~124k points of a scan; the node's default cap (2 x rings x width)
+# is meant for full-width models.
+MAX_POINTS = ["-p", "max_points:=200000"]
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory, kitti_sequence):
+    return random_model(tmp_path_factory, kitti_sequence)
+
+
+@pytest.fixture(scope="module")
+def scan_bag(tmp_path_factory, kitti_sequence):
+    out = tmp_path_factory.mktemp("replay") / "seq00"
+    assert fmvnet(["kitti2bag", str(kitti_sequence), str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def offline(scan_bag, model, tmp_path_factory):
+    out = tmp_path_factory.mktemp("offline") / "labelled"
+    assert fmvnet(["replay", str(scan_bag), "--model", str(model), "--out", str(out), *MAX_POINTS]) == 0
+    return out
+
+
+def _summary(capsys) -> dict:
+    text = capsys.readouterr().out
+    return json.loads(text[text.index("{"):])
+
+
+def test_offline_replay_labels_every_scan_like_the_pipeline(offline, scan_bag, model, kitti_sequence):
+    inputs = list(read_clouds(scan_bag))
+    outputs = list(read_clouds(offline, OUTPUT_TOPIC))
+    assert len(outputs) == len(inputs) == 6
+    # the labelled bag also holds everything the input bag held
+    assert [c.cloud.tobytes() for c in read_clouds(offline, "/velodyne_points")] == [c.cloud.tobytes() for c in inputs]
+
+    engine = InferenceEngine(model)
+    pipeline = Pipeline(engine.pipeline_config)
+    palette = pack_rgb(engine.metadata.colors_array)
+    sequence = SemanticKittiSequence(kitti_sequence)
+    for index, (source, labelled) in enumerate(zip(inputs, outputs)):
+        assert (labelled.stamp_ns, labelled.frame_id) == (source.stamp_ns, source.frame_id)
+        for name in INPUT_FIELDS:
+            assert np.array_equal(labelled.cloud[name], source.cloud[name]), name
+        # Independent path: the scan file -> RIG -> pipeline -> model -> NLA.
+        scan = sequence[index]
+        prepared = pipeline.preprocess(scan.points, ring_indices(scan.points).ring_index)
+        label_image, confidence_image = engine.run(prepared.tensor)
+        labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+        assert np.array_equal(labelled.cloud["label"], labels)
+        assert np.array_equal(labelled.cloud["confidence"], confidence)
+        assert np.array_equal(labelled.cloud["rgb"].view(np.uint32), palette[labels])
+        assert len(np.unique(labels)) > 1  # a random model still predicts several classes
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_live_replay_through_the_node_matches_offline(offline, scan_bag, model, tmp_path, capsys):
+    out = tmp_path / "live"
+    code = fmvnet([
+        "replay", str(scan_bag), "--model", str(model), "--out", str(out), "--live", "--lockstep",
+        "--domain-id", str(domain_id()), "--timeout", "60", "--json", *MAX_POINTS,
+    ])
+    summary = _summary(capsys)
+    assert code == 0, summary
+    assert (summary["published"], summary["received"], summary["dropped"]) == (6, 6, 0)
+    latency = summary["latency_ms"]
+    assert latency["n"] == 6 and 0 < latency["min"] <= latency["median"] <= latency["p90"] <= latency["max"]
+    # the node's own per-stage timings came back over its debug topics
+    assert summary["stage_ms"]["inference"]["n"] == 6
+    assert summary["stage_ms"]["total"]["median"] < latency["median"]
+    live = sorted(read_clouds(out, OUTPUT_TOPIC), key=lambda c: c.stamp_ns)
+    recorded = list(read_clouds(offline, OUTPUT_TOPIC))
+    assert [c.stamp_ns for c in live] == [c.stamp_ns for c in recorded]
+    for got, expected in zip(live, recorded):
+        assert got.cloud.dtype == expected.cloud.dtype
+        assert got.cloud.tobytes() == expected.cloud.tobytes()  # the node's output, byte for byte
+
+
+def test_replay_without_a_model_says_what_to_do(scan_bag, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    missing = tmp_path / "nope.onnx"
+    assert fmvnet(["replay", str(scan_bag), "--model", str(missing), "--out", str(tmp_path / "x")]) == 1
+    assert f"model file not found: {missing}" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def _expected_matrix(kitti_sequence, labelled_bag) -> ConfusionMatrix:
+    """Ground truth straight from the .label files against the labelled bag's predictions."""
+    classes = dataset_config("semantickitti").classes
+    sequence = SemanticKittiSequence(kitti_sequence)
+    matrix = ConfusionMatrix(classes.num_classes)
+    outputs = list(read_clouds(labelled_bag, OUTPUT_TOPIC))
+    for index in range(len(sequence)):
+        scan = sequence[index]
+        if scan.labels is not None:
+            matrix.update(classes.to_train(scan.labels), outputs[index].cloud["label"])
+    return matrix
+
+
+@pytest.mark.parametrize("two_bags", [False, True])
+def test_eval_of_a_labelled_bag(offline, scan_bag, kitti_sequence, capsys, two_bags):
+    bags_args = [str(scan_bag), str(offline)] if two_bags else [str(offline)]
+    assert fmvnet(["eval", *bags_args, "--json"]) == 0
+    scores = _summary(capsys)
+    expected = _expected_matrix(kitti_sequence, offline)
+    assert scores["scans"] == 3  # scans 000000-000002 have ground truth
+    assert scores["points"] == int(expected.counts.sum()) > 300_000
+    names = dataset_config("semantickitti").classes.names
+    iou = expected.iou()
+    assert scores["iou"] == {names[c]: pytest.approx(iou[c]) for c in expected.scored_classes}
+    assert scores["miou"] == pytest.approx(expected.miou())
+    assert fmvnet(["eval", *bags_args]) == 0
+    table = capsys.readouterr().out
+    assert "3 scans" in table and "mIoU" in table and "car" in table
+
+
+def test_eval_needs_both_kinds_of_label(scan_bag, capsys):
+    assert fmvnet(["eval", str(scan_bag)]) == 1  # ground truth only, no predictions
+    assert "predicted labels" in capsys.readouterr().err
