@@ -56,7 +56,7 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
     for name in ("range", "predicted_labels", "ground_truth"):
         assert _png_size(out / f"{name}.png") == (width, 64 * 4)
     assert "mIoU" in (out / "iou.txt").read_text()
-    for text in ("labelled bag:", "latency table:", "range image:", "end-to-end"):
+    for text in ("labelled bag:", "latency table:", "image:", "end-to-end"):
         assert text in result.stdout
 
 

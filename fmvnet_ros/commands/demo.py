@@ -140,6 +140,6 @@ def run(args: argparse.Namespace) -> int:
     if matrix is not None:
         print(f"IoU table:     {out / 'iou.txt'}")
     for path in images:
-        print(f"range image:   {path}")
+        print(f"image:         {path}")
     print(f"done in {time.perf_counter() - started:.1f} s")
     return 0 if summary.received == summary.published else 3
