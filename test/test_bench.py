@@ -25,7 +25,7 @@ def test_bench_json_without_inference(kitti_sequence, tmp_path, capsys):
                    "--no-inference", "--png", str(png)]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["scans"] == 6 and result["repeat"] == 2
-    assert result["preprocess_size"] == "64x1024"
+    assert result["preprocess_size"] == "64x1024" and result["preprocess_clock"] == "wall"
     assert result["points_median"] > 120_000
     assert set(result["preprocess"]) == set(PREPROCESS_TOTALS)
     for figures in (*result["preprocess"].values(), *result["preprocess_stages"].values()):

@@ -23,6 +23,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime intra-op threads (0 = its default)")
     parser.add_argument("--repeat", type=int, default=3, help="times each scan is processed (default 3)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="node parameter override")
+    parser.add_argument("--cpu-time", action="store_true",
+                        help="time the pre-processing table in process CPU time (fairer on a loaded machine; "
+                             "the node path stays wall time: inference runs on several threads)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
 
@@ -165,12 +169,13 @@ def run_bench(args: argparse.Namespace) -> dict:
     if args.height or args.width:
         config = dataclasses.replace(config, height=args.height or config.height, width=args.width or config.width)
 
+    clock = time.process_time if args.cpu_time else time.perf_counter
     pre: dict[str, list[float]] = {}
     node: dict[str, list[float]] = {}
     scans = [_points(m) for m in messages]
     for _ in range(args.repeat):
         for msg, points in zip(messages, scans):
-            for stage, times in stage_times(points, config, repeats=1).items():
+            for stage, times in stage_times(points, config, 1, clock).items():
                 pre.setdefault(stage, []).extend(times)
             if labeller is not None:
                 try:
@@ -185,6 +190,7 @@ def run_bench(args: argparse.Namespace) -> dict:
         "repeat": args.repeat,
         "points_median": int(np.median([len(p) for p in scans])),
         "preprocess_size": f"{config.height}x{config.width}",
+        "preprocess_clock": "cpu" if args.cpu_time else "wall",
         "preprocess": {name: stats(v) for name, v in totals.items()},
         "preprocess_stages": {s: stats(pre[s]) for s in PREPROCESS_STAGES},
         "inference_timed": labeller is not None,
@@ -211,7 +217,8 @@ def format_report(result: dict) -> str:
         return lines
 
     lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
-    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed)", result["preprocess"])
+    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed, {result['preprocess_clock']} time)",
+                   result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])
     if result["inference_timed"]:
         lines += table(f"node path at {result['model_size']} on {', '.join(result['providers'])} ({result['model']})",
