@@ -16,6 +16,9 @@ Both write ``--out``: a bag with every message of the input bag plus the labelle
 ``/fmvnet_node/output/labels`` (the node's ``~/output/labels`` layout: input fields, then
 ``rgb``, ``confidence``, ``label`` = train id). A labelled cloud is logged at its input's log
 time, so the bag keeps the recording's clock and order (live latencies are in the summary).
+
+Exit status: 0 when every cloud came back labelled, 3 when some were dropped or skipped
+(the labelled bag is still written), 1 on bad input or when the node cannot start.
 """
 
 from __future__ import annotations
