@@ -18,6 +18,7 @@ from fmvnet_core.bags import (
     rotation_to_quaternion,
     stamp_to_ns,
     transform_to_matrix,
+    typestore,
 )
 from fmvnet_core.commands import kitti2bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
@@ -152,7 +153,7 @@ def test_quaternions_at_every_angle():
     q = rotation_to_quaternion(rotations)
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0)
     assert (q[:, 3] >= 0).all()
-    types = __import__("fmvnet_core.bags", fromlist=["typestore"]).typestore().types
+    types = typestore().types
     for rotation, (x, y, z, w) in zip(rotations, q):
         transform = types["geometry_msgs/msg/Transform"](
             translation=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
