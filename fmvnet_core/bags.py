@@ -247,6 +247,9 @@ def open_bag_writer(out: str | Path, storage: str = "mcap") -> Iterator[BagWrite
         version=METADATA_VERSION,
         storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
     )
+    # A non-empty custom_data map: an empty one is written as ``custom_data: null``, which
+    # yaml-cpp may refuse to read as the map rosbag2 expects.
+    writer.set_custom_data("fmvnet.writer", "fmvnet_core.bags")
     try:
         writer.open()
         yield BagWriter(writer)

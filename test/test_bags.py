@@ -118,6 +118,7 @@ def test_metadata_is_valid_rosbag2(kitti_bag):
         "/tf_static": 1,
     }
     assert info["message_count"] == 13
+    assert info["custom_data"] == {"fmvnet.writer": "fmvnet_core.bags"}  # a map, never null
     for name, topic in topics.items():
         meta = topic["topic_metadata"]
         assert meta["serialization_format"] == "cdr"
