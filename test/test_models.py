@@ -14,7 +14,10 @@ from fmvnet_core.models.stems import build_stem
 NUM_CLASSES = 20
 
 
-@pytest.mark.parametrize("name", ["fast_fmvnet", "fmvnet_bn", "fmvnet"])
+@pytest.mark.parametrize(
+    "name",
+    ["fast_fmvnet", pytest.param("fmvnet_bn", marks=pytest.mark.slow), pytest.param("fmvnet", marks=pytest.mark.slow)],
+)
 def test_every_variant_gives_logits_at_input_resolution(name):
     torch.manual_seed(0)
     model = create_model(name, NUM_CLASSES)
@@ -51,15 +54,16 @@ def test_sizes_not_divisible_by_eight_still_come_back_at_input_resolution():
         assert model(torch.randn(1, 6, 20, 52)).shape == (1, NUM_CLASSES, 20, 52)
 
 
+@pytest.mark.slow  # torch's CPU backward of the 7x7 depthwise convolutions takes seconds here
 def test_aux_heads_train_and_can_be_left_out():
     torch.manual_seed(0)
     model = create_model("fast_fmvnet", NUM_CLASSES).train()
-    logits, aux = model(torch.randn(2, 6, 16, 64))
+    logits, aux = model(torch.randn(2, 6, 8, 32))
     (logits.mean() + sum(a.mean() for a in aux)).backward()
     assert all(p.grad is not None for p in model.aux_heads.parameters())
     assert model.backbone.downsamples[0][0].weight.grad is not None
     plain = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False).train()
-    assert plain(torch.randn(2, 6, 16, 64))[1] == []
+    assert plain(torch.randn(2, 6, 8, 32))[1] == []
     # the aux heads never count as inference parameters
     assert inference_parameters(model) == inference_parameters(plain) == sum(p.numel() for p in plain.parameters())
 
