@@ -196,6 +196,9 @@ class InferenceEngine:
         self.path = Path(path)
         options = ort.SessionOptions()
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        # Idle intra-op threads otherwise spin after every run and take the CPU from the
+        # pre- and post-processing that follows (measured in the node: NLA 77 -> 177 ms).
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         if threads is not None:
             if threads < 1:
                 raise ValueError(f"threads must be >= 1, got {threads}")
