@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("fmvnet_core.commands.eval", "per-class IoU of a checkpoint, ONNX model or labelled bag"),
     "kitti2bag": ("fmvnet_core.commands.kitti2bag", "write a KITTI sequence as a rosbag2 (MCAP) bag with rings"),
     "replay": ("fmvnet_ros.commands.replay", "run a bag through the pipeline, offline or live through the node"),
-    "bench": ("fmvnet_core.commands.bench", "per-stage latency over real scans or a bag"),
+    "bench": ("fmvnet_ros.commands.bench", "per-stage latency over real scans or a bag"),
     "demo": ("fmvnet_ros.commands.demo", "simulate a sequence, replay it live through the node, report"),
 }
 

@@ -13,13 +13,10 @@ No torch anywhere here: the runtime path is numpy + onnxruntime.
 
 from __future__ import annotations
 
-import dataclasses
-import os
 import sys
 import threading
 import time
 import traceback
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -32,24 +29,16 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
-from fmvnet_core import pointcloud as pc
-from fmvnet_core import skew as skewing
-from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
-from fmvnet_core.engine import InferenceEngine, ModelError
-from fmvnet_core.pipeline import Pipeline
 from fmvnet_ros import health
+from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
+from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
 from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
-from fmvnet_ros.scan_io import (InputScan, InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
-                                write_labelled)
+from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
 
 NODE_NAME = "fmvnet_node"
-STAGES = ("convert", "project", "knni", "inference", "nla", "publish", "total")
+STAGES = (*LABELLER_STAGES, "publish", "total")
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
-
-
-class StartupError(RuntimeError):
-    """The node cannot start; the message says which parameter or file is wrong."""
 
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -63,27 +52,6 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
             FloatingPointRange(from_value=float(spec.range[0]), to_value=float(spec.range[1]), step=0.0)
         ]
     return descriptor
-
-
-def resolve_model_path(value: str) -> Path:
-    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree."""
-    path = Path(value).expanduser()
-    if path.is_absolute():
-        candidates = [path]
-    else:
-        candidates = [Path.cwd() / path]
-        prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-        candidates += [Path(p) / "share" / "fmvnet_ros" / path for p in prefixes]
-        candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / path)
-        candidates.append(Path(__file__).resolve().parent.parent / path)
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise StartupError(
-        f"parameter model_path: model file {value!r} not found (looked in: "
-        + ", ".join(str(c) for c in candidates)
-        + "). Export one with `fmvnet export` and pass -p model_path:=/path/to/model.onnx"
-    )
 
 
 def _qos(reliability: str, depth: int) -> QoSProfile:
@@ -103,55 +71,11 @@ class FmvnetNode(Node):
         self._params = params
         log = self.get_logger()
 
-        model_path = resolve_model_path(params["model_path"])
-        providers = None if params["providers"] == ["auto"] else list(params["providers"])
-        try:
-            self._engine = InferenceEngine(model_path, providers, params["threads"] or None)
-        except (ModelError, ValueError) as err:
-            raise StartupError(f"parameter model_path: {err}") from err
-        meta = self._engine.metadata
-        config = self._engine.pipeline_config
-        log.info(
-            f"model {model_path} ({meta.architecture}, {meta.precision}, "
-            f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
-            f"on {', '.join(self._engine.providers)}; {meta.num_classes} classes from {meta.dataset}; "
-            f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
-            f"{config.postprocess} {config.nla_window}x{config.nla_window}"
-        )
-        if not meta.trained:
-            log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
-        self._class_names = meta.class_names
-        self._colors = meta.colors_array
-        self._packed_colors = pc.pack_rgb(self._colors)
+        self._labeller = ScanLabeller(params, log)
+        self._class_names = self._labeller.class_names
+        self._colors = self._labeller.colors
         self._filtered_ids = self._class_ids(params["filtered_classes"])
         self._crop_box = self._box(params["filtered_crop_box"])
-
-        num_rings, max_ring_points, fov, scan_period = self._sensor(params, config, meta.dataset)
-        self._pipeline = Pipeline(config)
-        self._sp_pipeline = Pipeline(
-            dataclasses.replace(config, projection="sp", fov_up_deg=fov[0], fov_down_deg=fov[1])
-        )
-        self._scan_period = scan_period
-        self._settings = InputSettings(
-            ring_field=params["ring_field"],
-            intensity_field=params["intensity_field"],
-            intensity_scale=params["intensity_scale"],
-            time_field=params["skew.time_field"] if params["skew.odometry_topic"] else "",
-            time_scale=params["skew.time_scale"],
-            num_rings=num_rings,
-            max_ring_points=max_ring_points,
-            min_points=params["min_points"],
-            max_points=params["max_points"] or 2 * num_rings * max_ring_points,
-            missing_ring=params["missing_ring"],
-        )
-        self._train_intensity_max = float(dataset_config(meta.dataset).intensity_range[1])
-        log.info(
-            f"intensity: field '{params['intensity_field']}' x intensity_scale {params['intensity_scale']:g} "
-            f"(the model was trained on {meta.dataset} intensities in "
-            f"{list(dataset_config(meta.dataset).intensity_range)}); rings: field '{params['ring_field']}', "
-            f"else the row of organised clouds, else missing_ring: {params['missing_ring']}; "
-            f"points per scan {params['min_points']}..{self._settings.max_points}"
-        )
 
         out_qos = _qos(params["qos.output.reliability"], params["qos.output.depth"])
         self._labels_pub = self.create_publisher(PointCloud2, "~/output/labels", out_qos)
@@ -170,7 +94,6 @@ class FmvnetNode(Node):
             params["diagnostics.max_processing_ms"], params["diagnostics.max_drop_ratio"]
         )
         self._logged_kinds: set[str] = set()
-        self._intensity_warned = False
         self._renamed_logged = False
 
         self._twist: tuple[np.ndarray, np.ndarray] | None = None
@@ -179,7 +102,7 @@ class FmvnetNode(Node):
             log.info(
                 f"skewing deskewed input back with the twist of {params['skew.odometry_topic']} "
                 f"(per-point time: field '{params['skew.time_field']}' x {params['skew.time_scale']:g} s, "
-                f"else azimuth over a {scan_period:g} s sweep)"
+                f"else azimuth over a {self._labeller.sensor.scan_period_s:g} s sweep)"
             )
 
         self._lock = threading.Condition()
@@ -233,49 +156,6 @@ class FmvnetNode(Node):
         if (box[:3] >= box[3:]).any():
             raise StartupError(f"parameter filtered_crop_box: minimum {box[:3].tolist()} not below maximum {box[3:].tolist()}")
         return box
-
-    def _sensor(self, params, config, dataset: str) -> tuple[int, int, tuple[float, float], float]:
-        """(rings, max points per ring, (fov up, fov down), scan period) from params or the model."""
-        log = self.get_logger()
-        trained_on = dataset_config(dataset).sensor
-        if params["sensor_profile"]:
-            try:
-                profile = sensor_profile(params["sensor_profile"])
-            except ConfigError as err:
-                raise StartupError(f"parameter sensor_profile: {err}") from err
-            source = f"sensor_profile {profile.name}"
-        else:
-            profile, source = trained_on, f"the model's training sensor {trained_on.name}"
-        num_rings = params["num_rings"] or profile.num_rings
-        if params["num_rings"]:
-            source += f", num_rings {num_rings}"
-        if params["fov_up_deg"] or params["fov_down_deg"]:
-            fov = (params["fov_up_deg"], params["fov_down_deg"])
-            if fov[0] <= fov[1]:
-                raise StartupError(f"parameters fov_up_deg {fov[0]} and fov_down_deg {fov[1]}: up must be above down")
-        else:
-            fov = (profile.fov_up_deg, profile.fov_down_deg)
-        log.info(
-            f"sensor: {num_rings} rings, vertical FOV {fov[0]:g}..{fov[1]:g} deg (from {source}); "
-            f"range image {config.height}x{config.width}"
-        )
-        if config.projection == "su++" and num_rings != config.height:
-            raise StartupError(
-                f"parameters sensor_profile/num_rings: the model needs {config.height}-row range images and "
-                f"scan unfolding gives one row per ring, but the sensor has {num_rings} rings; use a model "
-                f"exported for {num_rings} rows"
-            )
-        if profile.width != config.width:
-            log.warning(
-                f"sensor profile {profile.name} has a {profile.width}-column image but the model was exported "
-                f"for {config.width} columns; the range image uses the model's {config.width}"
-            )
-        if num_rings != trained_on.num_rings:
-            log.warning(
-                f"the model was trained on {trained_on.name} ({trained_on.num_rings} rings) and now sees a "
-                f"{num_rings}-ring sensor: expect lower accuracy than on its training data"
-            )
-        return num_rings, profile.max_ring_points, fov, profile.scan_period_s
 
     # --- callbacks --------------------------------------------------------------------------
 
@@ -339,32 +219,19 @@ class FmvnetNode(Node):
     # --- processing ---------------------------------------------------------------------------
 
     def _process(self, cloud: RawCloud, start: float) -> None:
-        scan = read_scan(
+        result = self._labeller.label(
             cloud.data, cloud.fields, cloud.width, cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian,
-            self._settings,
+            self._twist,
         )
-        self._check_intensity(scan)
-        points = self._skewed(scan)
-        converted = time.perf_counter()
-        pipeline = self._pipeline if scan.ring_index is not None else self._sp_pipeline
-        prepared = pipeline.preprocess(points, scan.ring_index)
-        inferred_start = time.perf_counter()
-        label_image, confidence_image = self._engine.run(prepared.tensor)
-        inferred = time.perf_counter()
-        labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
         assigned = time.perf_counter()
-        self._publish(cloud, scan, labels, confidence, prepared.image.values[0], label_image)
+        self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.image.values[0],
+                      result.label_image)
         done = time.perf_counter()
-
-        timings = {
-            "convert": (converted - start) * 1e3,
-            "project": prepared.timings_ms["project"] + prepared.timings_ms["tensor"],
-            "knni": prepared.timings_ms["knni"],
-            "inference": (inferred - inferred_start) * 1e3,
-            "nla": (assigned - inferred) * 1e3,
-            "publish": (done - assigned) * 1e3,
-            "total": (done - start) * 1e3,
-        }
+        # "convert" also covers parsing the serialized message, which happens before label().
+        timings = dict(result.timings_ms)
+        timings["convert"] += (assigned - start) * 1e3 - sum(result.timings_ms.values())
+        timings["publish"] = (done - assigned) * 1e3
+        timings["total"] = (done - start) * 1e3
         now = self.get_clock().now().nanoseconds * 1e-9
         latency_ms = (now - (cloud.header.stamp.sec + cloud.header.stamp.nanosec * 1e-9)) * 1e3
         self._health.processed(timings["total"], latency_ms)
@@ -373,31 +240,9 @@ class FmvnetNode(Node):
                 self._timing_pubs[stage].publish(Float64(data=float(value)))
             self._timing_pubs["latency"].publish(Float64(data=float(latency_ms)))
 
-    def _check_intensity(self, scan: InputScan) -> None:
-        if self._intensity_warned:
-            return
-        peak = float(scan.points[:, 3].max())
-        if peak > 2 * self._train_intensity_max:
-            self._intensity_warned = True
-            self.get_logger().warning(
-                f"intensity reaches {peak:g} after intensity_scale {self._params['intensity_scale']:g}, but the "
-                f"model was trained on intensities up to {self._train_intensity_max:g}: check intensity_scale "
-                f"(0-255 drivers need 1/255)"
-            )
-
-    def _skewed(self, scan: InputScan) -> np.ndarray:
-        """The points the range image is built from: skewed back when an odometry twist is known."""
-        if self._twist is None:
-            return scan.points
-        if scan.rel_time is not None:
-            rel_time = skewing.relative_time_from_field(scan.rel_time, self._scan_period)
-        else:
-            rel_time = skewing.relative_time_from_azimuth(scan.points, self._scan_period)
-        return skewing.skew(scan.points, rel_time, *self._twist)
-
     def _publish(self, cloud, scan, labels, confidence, range_image, label_image) -> None:
         if self._labels_pub.get_subscription_count():
-            layout, buffer = write_labelled(scan, labels, confidence, self._packed_colors)
+            layout, buffer = write_labelled(scan, labels, confidence, self._labeller.packed_colors)
             if layout.renamed and not self._renamed_logged:
                 self._renamed_logged = True
                 self.get_logger().info(
@@ -430,7 +275,7 @@ class FmvnetNode(Node):
             level=_LEVELS[report.level],
             name=f"{self.get_name()}: segmentation",
             message=report.message,
-            hardware_id=self._engine.path.name,
+            hardware_id=self._labeller.model_path.name,
             values=[KeyValue(key=k, value=v) for k, v in report.values.items()],
         )
         array = DiagnosticArray(status=[status])

@@ -6,7 +6,7 @@ import json
 import struct
 
 from bag_helpers import TEST_WIDTH, random_model
-from fmvnet_core.commands.bench import PREPROCESS_STAGES, PREPROCESS_TOTALS
+from fmvnet_ros.commands.bench import PREPROCESS_STAGES, PREPROCESS_TOTALS
 from fmvnet_ros.cli import main as fmvnet
 
 STATS = ("n", "min", "median", "p90", "p99", "max")

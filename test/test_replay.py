@@ -104,7 +104,7 @@ def test_replay_without_a_model_says_what_to_do(scan_bag, tmp_path, capsys, monk
     monkeypatch.chdir(tmp_path)
     missing = tmp_path / "nope.onnx"
     assert fmvnet(["replay", str(scan_bag), "--model", str(missing), "--out", str(tmp_path / "x")]) == 1
-    assert f"model file not found: {missing}" in capsys.readouterr().err
+    assert f"model file {str(missing)!r} not found" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 

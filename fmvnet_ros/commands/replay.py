@@ -24,8 +24,8 @@ Exit status: 0 when every cloud came back labelled, 3 when some were dropped or 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -40,14 +40,14 @@ import numpy as np
 import yaml
 
 from fmvnet_core import bags
-from fmvnet_core.config import config_dir, dataset_config, sensor_profile
-from fmvnet_core.engine import InferenceEngine, ModelError
-from fmvnet_core.pipeline import Pipeline
-from fmvnet_core.pointcloud import Field, pack_rgb
+from fmvnet_core.config import config_dir
+from fmvnet_core.engine import ModelError
+from fmvnet_core.pointcloud import Field
 from fmvnet_core.progress import Progress
 from fmvnet_core.readers import DataError
 from fmvnet_ros.parameters import PARAMETERS, SHIPPED_MODEL
-from fmvnet_ros.scan_io import InputSettings, ScanRejected, read_scan, write_labelled
+from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
+from fmvnet_ros.scan_io import ScanRejected, write_labelled
 
 NODE_NAME = "fmvnet_node"
 INPUT_TOPIC = f"/{NODE_NAME}/input/points"
@@ -119,72 +119,33 @@ def parse_overrides(assignments: list[str]) -> dict[str, object]:
 
 
 def resolve_model(model: str | None) -> Path:
-    """The model file: ``--model``, else the shipped model (source tree or install)."""
-    if model is not None:
-        path = Path(model)
-        if not path.is_file():
-            raise ModelError(f"model file not found: {path}")
-        return path
-    candidates = [Path(SHIPPED_MODEL), config_dir().parent / SHIPPED_MODEL]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate.resolve()
-    raise ModelError(
-        f"the shipped model {SHIPPED_MODEL} is not there yet (looked in: "
-        + ", ".join(str(c) for c in candidates)
-        + "); pass --model FILE.onnx (from `fmvnet export`)"
-    )
+    """The model file as the node finds it: ``--model``, else the shipped model."""
+    try:
+        return resolve_model_path(model or SHIPPED_MODEL)
+    except StartupError as err:
+        raise ModelError(str(err).removeprefix("parameter model_path: ")) from err
 
 
 # --- offline ---------------------------------------------------------------------------------
 
 
 class OfflineLabeller:
-    """The node's per-scan processing, with the node's parameter values, and no ROS."""
+    """The node's per-scan path (:class:`ScanLabeller` + the labelled layout) on bag messages."""
 
     def __init__(self, model: Path, values: dict[str, object]):
-        providers = None if values["providers"] == ["auto"] else list(values["providers"])
-        self.engine = InferenceEngine(model, providers, int(values["threads"]) or None)
-        config = self.engine.pipeline_config
-        # The sensor as the node resolves it: sensor_profile, else the model's training sensor.
-        name = str(values["sensor_profile"])
-        sensor = sensor_profile(name) if name else dataset_config(self.engine.metadata.dataset).sensor
-        num_rings = int(values["num_rings"]) or sensor.num_rings
-        if values["fov_up_deg"] or values["fov_down_deg"]:
-            fov = (float(values["fov_up_deg"]), float(values["fov_down_deg"]))
-        else:
-            fov = (sensor.fov_up_deg, sensor.fov_down_deg)
-        self.pipeline = Pipeline(config)
-        # As the node: clouds without rings (missing_ring: sp) go through spherical projection.
-        self.sp_pipeline = Pipeline(dataclasses.replace(config, projection="sp", fov_up_deg=fov[0], fov_down_deg=fov[1]))
-        self.settings = InputSettings(
-            ring_field=str(values["ring_field"]),
-            intensity_field=str(values["intensity_field"]),
-            intensity_scale=float(values["intensity_scale"]),
-            time_field="",
-            time_scale=float(values["skew.time_scale"]),
-            num_rings=num_rings,
-            max_ring_points=sensor.max_ring_points,
-            min_points=int(values["min_points"]),
-            max_points=int(values["max_points"]) or 2 * num_rings * config.width,
-            missing_ring=str(values["missing_ring"]),
-        )
-        self.packed_colors = pack_rgb(self.engine.metadata.colors_array)
+        self.labeller = ScanLabeller({**values, "model_path": str(model)}, logging.getLogger("fmvnet.replay"))
+        self.pipeline = self.labeller.pipeline
+        self.engine = self.labeller.engine
 
     def label(self, msg) -> tuple[object, dict[str, float]]:
         """A deserialised PointCloud2 -> (labelled PointCloud2 message, stage timings in ms)."""
         start = time.perf_counter()
         fields = tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
-        scan = read_scan(msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian, self.settings)
-        converted = time.perf_counter()
-        pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
-        prepared = pipeline.preprocess(scan.points, scan.ring_index)
-        inferred_start = time.perf_counter()
-        label_image, confidence_image = self.engine.run(prepared.tensor)
-        inferred = time.perf_counter()
-        labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+        result = self.labeller.label(
+            msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
+        )
         assigned = time.perf_counter()
-        layout, buffer = write_labelled(scan, labels, confidence, self.packed_colors)
+        layout, buffer = write_labelled(result.scan, result.labels, result.confidence, self.labeller.packed_colors)
         types = bags.typestore().types
         point_field = types["sensor_msgs/msg/PointField"]
         out = types[bags.CLOUD_TYPE](
@@ -199,15 +160,9 @@ class OfflineLabeller:
             is_dense=msg.is_dense,
         )
         done = time.perf_counter()
-        timings = {
-            "convert": (converted - start) * 1e3,
-            "project": prepared.timings_ms["project"] + prepared.timings_ms["tensor"],
-            "knni": prepared.timings_ms["knni"],
-            "inference": (inferred - inferred_start) * 1e3,
-            "nla": (assigned - inferred) * 1e3,
-            "publish": (done - assigned) * 1e3,
-            "total": (done - start) * 1e3,
-        }
+        timings = dict(result.timings_ms)
+        timings["publish"] = (done - assigned) * 1e3
+        timings["total"] = (done - start) * 1e3
         return out, timings
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bags import (
+from fmvnet_core.bags import (
     CLOUD_TYPE,
     BagError,
     cloud_from_message,
@@ -38,15 +38,18 @@ from ..bags import (
     read_raw_messages,
     scan_cloud,
 )
-from ..benchmarks.preprocess import stage_times
-from ..config import dataset_config
-from ..datasets.semantickitti import SemanticKittiSequence
-from ..engine import ModelError
-from ..pipeline import PipelineConfig
-from ..png import write_png
-from ..readers import DataError
-from ..rings import ring_indices
-from .kitti2bag import sweep_time
+from fmvnet_core.benchmarks.preprocess import stage_times
+from fmvnet_core.config import dataset_config
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.engine import ModelError
+from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.png import write_png
+from fmvnet_core.readers import DataError
+from fmvnet_core.rings import ring_indices
+from fmvnet_core.commands.kitti2bag import sweep_time
+# The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
+from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model
+from fmvnet_ros.scan_io import ScanRejected
 
 PREPROCESS_TOTALS = {
     "sp": ("sp_image", "tensor"),
@@ -139,10 +142,6 @@ def histogram_png(values_ms, path: Path, bins: int = 40, size: tuple[int, int] =
 
 
 def run_bench(args: argparse.Namespace) -> dict:
-    # The node's own per-scan path (numpy + onnxruntime; no rclpy is imported by these modules).
-    from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model
-    from fmvnet_ros.scan_io import ScanRejected
-
     messages = _kitti_clouds(args.kitti, args.scans) if args.kitti else _bag_clouds(args.bag, args.topic)
     if not messages:
         raise DataError("no clouds to time")

@@ -1,0 +1,243 @@
+"""The node's per-scan work without ROS: parameter values + model -> labels for a cloud buffer.
+
+``fmvnet_node`` wraps a :class:`ScanLabeller` in subscriptions and publishers; ``fmvnet replay``
+(offline) and ``fmvnet bench`` call the same object on clouds read from bags or KITTI files,
+so all three label a scan in exactly one way. Nothing here imports rclpy or torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from fmvnet_core import pointcloud as pc
+from fmvnet_core import skew as skewing
+from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
+from fmvnet_core.engine import InferenceEngine, ModelError
+from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan
+
+#: Per-scan stages a ScanLabeller times (the node adds "publish" and "total").
+STAGES = ("convert", "project", "knni", "inference", "nla")
+
+
+class StartupError(RuntimeError):
+    """The node cannot start; the message says which parameter or file is wrong."""
+
+
+class Log(Protocol):
+    """What the labeller needs of a logger: rclpy's and :mod:`logging`'s both fit."""
+
+    def info(self, message: str) -> object: ...
+
+    def warning(self, message: str) -> object: ...
+
+
+def resolve_model_path(value: str) -> Path:
+    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        candidates = [path]
+    else:
+        candidates = [Path.cwd() / path]
+        prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+        candidates += [Path(p) / "share" / "fmvnet_ros" / path for p in prefixes]
+        candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / path)
+        candidates.append(Path(__file__).resolve().parent.parent / path)
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise StartupError(
+        f"parameter model_path: model file {value!r} not found (looked in: "
+        + ", ".join(str(c) for c in candidates)
+        + "). Export one with `fmvnet export` and pass -p model_path:=/path/to/model.onnx"
+    )
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The sensor as the parameters (or, left empty, the model's training data) describe it."""
+
+    num_rings: int
+    max_ring_points: int
+    fov_up_deg: float
+    fov_down_deg: float
+    scan_period_s: float
+
+
+def resolve_sensor(params: dict, config: PipelineConfig, dataset: str, log: Log) -> Sensor:
+    """Sensor from ``sensor_profile`` / ``num_rings`` / ``fov_*_deg``, checked against the model."""
+    trained_on = dataset_config(dataset).sensor
+    if params["sensor_profile"]:
+        try:
+            profile = sensor_profile(params["sensor_profile"])
+        except ConfigError as err:
+            raise StartupError(f"parameter sensor_profile: {err}") from err
+        source = f"sensor_profile {profile.name}"
+    else:
+        profile, source = trained_on, f"the model's training sensor {trained_on.name}"
+    num_rings = params["num_rings"] or profile.num_rings
+    if params["num_rings"]:
+        source += f", num_rings {num_rings}"
+    if params["fov_up_deg"] or params["fov_down_deg"]:
+        fov = (float(params["fov_up_deg"]), float(params["fov_down_deg"]))
+        if fov[0] <= fov[1]:
+            raise StartupError(f"parameters fov_up_deg {fov[0]} and fov_down_deg {fov[1]}: up must be above down")
+    else:
+        fov = (profile.fov_up_deg, profile.fov_down_deg)
+    log.info(
+        f"sensor: {num_rings} rings, vertical FOV {fov[0]:g}..{fov[1]:g} deg (from {source}); "
+        f"range image {config.height}x{config.width}"
+    )
+    if config.projection == "su++" and num_rings != config.height:
+        raise StartupError(
+            f"parameters sensor_profile/num_rings: the model needs {config.height}-row range images and "
+            f"scan unfolding gives one row per ring, but the sensor has {num_rings} rings; use a model "
+            f"exported for {num_rings} rows"
+        )
+    if profile.width != config.width:
+        log.warning(
+            f"sensor profile {profile.name} has a {profile.width}-column image but the model was exported "
+            f"for {config.width} columns; the range image uses the model's {config.width}"
+        )
+    if num_rings != trained_on.num_rings:
+        log.warning(
+            f"the model was trained on {trained_on.name} ({trained_on.num_rings} rings) and now sees a "
+            f"{num_rings}-ring sensor: expect lower accuracy than on its training data"
+        )
+    return Sensor(num_rings, profile.max_ring_points, fov[0], fov[1], profile.scan_period_s)
+
+
+@dataclass(frozen=True)
+class LabelledScan:
+    """One scan after the model: the accepted input, per-point and per-pixel predictions."""
+
+    scan: InputScan
+    prepared: Prepared
+    label_image: np.ndarray  # (H, W) uint16
+    labels: np.ndarray  # (M,) uint16, one per valid point of ``scan``
+    confidence: np.ndarray  # (M,) float32
+    timings_ms: dict[str, float]  # the STAGES
+
+
+class ScanLabeller:
+    """Model, sensor, pipelines and input settings built once from the node's parameter values."""
+
+    def __init__(self, params: dict, log: Log) -> None:
+        self.params = params
+        self._log = log
+        model_path = resolve_model_path(str(params["model_path"]))
+        providers = None if list(params["providers"]) == ["auto"] else list(params["providers"])
+        try:
+            self.engine = InferenceEngine(model_path, providers, int(params["threads"]) or None)
+        except (ModelError, ValueError) as err:
+            raise StartupError(f"parameter model_path: {err}") from err
+        meta = self.engine.metadata
+        config = self.engine.pipeline_config
+        log.info(
+            f"model {model_path} ({meta.architecture}, {meta.precision}, "
+            f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
+            f"on {', '.join(self.engine.providers)}; {meta.num_classes} classes from {meta.dataset}; "
+            f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
+            f"{config.postprocess} {config.nla_window}x{config.nla_window}"
+        )
+        if not meta.trained:
+            log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
+        self.model_path = model_path
+        self.class_names = meta.class_names
+        self.colors = meta.colors_array
+        self.packed_colors = pc.pack_rgb(self.colors)
+
+        self.sensor = resolve_sensor(params, config, meta.dataset, log)
+        self.pipeline = Pipeline(config)
+        # Clouds without rings under missing_ring: sp go through spherical projection.
+        self.sp_pipeline = Pipeline(
+            dataclasses.replace(config, projection="sp", fov_up_deg=self.sensor.fov_up_deg,
+                                fov_down_deg=self.sensor.fov_down_deg)
+        )
+        skewing_on = bool(params["skew.odometry_topic"])
+        self.settings = InputSettings(
+            ring_field=str(params["ring_field"]),
+            intensity_field=str(params["intensity_field"]),
+            intensity_scale=float(params["intensity_scale"]),
+            time_field=str(params["skew.time_field"]) if skewing_on else "",
+            time_scale=float(params["skew.time_scale"]),
+            num_rings=self.sensor.num_rings,
+            max_ring_points=self.sensor.max_ring_points,
+            min_points=int(params["min_points"]),
+            max_points=int(params["max_points"]) or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
+            missing_ring=str(params["missing_ring"]),
+        )
+        intensity_range = dataset_config(meta.dataset).intensity_range
+        self._train_intensity_max = float(intensity_range[1])
+        self._intensity_warned = False
+        log.info(
+            f"intensity: field '{params['intensity_field']}' x intensity_scale {params['intensity_scale']:g} "
+            f"(the model was trained on {meta.dataset} intensities in {list(intensity_range)}); rings: field "
+            f"'{params['ring_field']}', else the row of organised clouds, else missing_ring: "
+            f"{params['missing_ring']}; points per scan {params['min_points']}..{self.settings.max_points}"
+        )
+
+    def label(
+        self,
+        data,
+        fields: tuple[pc.Field, ...],
+        width: int,
+        height: int,
+        point_step: int,
+        row_step: int,
+        is_bigendian: bool,
+        twist: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> LabelledScan:
+        """One cloud buffer -> labels; raises ``scan_io.ScanRejected`` for scans to skip.
+
+        ``twist`` = (angular, linear velocity in the LiDAR frame) skews deskewed input back
+        (sec:skew_the_deskewing_scans) before projection.
+        """
+        start = time.perf_counter()
+        scan = read_scan(data, fields, width, height, point_step, row_step, is_bigendian, self.settings)
+        self._check_intensity(scan)
+        points = scan.points if twist is None else self._skewed(scan, twist)
+        converted = time.perf_counter()
+        pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
+        prepared = pipeline.preprocess(points, scan.ring_index)
+        inferred_start = time.perf_counter()
+        label_image, confidence_image = self.engine.run(prepared.tensor)
+        inferred = time.perf_counter()
+        labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+        assigned = time.perf_counter()
+        timings = {
+            "convert": (converted - start) * 1e3,
+            "project": prepared.timings_ms["project"] + prepared.timings_ms["tensor"],
+            "knni": prepared.timings_ms["knni"],
+            "inference": (inferred - inferred_start) * 1e3,
+            "nla": (assigned - inferred) * 1e3,
+        }
+        return LabelledScan(scan, prepared, label_image, labels, confidence, timings)
+
+    def _check_intensity(self, scan: InputScan) -> None:
+        if self._intensity_warned:
+            return
+        peak = float(scan.points[:, 3].max())
+        if peak > 2 * self._train_intensity_max:
+            self._intensity_warned = True
+            self._log.warning(
+                f"intensity reaches {peak:g} after intensity_scale {self.params['intensity_scale']:g}, but the "
+                f"model was trained on intensities up to {self._train_intensity_max:g}: check intensity_scale "
+                f"(0-255 drivers need 1/255)"
+            )
+
+    def _skewed(self, scan: InputScan, twist: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        period = self.sensor.scan_period_s
+        if scan.rel_time is not None:
+            rel_time = skewing.relative_time_from_field(scan.rel_time, period)
+        else:
+            rel_time = skewing.relative_time_from_azimuth(scan.points, period)
+        return skewing.skew(scan.points, rel_time, *twist)
