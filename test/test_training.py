@@ -19,7 +19,7 @@ import yaml
 from fmvnet_core.commands.eval_model import run_model
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.training.augment import (
     AugmentConfig,
     LabelledPoints,

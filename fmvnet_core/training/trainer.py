@@ -457,7 +457,7 @@ class Trainer:
                         return {"step": self.step, "epoch": self.epoch, "stopped": True}
                     break
             seconds = time.perf_counter() - start
-            metrics = self._end_epoch(seconds, eval_every)
+            self._end_epoch(seconds, eval_every)
             if stop_after is not None and self.step >= int(stop_after):
                 self.log(f"stopped after step {self.step} (run.stop_after)")
                 break
