@@ -27,7 +27,8 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],
-        "test": ["pytest"],
+        # colcon: the tests build the package in a fresh colcon workspace, as a robot does.
+        "test": ["pytest", "colcon-common-extensions"],
     },
     zip_safe=True,
     entry_points={
