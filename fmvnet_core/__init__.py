@@ -1,6 +1,8 @@
 """fmvnet_core: the algorithms of "Filling Missing Values Matters for Range Image-Based
-Point Cloud Segmentation" (SU++, KNNI, FMVNet, NLA) over numpy arrays. Never imports ROS;
-only the modules under ``fmvnet_core.models``, ``fmvnet_core.export`` and
-``fmvnet_core.training`` import torch."""
+Point Cloud Segmentation" (SU++, KNNI, FMVNet, NLA) over numpy arrays. Never imports ROS.
+Only ``fmvnet_core.models``, ``fmvnet_core.export``, ``fmvnet_core.training``, the commands
+built on them (``commands.export``, ``commands.train``, ``commands.eval_model``) and the
+model benchmarks (``benchmarks.complexity``, ``benchmarks.inference``) import torch; the
+runtime path (pipeline, engine, bags) never does."""
 
 __version__ = "0.1.0"

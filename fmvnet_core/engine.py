@@ -22,6 +22,7 @@ import numpy as np
 import onnxruntime as ort
 
 from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.range_image import INPUT_CHANNELS
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +30,6 @@ METADATA_KEY = "fmvnet"
 METADATA_FORMAT = 1
 INPUT_NAME = "range_image"
 OUTPUT_NAMES = ("label", "confidence", "logits")
-INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
 
 # Preference order; the first one this onnxruntime build offers wins, CPU always last.
 PROVIDER_PREFERENCE = (
