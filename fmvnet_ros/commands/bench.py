@@ -48,7 +48,7 @@ from fmvnet_core.readers import DataError
 from fmvnet_core.rings import ring_indices
 from fmvnet_core.commands.kitti2bag import sweep_time
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
-from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model
+from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model, stats
 from fmvnet_ros.scan_io import ScanRejected
 
 PREPROCESS_TOTALS = {
@@ -78,18 +78,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the node path stays wall time: inference runs on several threads)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
-
-
-def stats(values) -> dict[str, float]:
-    v = np.asarray(values, dtype=np.float64)
-    return {
-        "n": int(v.size),
-        "min": float(v.min()),
-        "median": float(np.median(v)),
-        "p90": float(np.percentile(v, 90)),
-        "p99": float(np.percentile(v, 99)),
-        "max": float(v.max()),
-    }
 
 
 def _kitti_clouds(path: Path, scans: str | None) -> list:
