@@ -40,8 +40,16 @@ class Log(Protocol):
     def warning(self, message: str) -> object: ...
 
 
-def resolve_model_path(value: str) -> Path:
-    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree."""
+def resolve_model_path(
+    value: str,
+    setting: str = "parameter model_path",
+    remedy: str = "pass -p model_path:=/path/to/model.onnx",
+) -> Path:
+    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree.
+
+    ``setting`` names where the value came from and ``remedy`` how to give another, for the
+    error message (the node's parameter by default; the CLI passes its own option).
+    """
     path = Path(value).expanduser()
     if path.is_absolute():
         candidates = [path]
@@ -55,9 +63,9 @@ def resolve_model_path(value: str) -> Path:
         if candidate.is_file():
             return candidate
     raise StartupError(
-        f"parameter model_path: model file {value!r} not found (looked in: "
+        f"{setting}: model file {value!r} not found (looked in: "
         + ", ".join(str(c) for c in candidates)
-        + "). Export one with `fmvnet export` and pass -p model_path:=/path/to/model.onnx"
+        + f"). Export one with `fmvnet export` and {remedy}"
     )
 
 

@@ -62,11 +62,13 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
 
 def test_demo_without_the_shipped_model_says_so(tmp_path, monkeypatch, capsys):
     from fmvnet_ros.cli import main as fmvnet
+    from fmvnet_ros.commands import replay
 
-    if (REPO / SHIPPED_MODEL).is_file():
-        pytest.skip(f"{SHIPPED_MODEL} exists: the demo runs with it")
+    # An install whose shipped model is missing: point the default at a file nobody has.
+    absent = "models/not_shipped.onnx"
+    monkeypatch.setattr(replay, "SHIPPED_MODEL", absent)
     monkeypatch.chdir(tmp_path)
     assert fmvnet(["demo", "--out", str(tmp_path / "demo")]) == 1
     err = capsys.readouterr().err
-    assert SHIPPED_MODEL in err and "--model" in err
+    assert f"the shipped model: model file {absent!r} not found" in err and "--model" in err
     assert not (tmp_path / "demo").exists()

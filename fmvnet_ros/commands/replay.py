@@ -120,10 +120,11 @@ def parse_overrides(assignments: list[str]) -> dict[str, object]:
 
 def resolve_model(model: str | None) -> Path:
     """The model file as the node finds it: ``--model``, else the shipped model."""
+    setting = "--model" if model else "the shipped model"
     try:
-        return resolve_model_path(model or SHIPPED_MODEL)
+        return resolve_model_path(model or SHIPPED_MODEL, setting, "pass --model FILE.onnx")
     except StartupError as err:
-        raise ModelError(str(err).removeprefix("parameter model_path: ")) from err
+        raise ModelError(str(err)) from err
 
 
 # --- offline ---------------------------------------------------------------------------------
