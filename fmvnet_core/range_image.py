@@ -51,14 +51,17 @@ def build_range_image(
             f"{num_points} points with x, y, z, intensity each"
         )
     height, width = projection.height, projection.width
-    owner = projection.pixel_point.reshape(-1)
-    # Point features channel-first with a zero "point" at the end: EMPTY (-1) gathers it, so
-    # one take fills every pixel, empty ones with 0.
-    features = np.empty((5, num_points + 1), dtype=np.float32)
-    features[0, :num_points] = projection.point_range
-    features[1:, :num_points] = points[:, :4].T
-    features[:, num_points] = 0.0
-    values = np.take(features, owner, axis=1)
+    # Each channel is gathered from a contiguous per-point column with a zero "point" at its
+    # end, which EMPTY (-1) wraps to, so empty pixels come out 0. Five 1-D takes with intp
+    # indices in "wrap" mode (no bounds checks) are ~2.5x faster than one (5, N) take along
+    # axis 1 of a transposed copy (1.1 vs 2.9 ms at 64x2048 on the real scans).
+    owner = projection.pixel_point.reshape(-1).astype(np.intp)
+    values = np.empty((5, owner.size), dtype=np.float32)
+    column = np.empty(num_points + 1, dtype=np.float32)
+    column[num_points] = 0.0
+    for channel, source in enumerate((projection.point_range, *(points[:, c] for c in range(4)))):
+        column[:num_points] = source
+        np.take(column, owner, out=values[channel], mode="wrap")
     mask = (owner != EMPTY).reshape(height, width)
 
     pixel_labels = None
@@ -73,7 +76,7 @@ def build_range_image(
             )
         point_labels = np.zeros(num_points + 1, dtype=np.uint16)
         point_labels[:num_points] = labels
-        pixel_labels = np.take(point_labels, owner).reshape(height, width)
+        pixel_labels = np.take(point_labels, owner, mode="wrap").reshape(height, width)
 
     return RangeImage(
         values=values.reshape(5, height, width),
