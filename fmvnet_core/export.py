@@ -45,7 +45,7 @@ import torch
 from torch import nn
 
 from fmvnet_core import __version__
-from fmvnet_core.commands.eval_model import open_folder
+from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.config import dataset_config
 from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
 from fmvnet_core.models import FMVNet, create_model

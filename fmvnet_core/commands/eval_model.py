@@ -18,25 +18,13 @@ from pathlib import Path
 
 from ..config import dataset_config
 from ..datasets import ScanSequence
-from ..datasets.nuscenes import NuScenesSequence
-from ..datasets.semantickitti import SemanticKittiSequence
-from ..datasets.semanticposs import SemanticPossSequence
+from ..datasets.registry import open_folder
 from ..engine import InferenceEngine, ModelError
 from ..metrics import ConfusionMatrix
 from ..pipeline import PipelineConfig
 from ..readers import DataError
 from ..training.evaluate import Predictor, evaluate_sequences
 from ..training.setting import parse_setting
-
-
-def open_folder(dataset: str, folder: Path, scans: str | None) -> ScanSequence:
-    """The adapter of ``dataset`` on one folder (a sequence folder, or a nuScenes root)."""
-    if dataset == "nuscenes":
-        return NuScenesSequence(folder, scans=scans)
-    adapter = {"semantickitti": SemanticKittiSequence, "semanticposs": SemanticPossSequence}.get(dataset)
-    if adapter is None:
-        raise DataError(f"no dataset adapter for {dataset!r}")
-    return adapter(folder, scans)
 
 
 def default_setting(config: PipelineConfig, sequence: ScanSequence) -> str:
