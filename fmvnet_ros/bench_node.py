@@ -4,8 +4,8 @@
         [--repeats 2] [--no-ring] [--threads N]
 
 Starts the installed ``fmvnet_node`` (with config/fmvnet_node.yaml, reliable input QoS) in its
-own process, publishes each scan as a PointCloud2 (x, y, z, intensity float32 and, unless
-``--no-ring``, a uint16 ``ring`` from RIG -- the layout of a Velodyne driver), waits for the
+own process, publishes each scan as a PointCloud2 in the ``fmvnet kitti2bag`` layout (x, y, z, intensity,
+time float32 and, unless ``--no-ring``, a uint16 ``ring`` from RIG), waits for the
 labelled cloud, and collects ``~/debug/processing_time/<stage>_ms``. Prints the median of every
 stage over all scans and repetitions, and the node's own overhead: total minus inference.
 A random-init model is fine for timing: ``fmvnet export --random-init fast_fmvnet --width 2048``.
@@ -24,36 +24,30 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numpy.lib.recfunctions import repack_fields
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64
 
+from fmvnet_core.bags import scan_cloud
+from fmvnet_core.commands.kitti2bag import kitti_scans
+from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.rings import ring_indices
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.node import NODE_NAME, STAGES
 
 PARAM_FILE = Path(__file__).resolve().parent.parent / "config" / "fmvnet_node.yaml"
-VELODYNE_LAYOUT = np.dtype({"names": ["x", "y", "z", "intensity", "ring"],
-                            "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
-                            "offsets": [0, 4, 8, 12, 16], "itemsize": 22})
-XYZI_LAYOUT = np.dtype({"names": ["x", "y", "z", "intensity"], "formats": ["<f4"] * 4,
-                        "offsets": [0, 4, 8, 12], "itemsize": 16})
 
 
 def _clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[np.ndarray]:
+    """The scans in the ``fmvnet kitti2bag`` layout (ring from RIG, per-point time)."""
     sequence = SemanticKittiSequence(sequence_dir, scans)
-    clouds = []
-    for i in range(len(sequence)):
-        points = sequence[i].points
-        cloud = np.zeros(len(points), dtype=VELODYNE_LAYOUT if with_ring else XYZI_LAYOUT)
-        for column, name in enumerate(("x", "y", "z", "intensity")):
-            cloud[name] = points[:, column]
-        if with_ring:
-            cloud["ring"] = ring_indices(points).ring_index
-        clouds.append(cloud)
+    sensor = dataset_config(sequence.dataset).sensor
+    clouds = [scan_cloud(s.points, s.ring_index, s.time) for s in kitti_scans(sequence, sensor, 0.0, skew=False)]
+    if not with_ring:
+        clouds = [repack_fields(cloud[["x", "y", "z", "intensity", "time"]]) for cloud in clouds]
     return clouds
 
 

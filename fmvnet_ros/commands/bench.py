@@ -45,8 +45,7 @@ from fmvnet_core.engine import ModelError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
 from fmvnet_core.readers import DataError
-from fmvnet_core.rings import ring_indices
-from fmvnet_core.commands.kitti2bag import sweep_time
+from fmvnet_core.commands.kitti2bag import kitti_scans
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model, stats
 from fmvnet_ros.scan_io import ScanRejected
@@ -84,13 +83,10 @@ def _kitti_clouds(path: Path, scans: str | None) -> list:
     """PointCloud2 messages of real scans, in the ``fmvnet kitti2bag`` layout (ring from RIG)."""
     sequence = SemanticKittiSequence(path, scans)
     sensor = dataset_config(sequence.dataset).sensor
-
-    messages = []
-    for index in range(len(sequence)):
-        points = sequence[index].points
-        cloud = scan_cloud(points, ring_indices(points, sensor.num_rings).ring_index, sweep_time(points, sensor))
-        messages.append(cloud_message(cloud, index, "velodyne"))
-    return messages
+    return [
+        cloud_message(scan_cloud(scan.points, scan.ring_index, scan.time), scan.stamp_ns, "velodyne")
+        for scan in kitti_scans(sequence, sensor, 0.0, skew=False)
+    ]
 
 
 def _bag_clouds(bag: Path, topic: str | None) -> list:
