@@ -24,7 +24,8 @@ setup(
     ],
     # rclpy and the message packages come from the ROS distribution on a robot (colcon) and
     # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
-    install_requires=["numpy", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags"],
+    # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.compiled).
+    install_requires=["numpy", "numba", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],

@@ -18,12 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .compiled import kernel
 from .projection import Projection
 from .readers import DataError
-
-
-#: Points searched at once by :func:`nla_pixels` (bounds its work arrays to a few MB).
-NLA_CHUNK_POINTS = 16384
 
 
 def lut_pixels(projection: Projection) -> np.ndarray:
@@ -76,16 +73,44 @@ class _Windows:
         base = (v.astype(np.intp) + self.half) * self.padded_width + (u.astype(np.intp) + self.half)
         return self.offsets[:, None] + base[None, :]
 
-    def to_image(self, padded_index: np.ndarray) -> np.ndarray:
-        """Padded flat indices (inside the rows of the image) -> (H, W) flat pixel indices."""
-        row, column = np.divmod(padded_index, self.padded_width)
-        return (row - self.half) * self.width + (column - self.half) % self.width
-
 
 def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
     """Padded range with empty pixels (range <= 0) at +inf, so that no point is close to them."""
     range_image = np.asarray(range_image, dtype=np.float32)
     return windows.pad(range_image, np.inf, keep=range_image > 0)
+
+
+@kernel
+def _nla(padded_range, padded_width, point_range, v, u, half, pixels):  # noqa: ANN001 (numba kernel)
+    """In place: ``pixels[i]`` (each point's own pixel on entry) -> the pixel it reads.
+
+    ``padded_range`` is :func:`_padded_range`'s flat image, so a window needs no bounds checks
+    or wrap-around per candidate.
+    """
+    width = padded_width - 2 * half
+    for i in range(point_range.shape[0]):
+        own_range = point_range[i]
+        centre = (v[i] + half) * padded_width + u[i] + half
+        if padded_range[centre] == own_range:
+            continue  # the point owns its pixel
+        closest = np.float32(np.inf)
+        chosen = -1
+        for row_offset in range(-half, half + 1):
+            row_centre = centre + row_offset * padded_width
+            for candidate in range(row_centre - half, row_centre + half + 1):
+                # Strictly closer: the first pixel in row-major order wins ties.
+                distance = abs(padded_range[candidate] - own_range)
+                if distance < closest:
+                    closest = distance
+                    chosen = candidate
+        if chosen >= 0:
+            row = chosen // padded_width - half
+            column = chosen % padded_width - half
+            if column < 0:
+                column += width
+            elif column >= width:
+                column -= width
+            pixels[i] = row * width + column
 
 
 def nla_pixels(
@@ -94,7 +119,7 @@ def nla_pixels(
     projection: Projection,
     window: int = 7,
 ) -> np.ndarray:
-    """NLA (FIDNet ``NN_filter``), vectorised: the (N,) int64 flat pixel each point reads.
+    """NLA (FIDNet ``NN_filter``): the (N,) int64 flat pixel each point reads.
 
     A point whose range equals the range stored at its own pixel owns it and reads it. Any
     other point reads the non-empty pixel of its ``window x window`` neighbourhood whose
@@ -103,30 +128,17 @@ def nla_pixels(
     pixel are searched (about 8 % at 64x2048 with SU++).
     """
     _check(range_image, point_range, projection, window, "nla_pixels")
-    pixels = projection.pixel_index.copy()
-    range_flat = np.asarray(range_image, dtype=np.float32).reshape(-1)
-    others = np.flatnonzero(range_flat[pixels] != point_range)
-    if others.size == 0:
-        return pixels
     windows = _Windows(projection.height, projection.width, window)
-    padded_range = _padded_range(windows, range_image)
-    # Chunks keep the (window^2, chunk) work arrays in cache; at 64x2048 one chunk suffices.
-    for start in range(0, others.size, NLA_CHUNK_POINTS):
-        chunk = others[start : start + NLA_CHUNK_POINTS]
-        candidates = windows.candidates(projection.v[chunk], projection.u[chunk])
-        distance = padded_range[candidates]
-        distance -= point_range[chunk]
-        np.abs(distance, out=distance)
-        closest = distance.min(axis=0)
-        # First window position (row-major) at the smallest distance. argmin along the short
-        # window axis is slow in numpy; a backwards pass over the window positions is not.
-        hits = distance == closest
-        first = np.zeros(chunk.size, dtype=np.intp)
-        for position in range(window * window - 1, -1, -1):
-            np.copyto(first, position, where=hits[position])
-        found = np.isfinite(closest)
-        chosen = candidates[first[found], np.flatnonzero(found)]
-        pixels[chunk[found]] = windows.to_image(chosen)
+    pixels = projection.pixel_index.copy()
+    _nla(
+        _padded_range(windows, range_image),
+        windows.padded_width,
+        np.asarray(point_range, dtype=np.float32),
+        projection.v,
+        projection.u,
+        windows.half,
+        pixels,
+    )
     return pixels
 
 

@@ -16,19 +16,17 @@ to the lower point index. Empty pixels are ``-1`` so that point 0 is never taken
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from .compiled import kernel
 from .readers import DataError
 from .rings import azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
-#: Which int32 half of an int64 holds its high bits.
-_HIGH = 1 if sys.byteorder == "little" else 0
 
 
 @dataclass(frozen=True)
@@ -58,13 +56,18 @@ class Projection:
         return owner == np.arange(self.num_points, dtype=owner.dtype)
 
 
+@kernel
+def _point_ranges(points: np.ndarray) -> np.ndarray:
+    point_range = np.empty(points.shape[0], dtype=np.float32)
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        point_range[i] = np.sqrt(x * x + y * y + z * z)
+    return point_range
+
+
 def point_ranges(points: np.ndarray) -> np.ndarray:
     """Euclidean range ``sqrt(x^2 + y^2 + z^2)`` of each point, float32."""
-    x, y, z = (np.asarray(points[:, i], dtype=np.float32) for i in range(3))
-    squared = x * x
-    squared += y * y
-    squared += z * z
-    return np.sqrt(squared, out=squared)
+    return _point_ranges(np.asarray(points, dtype=np.float32))
 
 
 def _check_points(points: np.ndarray, who: str) -> None:
@@ -80,29 +83,27 @@ def _check_size(height: int, width: int, who: str) -> None:
         raise DataError(f"{who}: the range image must be at least 1x1, got {height}x{width}")
 
 
+@kernel
 def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
     """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY.
 
-    A non-negative float32's bit pattern orders like the float itself, so ``range bits << 32 |
-    point index`` is one int64 key whose per-pixel minimum is the nearest point, lowest index
-    first; ``np.minimum.at`` finds it without sorting the scan. Empty pixels start at the
-    largest key, whose low 32 bits read as -1 = EMPTY.
+    One pass in point order; a later point takes a pixel only if it is strictly nearer, so
+    the lowest index wins ties, whatever order the sensor stored its points in.
     """
-    num_points = v.shape[0]
-    if num_points >= 2**31 - 1:
-        raise DataError(f"{num_points} points do not fit the int32 point indices of the LUT")
-    flat = v.astype(np.intp)
-    flat *= width
-    flat += u
-    # Build the keys through an int32 view of the int64 array: two strided writes instead of
-    # a widening cast, a shift and an or.
-    key = np.empty(num_points, dtype=np.int64)
-    halves = key.view(np.int32).reshape(num_points, 2)
-    halves[:, _HIGH] = point_range.view(np.int32)
-    halves[:, 1 - _HIGH] = np.arange(num_points, dtype=np.int32)
-    best = np.full(height * width, -1, dtype=np.int64)  # all bits set: > every key as uint64
-    np.minimum.at(best.view(np.uint64), flat, key.view(np.uint64))
-    return best.astype(np.int32).reshape(height, width)  # low 32 bits: the point, or -1
+    pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
+    nearest = np.empty(height * width, dtype=np.float32)
+    for i in range(v.shape[0]):
+        pixel = v[i] * width + u[i]
+        if pixel_point[pixel] == EMPTY or point_range[i] < nearest[pixel]:
+            pixel_point[pixel] = i
+            nearest[pixel] = point_range[i]
+    return pixel_point.reshape(height, width)
+
+
+def _lut(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> Projection:
+    if v.shape[0] >= 2**31 - 1:
+        raise DataError(f"{v.shape[0]} points do not fit the int32 point indices of the LUT")
+    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
 
 
 def spherical_projection(
@@ -135,7 +136,7 @@ def spherical_projection(
     v = np.floor((1.0 - (pitch + abs(fov_down)) / fov) * height)
     u = np.clip(u, 0, width - 1).astype(np.int32)
     v = np.clip(v, 0, height - 1).astype(np.int32)
-    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
+    return _lut(v, u, point_range, height, width)
 
 
 def scan_unfolding(
@@ -178,4 +179,4 @@ def scan_unfolding(
         theta = azimuth
     u = np.minimum((theta * np.float32(width / 360.0)).astype(np.int32), width - 1)
     v = ring_index.astype(np.int32, copy=False)
-    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
+    return _lut(v, u, point_range, height, width)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .compiled import kernel
 from .config import Normalization
 from .projection import EMPTY, Projection
 from .readers import DataError
@@ -34,6 +35,20 @@ class RangeImage:
         return int(self.values.shape[2])
 
 
+@kernel
+def _gather(points: np.ndarray, point_range: np.ndarray, pixel_point: np.ndarray, values: np.ndarray) -> None:
+    """values[:, p] = (range, x, y, z, intensity) of the point owning pixel p, 0 where empty."""
+    for pixel in range(pixel_point.shape[0]):
+        point = pixel_point[pixel]
+        if point == EMPTY:
+            for channel in range(5):
+                values[channel, pixel] = 0.0
+        else:
+            values[0, pixel] = point_range[point]
+            for channel in range(4):
+                values[channel + 1, pixel] = points[point, channel]
+
+
 def build_range_image(
     points: np.ndarray,
     projection: Projection,
@@ -51,17 +66,9 @@ def build_range_image(
             f"{num_points} points with x, y, z, intensity each"
         )
     height, width = projection.height, projection.width
-    # Each channel is gathered from a contiguous per-point column with a zero "point" at its
-    # end, which EMPTY (-1) wraps to, so empty pixels come out 0. Five 1-D takes with intp
-    # indices in "wrap" mode (no bounds checks) are ~2.5x faster than one (5, N) take along
-    # axis 1 of a transposed copy (1.1 vs 2.9 ms at 64x2048 on the real scans).
-    owner = projection.pixel_point.reshape(-1).astype(np.intp)
+    owner = projection.pixel_point.reshape(-1)
     values = np.empty((5, owner.size), dtype=np.float32)
-    column = np.empty(num_points + 1, dtype=np.float32)
-    column[num_points] = 0.0
-    for channel, source in enumerate((projection.point_range, *(points[:, c] for c in range(4)))):
-        column[:num_points] = source
-        np.take(column, owner, out=values[channel], mode="wrap")
+    _gather(np.asarray(points, dtype=np.float32), projection.point_range, owner, values)
     mask = (owner != EMPTY).reshape(height, width)
 
     pixel_labels = None
@@ -74,9 +81,10 @@ def build_range_image(
                 "build_range_image: labels outside 0..65535; pass train ids, not raw labels "
                 "with instance bits (ClassMap.to_train)"
             )
+        # A zero label "point" at the end, which EMPTY (-1) wraps to: empty pixels get 0.
         point_labels = np.zeros(num_points + 1, dtype=np.uint16)
         point_labels[:num_points] = labels
-        pixel_labels = np.take(point_labels, owner, mode="wrap").reshape(height, width)
+        pixel_labels = np.take(point_labels, owner.astype(np.intp), mode="wrap").reshape(height, width)
 
     return RangeImage(
         values=values.reshape(5, height, width),
@@ -84,6 +92,61 @@ def build_range_image(
         filled=np.zeros((height, width), dtype=bool),
         labels=pixel_labels,
     )
+
+
+@kernel
+def _knni(values, mask, labels, filled, width, half, variant):  # noqa: ANN001 (numba kernel)
+    """Alg. 2 over flat (5, H*W) values / (H*W,) mask, labels, filled, in place.
+
+    Candidates are the pixels that held a value before KNNI (``mask``, left unchanged here),
+    so values written into empty pixels are never read back as neighbours. ``variant`` is the
+    index in KNNI_VARIANTS; ``labels`` may be empty (no labels).
+    """
+    has_labels = labels.shape[0] > 0
+    sums = np.zeros(5, dtype=np.float32)
+    for row_start in range(0, mask.shape[0], width):
+        for column in range(width):
+            pixel = row_start + column
+            if mask[pixel]:
+                continue
+            nearest = -1
+            nearest_range = np.inf
+            count = 0
+            sums[:] = 0.0
+            first_label = 0
+            labels_differ = False
+            for offset in range(-half, half + 1):
+                if offset == 0:
+                    continue
+                # The row wraps around (azimuth is circular); no modulo: it is a division.
+                neighbour_column = column + offset
+                if neighbour_column < 0:
+                    neighbour_column += width
+                elif neighbour_column >= width:
+                    neighbour_column -= width
+                neighbour = row_start + neighbour_column
+                if not mask[neighbour]:
+                    continue
+                # Strictly closer: on equal ranges the leftmost neighbour stays (Alg. 2 line 13).
+                if values[0, neighbour] < nearest_range:
+                    nearest = neighbour
+                    nearest_range = values[0, neighbour]
+                if variant == 1:
+                    for channel in range(5):
+                        sums[channel] += values[channel, neighbour]
+                elif variant == 2 and has_labels:
+                    if count > 0 and labels[neighbour] != first_label:
+                        labels_differ = True
+                    if count == 0:
+                        first_label = labels[neighbour]
+                count += 1
+            if nearest < 0:
+                continue
+            for channel in range(5):
+                values[channel, pixel] = sums[channel] / count if variant == 1 else values[channel, nearest]
+            if has_labels:
+                labels[pixel] = 0 if labels_differ else labels[nearest]
+            filled[pixel] = True
 
 
 def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: bool = False) -> RangeImage:
@@ -106,86 +169,42 @@ def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: boo
         raise ValueError(f"knni: window must be an odd number >= 3, got {window}")
     if variant not in KNNI_VARIANTS:
         raise ValueError(f"knni: unknown variant {variant!r}; expected one of {', '.join(KNNI_VARIANTS)}")
-    width = image.width
-    mask_flat = image.mask.reshape(-1)
-    values_flat = image.values.reshape(5, -1)
-    range_flat = values_flat[0]
-    labels_flat = image.labels.reshape(-1) if image.labels is not None else None
-    empty = np.flatnonzero(~mask_flat).astype(np.int32)
-    column = empty % np.int32(width)
-    row_start = empty - column
-
-    nearest = np.full(empty.shape, -1, dtype=np.int32)
-    nearest_range = np.full(empty.shape, np.inf, dtype=np.float32)
-    if variant == "B":
-        value_sum = np.zeros((5, empty.size), dtype=np.float32)
-        count = np.zeros(empty.size, dtype=np.int32)
-    track_disagreement = variant == "C" and labels_flat is not None
-    if track_disagreement:
-        first_label = np.zeros(empty.size, dtype=np.uint16)
-        seen = np.zeros(empty.size, dtype=bool)
-        labels_differ = np.zeros(empty.size, dtype=bool)
-
-    half = window // 2
-    for offset in range(-half, half + 1):
-        if offset == 0:
-            continue
-        neighbour = column + np.int32(offset)
-        neighbour %= np.int32(width)
-        neighbour += row_start
-        valid = mask_flat[neighbour]
-        neighbour_range = range_flat[neighbour]
-        closer = neighbour_range < nearest_range
-        closer &= valid
-        np.copyto(nearest, neighbour, where=closer)
-        np.copyto(nearest_range, neighbour_range, where=closer)
-        if variant == "B":
-            value_sum += np.take(values_flat, neighbour, axis=1) * valid
-            count += valid
-        if track_disagreement:
-            neighbour_label = labels_flat[neighbour]
-            labels_differ |= valid & seen & (neighbour_label != first_label)
-            first_label = np.where(valid & ~seen, neighbour_label, first_label)
-            seen |= valid
-
-    found = nearest >= 0
-    targets = empty[found]
-    sources = nearest[found]
-    if variant == "B":
-        new_values = value_sum[:, found] / count[found]
-    else:
-        new_values = np.take(values_flat, sources, axis=1)
-    new_labels = None
-    if labels_flat is not None:
-        new_labels = labels_flat[sources]
-        if track_disagreement:
-            new_labels[labels_differ[found]] = 0
-
+    if window // 2 > image.width:
+        raise ValueError(f"knni: window {window} is wider than the image ({image.width} columns)")
     if inplace:
         values, mask, filled, labels = image.values, image.mask, image.filled, image.labels
     else:
         values, mask, filled = image.values.copy(), image.mask.copy(), image.filled.copy()
         labels = image.labels.copy() if image.labels is not None else None
-    out_flat = values.reshape(5, -1)
-    for channel in range(5):
-        out_flat[channel, targets] = new_values[channel]
-    mask.reshape(-1)[targets] = True
-    filled.reshape(-1)[targets] = True
-    if labels is not None:
-        labels.reshape(-1)[targets] = new_labels
+    flat_labels = labels.reshape(-1) if labels is not None else np.zeros(0, dtype=np.uint16)
+    flat_mask = mask.reshape(-1)
+    flat_filled = filled.reshape(-1)
+    _knni(values.reshape(5, -1), flat_mask, flat_labels, flat_filled, image.width, window // 2,
+          KNNI_VARIANTS.index(variant))
+    flat_mask |= flat_filled
     return RangeImage(values=values, mask=mask, filled=filled, labels=labels)
+
+
+@kernel
+def _normalised(values, mask, means, inv_stds, tensor):  # noqa: ANN001 (numba kernel)
+    # Channel by channel: each inner loop runs over contiguous rows and compiles to SIMD.
+    for pixel in range(mask.shape[0]):
+        tensor[5, pixel] = mask[pixel]
+    for channel in range(5):
+        mean, inv_std = means[channel], inv_stds[channel]
+        for pixel in range(mask.shape[0]):
+            tensor[channel, pixel] = (values[channel, pixel] - mean) * inv_std * tensor[5, pixel]
 
 
 def network_input(image: RangeImage, normalization: Normalization) -> np.ndarray:
     """The (6, H, W) float32 model input: 5 channels ``(value - mean) / std``, 0 where the pixel
     is empty, then the mask as 0 / 1 (Sec. normalization; RangeNet++ input convention)."""
-    height, width = image.height, image.width
-    means = np.asarray(normalization.means, dtype=np.float32).reshape(5, 1, 1)
-    inv_stds = (1.0 / np.asarray(normalization.stds, dtype=np.float32)).reshape(5, 1, 1)
-    tensor = np.empty((len(INPUT_CHANNELS), height, width), dtype=np.float32)
-    channels = tensor[:5]
-    np.subtract(image.values, means, out=channels)
-    np.multiply(channels, inv_stds, out=channels)
-    np.copyto(tensor[5], image.mask)
-    np.multiply(channels, tensor[5], out=channels)
+    tensor = np.empty((len(INPUT_CHANNELS), image.height, image.width), dtype=np.float32)
+    _normalised(
+        image.values.reshape(5, -1),
+        image.mask.reshape(-1),
+        np.asarray(normalization.means, dtype=np.float32),
+        (1.0 / np.asarray(normalization.stds, dtype=np.float64)).astype(np.float32),
+        tensor.reshape(len(INPUT_CHANNELS), -1),
+    )
     return tensor

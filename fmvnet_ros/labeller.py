@@ -223,7 +223,7 @@ class ScanLabeller:
         assigned = time.perf_counter()
         timings = {
             "convert": (converted - start) * 1e3,
-            "project": prepared.timings_ms["project"] + prepared.timings_ms["tensor"],
+            "project": sum(prepared.timings_ms[s] for s in ("rings", "project", "tensor")),
             "knni": prepared.timings_ms["knni"],
             "inference": (inferred - inferred_start) * 1e3,
             "nla": (assigned - inferred) * 1e3,

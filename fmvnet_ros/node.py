@@ -29,6 +29,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
+from fmvnet_core.allocator import retain_freed_memory
 from fmvnet_ros import health
 from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
 from fmvnet_ros.labeller import ScanLabeller, StartupError
@@ -289,6 +290,7 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = FmvnetNode()
+        node.get_logger().info(retain_freed_memory())
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

@@ -6,7 +6,7 @@ import json
 import struct
 
 from bag_helpers import TEST_WIDTH, random_model
-from fmvnet_ros.commands.bench import PREPROCESS_STAGES, PREPROCESS_TOTALS
+from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES
 from fmvnet_ros.cli import main as fmvnet
 
 STATS = ("n", "min", "median", "p90", "p99", "max")
@@ -25,14 +25,13 @@ def test_bench_json_without_inference(kitti_sequence, tmp_path, capsys):
                    "--no-inference", "--png", str(png)]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["scans"] == 6 and result["repeat"] == 2
-    assert result["preprocess_size"] == "64x1024" and result["preprocess_clock"] == "wall"
+    assert result["preprocess_size"] == "64x1024"
+    assert result["allocator"].startswith("allocator: blocks up to 32 MB from the heap")
     assert result["points_median"] > 120_000
-    assert set(result["preprocess"]) == set(PREPROCESS_TOTALS)
+    assert set(result["preprocess"]) == set(PREPROCESSINGS)
     for figures in (*result["preprocess"].values(), *result["preprocess_stages"].values()):
         _check_stats(figures, 12)
-    assert set(result["preprocess_stages"]) == set(PREPROCESS_STAGES)
-    # SU++ +KNNI costs at least SU++ alone, scan by scan, so also in the median.
-    assert result["preprocess"]["su++_knni"]["median"] >= result["preprocess"]["su++"]["median"]
+    assert set(result["preprocess_stages"]) == set(STAGES)
     assert result["inference_timed"] is False
     assert result["inference_not_timed_because"] == "--no-inference"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 
 import numpy as np
 import pytest
@@ -72,9 +73,15 @@ def test_real_scan_preprocess_and_postprocess_with_true_labels(kitti_sequence, p
         PipelineConfig.from_dataset("semantickitti", width=1024), projection=projection, postprocess=postprocess
     )
     pipeline = Pipeline(config)
+    start = time.perf_counter()
     prepared = pipeline.preprocess(scan.points, labels=labels)
+    wall_ms = (time.perf_counter() - start) * 1e3
     assert prepared.tensor.shape == (6, 64, 1024) and prepared.tensor.dtype == np.float32
-    assert set(prepared.timings_ms) == {"project", "knni", "tensor"}
+    # The stages are consecutive intervals of the call: each >= 0, together within its wall time;
+    # RIG runs only for SU++ (the scan has no ring field).
+    assert set(prepared.timings_ms) == {"rings", "project", "knni", "tensor"}
+    assert min(prepared.timings_ms.values()) >= 0 and sum(prepared.timings_ms.values()) <= wall_ms
+    assert (prepared.timings_ms["rings"] > 0) == (projection == "su++")
     assert prepared.image.filled.any() and (prepared.tensor[5] == prepared.image.mask).all()
     # feeding the true label image back: kept points get exactly their labels
     confidence_image = np.random.default_rng(0).random((64, 1024)).astype(np.float32)

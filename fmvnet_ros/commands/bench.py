@@ -6,15 +6,18 @@ Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat
   projection + range image + tensor), ``su++`` (RIG + scan unfolding + range image + tensor) and
   ``su++_knni`` (the same with KNNI-A), with the stages of
   :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_image``, ``knni``, ``tensor``,
-  ``sp_image``) and ``nla`` (7x7 back-projection), at ``--height`` x ``--width``;
+  ``sp_image``) and ``nla`` (7x7 back-projection), at ``--height`` x ``--width``, as the
+  pipelines time themselves;
 * **node path** (with a model): the ROS node's own per-scan work on each PointCloud2, as
   ``fmvnet replay`` runs it without ROS: ``convert`` (decode the buffer), ``project``,
   ``knni``, ``inference``, ``nla``, ``publish`` (encode the labelled cloud) and ``total``
   (end to end), at the model's image size.
 
 Without a model (``--model``, else the shipped one if present), or with ``--no-inference``, only
-pre- and post-processing are timed and the output says that inference was not. ``--png`` draws a histogram of the
-end-to-end (or, without a model, the SU++ +KNNI pre-processing) latency.
+pre- and post-processing are timed and the output says that inference was not. ``--png``
+draws a histogram of the end-to-end (or, without a model, the SU++ +KNNI pre-processing)
+latency. Like the node, the process keeps freed memory for the next scan
+(``--default-allocator``: glibc's defaults).
 """
 
 from __future__ import annotations
@@ -23,7 +26,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +40,8 @@ from fmvnet_core.bags import (
     read_raw_messages,
     scan_cloud,
 )
-from fmvnet_core.benchmarks.preprocess import stage_times
+from fmvnet_core.allocator import retain_freed_memory
+from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import ModelError
@@ -50,12 +53,6 @@ from fmvnet_core.commands.kitti2bag import kitti_scans
 from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model, stats
 from fmvnet_ros.scan_io import ScanRejected
 
-PREPROCESS_TOTALS = {
-    "sp": ("sp_image", "tensor"),
-    "su++": ("rings", "su_image", "tensor"),
-    "su++_knni": ("rings", "su_image", "knni", "tensor"),
-}
-PREPROCESS_STAGES = ("rings", "su_image", "knni", "tensor", "sp_image", "nla")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,9 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime intra-op threads (0 = its default)")
     parser.add_argument("--repeat", type=int, default=3, help="times each scan is processed (default 3)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="node parameter override")
-    parser.add_argument("--cpu-time", action="store_true",
-                        help="time the pre-processing table in process CPU time (fairer on a loaded machine; "
-                             "the node path stays wall time: inference runs on several threads)")
+    parser.add_argument("--default-allocator", action="store_true",
+                        help="leave glibc's allocator settings as they are (default: keep freed memory, as the node)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
 
@@ -152,13 +148,13 @@ def run_bench(args: argparse.Namespace) -> dict:
     if args.height or args.width:
         config = dataclasses.replace(config, height=args.height or config.height, width=args.width or config.width)
 
-    clock = time.process_time if args.cpu_time else time.perf_counter
+    allocator = "glibc defaults" if args.default_allocator else retain_freed_memory()
     pre: dict[str, list[float]] = {}
     node: dict[str, list[float]] = {}
     scans = [_points(m) for m in messages]
     for _ in range(args.repeat):
         for msg, points in zip(messages, scans):
-            for stage, times in stage_times(points, config, 1, clock).items():
+            for stage, times in stage_times(points, config, 1).items():
                 pre.setdefault(stage, []).extend(times)
             if labeller is not None:
                 try:
@@ -167,15 +163,14 @@ def run_bench(args: argparse.Namespace) -> dict:
                     raise DataError(f"the node would skip this scan: [{err.kind}] {err}") from err
                 for stage, value in timings.items():
                     node.setdefault(stage, []).append(value)
-    totals = {name: list(np.sum([pre[s] for s in parts], axis=0)) for name, parts in PREPROCESS_TOTALS.items()}
     result = {
         "scans": len(messages),
         "repeat": args.repeat,
         "points_median": int(np.median([len(p) for p in scans])),
         "preprocess_size": f"{config.height}x{config.width}",
-        "preprocess_clock": "cpu" if args.cpu_time else "wall",
-        "preprocess": {name: stats(v) for name, v in totals.items()},
-        "preprocess_stages": {s: stats(pre[s]) for s in PREPROCESS_STAGES},
+        "allocator": allocator,
+        "preprocess": {name: stats(pre[name]) for name in PREPROCESSINGS},
+        "preprocess_stages": {s: stats(pre[s]) for s in STAGES},
         "inference_timed": labeller is not None,
     }
     if labeller is not None:
@@ -187,7 +182,7 @@ def run_bench(args: argparse.Namespace) -> dict:
     else:
         result["inference_not_timed_because"] = why
     if args.png is not None:
-        values = node["total"] if labeller is not None else totals["su++_knni"]
+        values = node["total"] if labeller is not None else pre["su++_knni"]
         result["png"] = str(histogram_png(values, args.png))
     return result
 
@@ -200,7 +195,7 @@ def format_report(result: dict) -> str:
         return lines
 
     lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
-    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed, {result['preprocess_clock']} time)",
+    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed; {result['allocator']})",
                    result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])
     if result["inference_timed"]:
