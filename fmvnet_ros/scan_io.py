@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from fmvnet_core import pointcloud as pc
+from fmvnet_core.compiled import kernel
 from fmvnet_core.rings import ring_indices
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
@@ -96,6 +97,26 @@ def _coordinate(cloud: np.ndarray, name: str) -> np.ndarray:
     return values
 
 
+@kernel
+def _returns(points):  # noqa: ANN001, ANN202 (numba kernel)
+    """One pass over (N, 4) x, y, z, intensity: (valid (N,) bool, corrupt count, first corrupt).
+
+    Valid: all four finite and not all of x, y, z exactly 0. A missing return (x, y, z all
+    NaN, or all 0) is neither valid nor corrupt; any other non-finite value is corrupt.
+    """
+    valid = np.empty(points.shape[0], dtype=np.bool_)
+    corrupt, first_corrupt = 0, -1
+    for i in range(points.shape[0]):
+        x, y, z, intensity = points[i, 0], points[i, 1], points[i, 2], points[i, 3]
+        finite = np.isfinite(x) and np.isfinite(y) and np.isfinite(z) and np.isfinite(intensity)
+        valid[i] = finite and (x != 0 or y != 0 or z != 0)
+        if not finite and not (np.isnan(x) and np.isnan(y) and np.isnan(z)):
+            corrupt += 1
+            if first_corrupt < 0:
+                first_corrupt = i
+    return valid, corrupt, first_corrupt
+
+
 def read_scan(
     data: bytes | memoryview | array.array,
     fields: Sequence[pc.Field],
@@ -146,21 +167,13 @@ def read_scan(
     if settings.intensity_scale != 1.0:
         points[:, 3] *= np.float32(settings.intensity_scale)
 
-    x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    if np.isfinite(points.ravel()).all():
-        valid = (x != 0) | (y != 0) | (z != 0)
-    else:
-        missing_return = np.isnan(x) & np.isnan(y) & np.isnan(z)
-        finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(points[:, 3])
-        corrupt = ~missing_return & ~finite
-        if corrupt.any():
-            first = int(np.flatnonzero(corrupt)[0])
-            raise ScanRejected(
-                "non_finite",
-                f"{int(corrupt.sum())} points have inf, or NaN in only some of x, y, z, or a "
-                f"non-finite intensity (first at index {first}: {points[first].tolist()})",
-            )
-        valid = finite & ((x != 0) | (y != 0) | (z != 0))
+    valid, corrupt, first = _returns(points)
+    if corrupt:
+        raise ScanRejected(
+            "non_finite",
+            f"{corrupt} points have inf, or NaN in only some of x, y, z, or a "
+            f"non-finite intensity (first at index {first}: {points[first].tolist()})",
+        )
     num_valid = int(np.count_nonzero(valid))
     if num_valid == 0:
         raise ScanRejected("no_valid_points", f"all {num_points} points are missing returns")
@@ -281,11 +294,18 @@ def write_labelled(
     record = np.dtype((np.void, scan.point_step))
     raw = np.ndarray((num_points,), dtype=record, buffer=buffer, strides=(layout.point_step,))
     raw[...] = scan.cloud.view(record)
-    all_labels = _every_point(scan, labels)
-    out["label"] = all_labels
-    out["confidence"] = _every_point(scan, confidence)
-    out["rgb"] = np.take(packed_colors, all_labels).view(np.float32)
+    _write_predictions(_every_point(scan, labels), _every_point(scan, confidence), packed_colors,
+                       out["rgb"].view(np.uint32), out["confidence"], out["label"])
     return layout, buffer
+
+
+@kernel
+def _write_predictions(labels, confidence, packed_colors, rgb, out_confidence, out_label):  # noqa: ANN001
+    """The three new fields of every point in one pass over the interleaved output."""
+    for i in range(labels.shape[0]):
+        rgb[i] = packed_colors[labels[i]]
+        out_confidence[i] = confidence[i]
+        out_label[i] = labels[i]
 
 
 def _every_point(scan: InputScan, values: np.ndarray) -> np.ndarray:
