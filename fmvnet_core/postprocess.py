@@ -81,7 +81,15 @@ def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def _nla(padded_range, padded_width, point_range, v, u, half, pixels):  # noqa: ANN001 (numba kernel)
+def _nla(
+    padded_range: np.ndarray,
+    padded_width: int,
+    point_range: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    half: int,
+    pixels: np.ndarray,
+) -> None:
     """In place: ``pixels[i]`` (each point's own pixel on entry) -> the pixel it reads.
 
     ``padded_range`` is :func:`_padded_range`'s flat image, so a window needs no bounds checks

@@ -95,7 +95,9 @@ def build_range_image(
 
 
 @kernel
-def _knni(values, mask, labels, filled, width, half, variant):  # noqa: ANN001 (numba kernel)
+def _knni(
+    values: np.ndarray, mask: np.ndarray, labels: np.ndarray, filled: np.ndarray, width: int, half: int, variant: int
+) -> None:
     """Alg. 2 over flat (5, H*W) values / (H*W,) mask, labels, filled, in place.
 
     Candidates are the pixels that held a value before KNNI (``mask``, left unchanged here),
@@ -186,7 +188,9 @@ def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: boo
 
 
 @kernel
-def _normalised(values, mask, means, inv_stds, tensor):  # noqa: ANN001 (numba kernel)
+def _normalised(
+    values: np.ndarray, mask: np.ndarray, means: np.ndarray, inv_stds: np.ndarray, tensor: np.ndarray
+) -> None:
     # Channel by channel: each inner loop runs over contiguous rows and compiles to SIMD.
     for pixel in range(mask.shape[0]):
         tensor[5, pixel] = mask[pixel]

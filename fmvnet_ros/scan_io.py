@@ -98,7 +98,7 @@ def _coordinate(cloud: np.ndarray, name: str) -> np.ndarray:
 
 
 @kernel
-def _returns(points):  # noqa: ANN001, ANN202 (numba kernel)
+def _returns(points: np.ndarray) -> tuple[np.ndarray, int, int]:
     """One pass over (N, 4) x, y, z, intensity: (valid (N,) bool, corrupt count, first corrupt).
 
     Valid: all four finite and not all of x, y, z exactly 0. A missing return (x, y, z all
@@ -300,7 +300,14 @@ def write_labelled(
 
 
 @kernel
-def _write_predictions(labels, confidence, packed_colors, rgb, out_confidence, out_label):  # noqa: ANN001
+def _write_predictions(
+    labels: np.ndarray,
+    confidence: np.ndarray,
+    packed_colors: np.ndarray,
+    rgb: np.ndarray,
+    out_confidence: np.ndarray,
+    out_label: np.ndarray,
+) -> None:
     """The three new fields of every point in one pass over the interleaved output."""
     for i in range(labels.shape[0]):
         rgb[i] = packed_colors[labels[i]]
