@@ -112,7 +112,10 @@ def message_array(msg: PointCloud2) -> np.ndarray:
 def cloud_message(header: Header, fields: tuple[pc.Field, ...] | list[pc.Field], point_step: int,
                   buffer: array.array, width: int, height: int = 1, is_dense: bool = False) -> PointCloud2:
     """A little-endian PointCloud2 around ``buffer`` (``width * height * point_step`` bytes)."""
+    # check_fields=True: only a checked message takes an array.array as it is; an unchecked one
+    # (the default unless ROS_PYTHON_CHECK_FIELDS=1) copies it into a new array (0.4 ms / 4 MB).
     msg = PointCloud2(
+        check_fields=True,
         header=header,
         height=height,
         width=width,

@@ -13,6 +13,7 @@ No torch anywhere here: the runtime path is numpy + onnxruntime.
 
 from __future__ import annotations
 
+import array
 import sys
 import threading
 import time
@@ -265,9 +266,12 @@ class FmvnetNode(Node):
 
     @staticmethod
     def _image(cloud, values: np.ndarray, encoding: str) -> Image:
-        image = Image(header=cloud.header, height=values.shape[0], width=values.shape[1], encoding=encoding,
-                      is_bigendian=0, step=values.strides[0])
-        image.data = values.tobytes()
+        values = np.ascontiguousarray(values)
+        image = Image(check_fields=True, header=cloud.header, height=values.shape[0], width=values.shape[1],
+                      encoding=encoding, is_bigendian=0, step=values.strides[0])
+        data = array.array("B")
+        data.frombytes(memoryview(values).cast("B"))  # one copy; a checked message keeps the array
+        image.data = data
         return image
 
     def _publish_diagnostics(self) -> None:

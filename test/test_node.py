@@ -218,10 +218,18 @@ def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model
     keep = labels != 0  # filtered_classes: [unlabeled]
     records = cloud.view(np.dtype((np.void, KITTI_DTYPE.itemsize)))  # padding bytes included
     assert kept.tobytes() == records[keep].tobytes()
-    range_image = peer.wait_for(RANGE_IMAGE, 3, 10)[-1]
-    assert (range_image.height, range_image.width, range_image.encoding) == (64, 512, "32FC1")
-    label_image = peer.wait_for(LABEL_IMAGE, 3, 10)[-1]
-    assert (label_image.height, label_image.width, label_image.encoding) == (64, 512, "rgb8")
+    # The debug images of the last scan (found by its stamp) hold the offline pipeline's images.
+    engine, pipeline = _engine(kitti_model)
+    prepared = pipeline.preprocess(points, ring)
+    label_pixels, _ = engine.run(prepared.tensor)
+    stamp = divmod(stamp_ns, 1_000_000_000)
+    for topic, encoding, expected in (
+        (RANGE_IMAGE, "32FC1", prepared.image.values[0]),
+        (LABEL_IMAGE, "rgb8", colors[label_pixels]),
+    ):
+        image = next(m for m in peer.wait_for(topic, 3, 10) if (m.header.stamp.sec, m.header.stamp.nanosec) == stamp)
+        assert (image.height, image.width, image.encoding, image.step) == (64, 512, encoding, expected.strides[0])
+        assert bytes(image.data) == np.ascontiguousarray(expected).tobytes(), topic
     totals = [m.data for m in peer.wait_for(TOTAL_MS, 3, 10)]
     assert len(totals) >= 3 and all(t > 0 for t in totals)
     assert len(peer.wait_for(LATENCY_MS, 3, 10)) >= 3
