@@ -22,7 +22,10 @@ from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
-from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan
+from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
+
+#: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
+WARM_UP_RANGE_M = 10.0
 
 #: Per-scan stages a ScanLabeller times (the node adds "publish" and "total").
 STAGES = ("convert", "project", "knni", "inference", "nla")
@@ -183,6 +186,14 @@ class ScanLabeller:
             max_points=int(params["max_points"]) or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
             missing_ring=str(params["missing_ring"]),
         )
+        coordinates = ("x", "y", "z")
+        if self.settings.intensity_field in coordinates or self.settings.ring_field in (
+            *coordinates, self.settings.intensity_field
+        ):
+            raise StartupError(
+                f"parameters ring_field '{self.settings.ring_field}' and intensity_field "
+                f"'{self.settings.intensity_field}' must name two different fields, neither of them x, y or z"
+            )
         intensity_range = dataset_config(meta.dataset).intensity_range
         self._train_intensity_max = float(intensity_range[1])
         self._intensity_warned = False
@@ -229,6 +240,30 @@ class ScanLabeller:
             "nla": (assigned - inferred) * 1e3,
         }
         return LabelledScan(scan, prepared, label_image, labels, confidence, timings)
+
+    def warm_up(self) -> float:
+        """Label one synthetic scan, so that the first real one pays for neither compiling (or
+        loading from numba's cache) the per-point loops nor ONNX Runtime's first run.
+
+        The scan: one ring per sensor ring, one point per image column, on a cylinder, in the
+        configured field names. Returns the seconds it took.
+        """
+        start = time.perf_counter()
+        settings = self.settings
+        rings = self.sensor.num_rings
+        columns = max(1, min(self.pipeline.config.width, settings.max_points // rings))
+        azimuth = np.tile(np.linspace(0.0, 2.0 * np.pi, columns, endpoint=False), rings)
+        elevation = np.repeat(np.radians(np.linspace(self.sensor.fov_up_deg, self.sensor.fov_down_deg, rings)), columns)
+        names = ("x", "y", "z", settings.intensity_field)
+        cloud = np.zeros(rings * columns, dtype=[(name, "<f4") for name in names] + [(settings.ring_field, "<u2")])
+        cloud["x"] = WARM_UP_RANGE_M * np.cos(elevation) * np.cos(azimuth)
+        cloud["y"] = WARM_UP_RANGE_M * np.cos(elevation) * np.sin(azimuth)
+        cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
+        cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
+        fields, point_step, data = pc.array_to_cloud(cloud)
+        result = self.label(data, tuple(fields), cloud.size, 1, point_step, cloud.size * point_step, False)
+        write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
+        return time.perf_counter() - start
 
     def _check_intensity(self, scan: InputScan) -> None:
         if self._intensity_warned:

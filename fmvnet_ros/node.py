@@ -107,6 +107,8 @@ class FmvnetNode(Node):
                 f"else azimuth over a {self._labeller.sensor.scan_period_s:g} s sweep)"
             )
 
+        log.info(f"warmed up in {self._labeller.warm_up():.2f} s (compiled loops, first inference)")
+
         self._lock = threading.Condition()
         self._pending: bytes | None = None
         self._running = True

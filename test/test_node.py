@@ -379,6 +379,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         ({"sensor_profile": "vlp16"}, "the model needs 64-row range images"),
         ({"filtered_classes": "[cars]"}, "parameter filtered_classes: unknown class(es) cars"),
         ({"filtered_crop_box": "[1.0,0.0,0.0,0.0,0.0,0.0]"}, "parameter filtered_crop_box: minimum"),
+        ({"ring_field": "intensity"}, "parameters ring_field 'intensity' and intensity_field 'intensity' must name"),
     ],
 )
 def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, parameters, message):

@@ -1,0 +1,54 @@
+"""``ScanLabeller.warm_up``: after it, a real scan compiles nothing (checked in a fresh process)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from bag_helpers import random_model
+
+# Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
+SCRIPT = """
+import json, logging, sys
+from fmvnet_core import pointcloud as pc, postprocess, projection, range_image
+from fmvnet_core.bags import scan_cloud
+from fmvnet_core.commands.kitti2bag import kitti_scans
+from fmvnet_core.config import dataset_config
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_ros import scan_io
+from fmvnet_ros.commands.replay import node_parameters
+from fmvnet_ros.labeller import ScanLabeller
+
+model, sequence_dir = sys.argv[1:]
+kernels = {
+    "point_ranges": projection._point_ranges, "owners": projection._owners, "gather": range_image._gather,
+    "knni": range_image._knni, "normalised": range_image._normalised, "nla": postprocess._nla,
+    "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
+}
+labeller = ScanLabeller(node_parameters(None, {"model_path": model, "max_points": 200000}), logging.getLogger())
+before = {name: len(kernel.signatures) for name, kernel in kernels.items()}
+seconds = labeller.warm_up()
+warmed = {name: len(kernel.signatures) for name, kernel in kernels.items()}
+sequence = SemanticKittiSequence(sequence_dir, "0-0")
+scan = next(kitti_scans(sequence, dataset_config(sequence.dataset).sensor, 0.0, skew=False))
+cloud = scan_cloud(scan.points, scan.ring_index, scan.time)  # the fmvnet kitti2bag layout
+fields, step, data = pc.array_to_cloud(cloud)
+result = labeller.label(data, tuple(fields), cloud.size, 1, step, cloud.size * step, False)
+scan_io.write_labelled(result.scan, result.labels, result.confidence, labeller.packed_colors)
+after = {name: len(kernel.signatures) for name, kernel in kernels.items()}
+print(json.dumps({"before": before, "warmed": warmed, "after": after, "seconds": seconds,
+                  "labelled": int(result.labels.size), "points": int(cloud.size)}))
+"""
+
+
+def test_warm_up_compiles_every_loop_a_real_scan_needs(kitti_sequence, tmp_path_factory):
+    model = random_model(tmp_path_factory, kitti_sequence)
+    run = subprocess.run([sys.executable, "-c", SCRIPT, str(model), str(kitti_sequence)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert all(count == 0 for count in result["before"].values()), result
+    assert all(count >= 1 for count in result["warmed"].values()), result
+    assert result["after"] == result["warmed"], "the real scan compiled a loop the warm-up did not"
+    assert result["seconds"] > 0 and result["labelled"] == result["points"]
