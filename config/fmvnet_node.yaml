@@ -26,7 +26,7 @@ fmvnet_node:
     # Lower vertical field of view (see fov_up_deg). Range: -90 .. 90.
     fov_down_deg: 0.0
     # Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel,
-    # others: laser_id).
+    # others: laser_id). Must differ from intensity_field and from x, y, z.
     ring_field: "ring"
     # Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity).
     intensity_field: "intensity"

@@ -61,7 +61,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "ring_field",
         "ring",
         "Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel, "
-        "others: laser_id).",
+        "others: laser_id). Must differ from intensity_field and from x, y, z.",
     ),
     ParameterSpec(
         "intensity_field",
