@@ -15,6 +15,9 @@ from .readers import DataError
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
 KNNI_VARIANTS = ("A", "B", "C")
+# The variants as the KNNI kernel sees them (numba compiles module-level ints in as constants).
+_VARIANT_B = KNNI_VARIANTS.index("B")
+_VARIANT_C = KNNI_VARIANTS.index("C")
 
 
 @dataclass(frozen=True)
@@ -133,10 +136,10 @@ def _knni(
                 if values[0, neighbour] < nearest_range:
                     nearest = neighbour
                     nearest_range = values[0, neighbour]
-                if variant == 1:
+                if variant == _VARIANT_B:
                     for channel in range(5):
                         sums[channel] += values[channel, neighbour]
-                elif variant == 2 and has_labels:
+                elif variant == _VARIANT_C and has_labels:
                     if count > 0 and labels[neighbour] != first_label:
                         labels_differ = True
                     if count == 0:
@@ -145,7 +148,7 @@ def _knni(
             if nearest < 0:
                 continue
             for channel in range(5):
-                values[channel, pixel] = sums[channel] / count if variant == 1 else values[channel, nearest]
+                values[channel, pixel] = sums[channel] / count if variant == _VARIANT_B else values[channel, nearest]
             if has_labels:
                 labels[pixel] = 0 if labels_differ else labels[nearest]
             filled[pixel] = True
