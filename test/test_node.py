@@ -119,6 +119,20 @@ def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, fra
         parse_cloud(raw[:-100])
 
 
+def test_cloud_message_keeps_the_buffer_it_is_given():
+    import array
+
+    from std_msgs.msg import Header
+
+    from fmvnet_ros.messages import cloud_message
+
+    # An unchecked message (rclpy's default) would copy the buffer into a new array.array.
+    buffer = array.array("B", bytes(range(24)))
+    msg = cloud_message(Header(frame_id="lidar"), [pc.Field("x", 0, pc.FLOAT32)], 4, buffer, 6)
+    assert msg.data is buffer
+    assert (msg.width, msg.height, msg.point_step, msg.row_step, msg.header.frame_id) == (6, 1, 4, 24, "lidar")
+
+
 def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     cloud = np.zeros(len(points), dtype=KITTI_DTYPE)
     for i, name in enumerate(("x", "y", "z", "intensity")):
