@@ -35,7 +35,7 @@ class RingReport:
     num_rings: int
     max_ring_points: int
     fixed_up_points: int  # trailing points folded into the last ring (the paper's fix-up)
-    azimuth: np.ndarray | None = None  # (N,) float32 azimuth_deg(points), for reuse by SU++
+    azimuth: np.ndarray  # (N,) float32 azimuth_deg(points), for reuse by SU++
 
     def problems(self, max_rings: int, max_ring_points: int) -> list[str]:
         """The validation rules of Sec. ``LiDAR Ring Index`` that this scan breaks."""
@@ -98,3 +98,15 @@ def ring_indices(
         fixed_up_points=fixed_up,
         azimuth=theta,
     )
+
+
+def checked_ring_indices(
+    points: np.ndarray, max_rings: int, max_ring_points: int, source: str = "scan"
+) -> RingReport:
+    """:func:`ring_indices`, or a :class:`DataError` naming ``source`` when the scan breaks one
+    of the paper's validation rules (:meth:`RingReport.problems`)."""
+    report = ring_indices(points, max_rings=max_rings)
+    problems = report.problems(max_rings, max_ring_points)
+    if problems:
+        raise DataError(f"{source}: RIG failed ({'; '.join(problems)}); is the scan in sensor order?")
+    return report

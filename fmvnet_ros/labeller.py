@@ -19,7 +19,7 @@ import numpy as np
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
-from fmvnet_core.config import ConfigError, dataset_config, sensor_profile
+from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
@@ -27,6 +27,8 @@ from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labell
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
 
+#: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
+NODE_NAME = "fmvnet_node"
 #: Per-scan stages a ScanLabeller times (the node adds "publish" and "total").
 STAGES = ("convert", "project", "knni", "inference", "nla")
 
@@ -72,19 +74,9 @@ def resolve_model_path(
     )
 
 
-@dataclass(frozen=True)
-class Sensor:
-    """The sensor as the parameters (or, left empty, the model's training data) describe it."""
-
-    num_rings: int
-    max_ring_points: int
-    fov_up_deg: float
-    fov_down_deg: float
-    scan_period_s: float
-
-
-def resolve_sensor(params: dict, config: PipelineConfig, dataset: str, log: Log) -> Sensor:
-    """Sensor from ``sensor_profile`` / ``num_rings`` / ``fov_*_deg``, checked against the model."""
+def resolve_sensor(params: dict, config: PipelineConfig, dataset: str, log: Log) -> SensorProfile:
+    """The sensor from ``sensor_profile`` (else the model's training sensor), with ``num_rings``
+    and ``fov_*_deg`` applied when set, checked against the model."""
     trained_on = dataset_config(dataset).sensor
     if params["sensor_profile"]:
         try:
@@ -123,7 +115,7 @@ def resolve_sensor(params: dict, config: PipelineConfig, dataset: str, log: Log)
             f"the model was trained on {trained_on.name} ({trained_on.num_rings} rings) and now sees a "
             f"{num_rings}-ring sensor: expect lower accuracy than on its training data"
         )
-    return Sensor(num_rings, profile.max_ring_points, fov[0], fov[1], profile.scan_period_s)
+    return dataclasses.replace(profile, num_rings=num_rings, fov_up_deg=fov[0], fov_down_deg=fov[1])
 
 
 @dataclass(frozen=True)
@@ -167,12 +159,13 @@ class ScanLabeller:
         self.packed_colors = pc.pack_rgb(self.colors)
 
         self.sensor = resolve_sensor(params, config, meta.dataset, log)
-        self.pipeline = Pipeline(config)
-        # Clouds without rings under missing_ring: sp go through spherical projection.
+        # Spherical projection, in the sensor's field of view: every cloud of a model trained on
+        # SP, and clouds without rings under missing_ring: sp.
         self.sp_pipeline = Pipeline(
             dataclasses.replace(config, projection="sp", fov_up_deg=self.sensor.fov_up_deg,
                                 fov_down_deg=self.sensor.fov_down_deg)
         )
+        self.pipeline = self.sp_pipeline if config.projection == "sp" else Pipeline(config)
         skewing_on = bool(params["skew.odometry_topic"])
         self.settings = InputSettings(
             ring_field=str(params["ring_field"]),
@@ -185,6 +178,7 @@ class ScanLabeller:
             min_points=int(params["min_points"]),
             max_points=int(params["max_points"]) or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
             missing_ring=str(params["missing_ring"]),
+            read_rings=config.projection == "su++",
         )
         coordinates = ("x", "y", "z")
         if self.settings.intensity_field in coordinates or self.settings.ring_field in (
@@ -226,7 +220,8 @@ class ScanLabeller:
         points = scan.points if twist is None else self._skewed(scan, twist)
         converted = time.perf_counter()
         pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
-        prepared = pipeline.preprocess(points, scan.ring_index)
+        # RIG's azimuths are those of the points as received, not of skewed ones.
+        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None)
         inferred_start = time.perf_counter()
         label_image, confidence_image = self.engine.run(prepared.tensor)
         inferred = time.perf_counter()

@@ -33,12 +33,11 @@ from std_msgs.msg import Float64, Header
 from fmvnet_core.allocator import retain_freed_memory
 from fmvnet_ros import health
 from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
-from fmvnet_ros.labeller import ScanLabeller, StartupError
+from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError
 from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
 from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
 from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
 
-NODE_NAME = "fmvnet_node"
 STAGES = (*LABELLER_STAGES, "publish", "total")
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmvnet_ros.scan_io import MISSING_RING_POLICIES
+
 SHIPPED_MODEL = "models/fast_fmvnet_semantickitti.onnx"
 RELIABILITIES = ("best_effort", "reliable")
 
@@ -82,7 +84,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "What to do with an unorganised cloud that has no ring field: rig = Ring Indices "
         "Generation (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, "
         "reject = skip the scan. Organised clouds use their row as ring.",
-        choices=("rig", "sp", "reject"),
+        choices=MISSING_RING_POLICIES,
     ),
     ParameterSpec("min_points", 100, "Scans with fewer points are skipped.", (1, 100_000_000)),
     ParameterSpec(

@@ -21,7 +21,8 @@ import numpy as np
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.compiled import kernel
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.readers import DataError
+from fmvnet_core.rings import checked_ring_indices
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
 OUTPUT_FIELDS = ("rgb", "confidence", "label")
@@ -49,6 +50,7 @@ class InputSettings:
     min_points: int
     max_points: int
     missing_ring: str  # one of MISSING_RING_POLICIES
+    read_rings: bool = True  # False for models on spherical projection, which need no rings
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,7 @@ class InputScan:
     points: np.ndarray  # (M,) valid points as (M, 4) float32 x, y, z, scaled intensity
     ring_index: np.ndarray | None  # (M,) int32; None = no rings, project spherically
     ring_source: str  # "field", "row", "rig" or "none"
+    azimuth: np.ndarray | None  # (M,) azimuth_deg of the points when RIG computed it, else None
     rel_time: np.ndarray | None  # (M,) float64 seconds since the first point, from the time field
 
 
@@ -183,10 +186,19 @@ def read_scan(
     def select(values: np.ndarray) -> np.ndarray:
         return values if all_valid else values[valid]
 
-    ring, source = _rings(cloud, height, width, valid_points, select, settings)
+    ring, azimuth, source = (
+        _rings(cloud, height, width, valid_points, select, settings) if settings.read_rings else (None, None, "none")
+    )
     rel_time = None
     if settings.time_field and settings.time_field in names:
         stamps = select(_coordinate(cloud, settings.time_field)).astype(np.float64)
+        if not np.isfinite(stamps).all():
+            first = int(np.flatnonzero(~np.isfinite(stamps))[0])
+            raise ScanRejected(
+                "non_finite_time",
+                f"time field '{settings.time_field}' is not finite at {int((~np.isfinite(stamps)).sum())} "
+                f"valid points (first at valid point {first}: {stamps[first]})",
+            )
         rel_time = (stamps - stamps.min()) * settings.time_scale
     return InputScan(
         cloud=cloud,
@@ -196,11 +208,13 @@ def read_scan(
         points=valid_points,
         ring_index=ring,
         ring_source=source,
+        azimuth=azimuth,
         rel_time=rel_time,
     )
 
 
-def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.ndarray | None, str]:
+def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """(ring index, RIG's azimuths or None, where the rings came from)."""
     rings = settings.num_rings
     if settings.ring_field in cloud.dtype.names:
         ring = select(_coordinate(cloud, settings.ring_field)).astype(np.int32)
@@ -212,7 +226,7 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
                 f"{int(bad.sum())} points have '{settings.ring_field}' outside 0..{rings - 1} "
                 f"(first value {int(ring[first])}); the sensor profile has {rings} rings",
             )
-        return ring, "field"
+        return ring, None, "field"
     if height > 1:
         if height != rings:
             raise ScanRejected(
@@ -221,22 +235,19 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
                 f"sensor profile has {rings} rings",
             )
         row = np.repeat(np.arange(height, dtype=np.int32), width)
-        return select(row), "row"
+        return select(row), None, "row"
     if settings.missing_ring == "reject":
         raise ScanRejected(
             "missing_ring",
             f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject",
         )
     if settings.missing_ring == "sp":
-        return None, "none"
-    report = ring_indices(valid_points, max_rings=rings)
-    problems = report.problems(rings, settings.max_ring_points)
-    if problems:
-        raise ScanRejected(
-            "rig_failed",
-            "no ring field and RIG (missing_ring: rig) failed: " + "; ".join(problems),
-        )
-    return report.ring_index, "rig"
+        return None, None, "none"
+    try:
+        report = checked_ring_indices(valid_points, rings, settings.max_ring_points, "no ring field (missing_ring: rig)")
+    except DataError as err:
+        raise ScanRejected("rig_failed", str(err)) from err
+    return report.ring_index, report.azimuth, "rig"
 
 
 @dataclass(frozen=True)

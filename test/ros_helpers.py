@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_ros.labeller import NODE_NAME
 
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
-NODE_NAME = "fmvnet_node"
 
 
 def domain_id() -> int:
@@ -35,7 +35,7 @@ def domain_id() -> int:
 
 
 def export_random_model(path: Path, dataset: str, height: int, width: int, verify_scans: list[np.ndarray],
-                        verify_rings: list[np.ndarray | None]) -> Path:
+                        verify_rings: list[np.ndarray | None], projection: str = "su++") -> Path:
     """Export a random-init fast_fmvnet for ``dataset`` at ``height`` x ``width`` to ``path``."""
     import torch  # tests only: the node itself never imports torch
 
@@ -45,7 +45,7 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
 
     torch.manual_seed(123)
 
-    config = dataclasses.replace(PipelineConfig.from_dataset(dataset), height=height, width=width)
+    config = dataclasses.replace(PipelineConfig.from_dataset(dataset), height=height, width=width, projection=projection)
     pipeline = Pipeline(config)
     tensors = [pipeline.preprocess(p, r).tensor for p, r in zip(verify_scans, verify_rings)]
     model = create_model("fast_fmvnet", dataset_config(dataset).classes.num_classes, aux_heads=False)

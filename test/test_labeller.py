@@ -1,12 +1,24 @@
-"""``ScanLabeller.warm_up``: after it, a real scan compiles nothing (checked in a fresh process)."""
+"""``ScanLabeller`` without ROS: the warm-up compiles what a real scan needs (checked in a fresh
+process), and models on spherical projection take no rings and the sensor's field of view."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import logging
 import subprocess
 import sys
 
+import numpy as np
+
 from bag_helpers import random_model
+from fmvnet_core import pointcloud as pc
+from fmvnet_core.bags import scan_cloud
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.pipeline import Pipeline
+from fmvnet_ros.commands.replay import node_parameters
+from fmvnet_ros.labeller import ScanLabeller
+from ros_helpers import export_random_model
 
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
 SCRIPT = """
@@ -52,3 +64,22 @@ def test_warm_up_compiles_every_loop_a_real_scan_needs(kitti_sequence, tmp_path_
     assert all(count >= 1 for count in result["warmed"].values()), result
     assert result["after"] == result["warmed"], "the real scan compiled a loop the warm-up did not"
     assert result["seconds"] > 0 and result["labelled"] == result["points"]
+
+
+def test_a_model_on_spherical_projection_ignores_rings_and_uses_the_sensor_fov(kitti_sequence, tmp_path):
+    scan = SemanticKittiSequence(kitti_sequence, "0-0")[0]
+    model = export_random_model(tmp_path / "sp.onnx", "semantickitti", 64, 256, [scan.points], [None], projection="sp")
+    params = node_parameters(None, {"model_path": str(model), "max_points": 200000,
+                                    "fov_up_deg": 2.5, "fov_down_deg": -24.0})
+    labeller = ScanLabeller(params, logging.getLogger())
+    assert labeller.pipeline is labeller.sp_pipeline
+    assert (labeller.pipeline.config.fov_up_deg, labeller.pipeline.config.fov_down_deg) == (2.5, -24.0)
+    # Ring values far out of range would reject the scan under SU++; SP never reads them.
+    cloud = scan_cloud(scan.points, np.full(len(scan.points), 200), np.zeros(len(scan.points), np.float32))
+    fields, step, data = pc.array_to_cloud(cloud)
+    result = labeller.label(data, tuple(fields), cloud.size, 1, step, cloud.size * step, False)
+    expected = Pipeline(dataclasses.replace(labeller.engine.pipeline_config, fov_up_deg=2.5, fov_down_deg=-24.0))
+    prepared = expected.preprocess(scan.points)
+    np.testing.assert_array_equal(result.prepared.tensor, prepared.tensor)
+    label_image, confidence_image = labeller.engine.run(prepared.tensor)
+    np.testing.assert_array_equal(result.labels, expected.postprocess(prepared, label_image, confidence_image)[0])

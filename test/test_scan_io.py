@@ -9,7 +9,7 @@ import pytest
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.rings import azimuth_deg, ring_indices
 from fmvnet_ros import health
 from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
                                write_labelled)
@@ -62,14 +62,40 @@ def test_cloud_without_rings_follows_missing_ring(kitti, policy, source):
     assert scan.ring_source == source
     if policy == "rig":
         np.testing.assert_array_equal(scan.ring_index, ring)
+        np.testing.assert_array_equal(scan.azimuth, azimuth_deg(points))  # for SU++ to reuse
     else:
-        assert scan.ring_index is None
+        assert scan.ring_index is None and scan.azimuth is None
     with pytest.raises(ScanRejected) as err:
         _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring="reject"))
     assert err.value.kind == "missing_ring"
     with pytest.raises(ScanRejected, match="no intensity field 'intensity'") as err:
         _read(cloud)
     assert err.value.kind == "missing_intensity"
+
+
+def test_rings_are_not_read_for_models_on_spherical_projection(kitti):
+    points, _ = kitti
+    dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 20)
+    cloud = _xyzi(points, dtype)
+    cloud["ring"] = 99  # out of range for 64 rings: would be rejected if the rings were read
+    scan = _read(cloud, dataclasses.replace(SETTINGS, read_rings=False))
+    assert scan.ring_index is None and scan.ring_source == "none"
+    with pytest.raises(ScanRejected) as err:
+        _read(cloud)
+    assert err.value.kind == "ring_range"
+
+
+def test_a_non_finite_time_field_is_rejected_naming_the_field(kitti):
+    points, ring = kitti
+    dtype = _layout(["x", "y", "z", "intensity", "time", "ring"], ["<f4"] * 5 + ["<u2"], [0, 4, 8, 12, 16, 20], 22)
+    cloud = _xyzi(points, dtype)
+    cloud["ring"] = ring
+    cloud["time"] = np.linspace(0.0, 0.1, len(points))
+    np.testing.assert_allclose(_read(cloud).rel_time, np.linspace(0.0, 0.1, len(points)), atol=1e-7)
+    cloud["time"][[7, 9]] = np.nan
+    with pytest.raises(ScanRejected, match="time field 'time' is not finite at 2 valid points .first at valid point 7") as err:
+        _read(cloud)
+    assert err.value.kind == "non_finite_time"
 
 
 def test_organised_cloud_rows_are_rings_and_missing_returns_are_left_out(kitti):

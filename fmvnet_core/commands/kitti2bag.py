@@ -29,7 +29,7 @@ from ..config import SensorProfile, dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..progress import Progress
 from ..readers import DataError, read_nuscenes_scan
-from ..rings import ring_indices
+from ..rings import checked_ring_indices
 from ..skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
 
 #: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.
@@ -59,14 +59,6 @@ def sweep_time(points: np.ndarray, sensor: SensorProfile) -> np.ndarray:
     return (sweep_fraction(points, KITTI_SWEEP) * sensor.scan_period_s).astype(np.float32)
 
 
-def _checked_rings(points: np.ndarray, sensor: SensorProfile, source: str) -> np.ndarray:
-    report = ring_indices(points, max_rings=sensor.num_rings)
-    problems = report.problems(sensor.num_rings, sensor.max_ring_points)
-    if problems:
-        raise DataError(f"{source}: RIG failed ({'; '.join(problems)}); this scan is not in sensor order")
-    return report.ring_index
-
-
 def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_offset: float, skew: bool) -> Iterator[BagScan]:
     """The selected scans of a sequence as :class:`BagScan` (read lazily, one at a time)."""
     poses = sequence.poses_lidar
@@ -80,7 +72,8 @@ def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_off
         points = scan.points
         if skew:
             points = skew_sequence_scan(points, poses, times, number, sensor.scan_period_s)
-        ring = _checked_rings(scan.points, sensor, source)  # RIG needs the stored (sensor) order
+        # RIG needs the stored (sensor) order
+        ring = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, source).ring_index
         seconds = float(times[number]) if times is not None else number * sensor.scan_period_s
         yield BagScan(
             stamp_ns=stamp_to_ns(time_offset + seconds),

@@ -21,7 +21,7 @@ from ..datasets.semantickitti import SemanticKittiSequence
 from ..metrics import ConfusionMatrix, upper_bound_labels
 from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..readers import DataError
-from ..rings import ring_indices
+from ..rings import checked_ring_indices
 from ..skew import skew_sequence_scan
 
 #: Setting name -> (projection, skewed?), in the order of tab:su++_sp.
@@ -66,10 +66,7 @@ def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "
     scans = []
     for index in range(len(sequence)):
         scan = sequence[index]
-        rings = ring_indices(scan.points, max_rings=sensor.num_rings)
-        problems = rings.problems(sensor.num_rings, sensor.max_ring_points)
-        if problems:
-            raise DataError(f"scan {scan.scan_id}: RIG failed: {'; '.join(problems)}")
+        rings = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, f"scan {scan.scan_id}")
         scans.append(
             {
                 "scan": scan.scan_id,

@@ -23,7 +23,7 @@ from ..png import write_png
 from ..projection import scan_unfolding, spherical_projection
 from ..range_image import RangeImage, build_range_image, knni
 from ..readers import DataError, read_kitti_labels, read_kitti_scan, read_nuscenes_scan
-from ..rings import ring_indices
+from ..rings import checked_ring_indices
 
 #: Anchor colours of the range colour map, near (t = 0) to far (t = 1): yellow, orange,
 #: magenta, violet, dark blue.
@@ -80,11 +80,7 @@ def render(
     sensor = config.sensor
     width = width or sensor.width
     if ring_index is None:
-        report = ring_indices(points, max_rings=sensor.num_rings)
-        problems = report.problems(sensor.num_rings, sensor.max_ring_points)
-        if problems:
-            raise DataError(f"RIG failed: {'; '.join(problems)}")
-        ring_index = report.ring_index
+        ring_index = checked_ring_indices(points, sensor.num_rings, sensor.max_ring_points).ring_index
     sp = spherical_projection(points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg)
     su = build_range_image(points, scan_unfolding(points, ring_index, sensor.num_rings, width), labels)
     return {

@@ -46,10 +46,9 @@ from fmvnet_core.pointcloud import Field
 from fmvnet_core.progress import Progress
 from fmvnet_core.readers import DataError
 from fmvnet_ros.parameters import PARAMETERS, SHIPPED_MODEL
-from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
+from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.scan_io import ScanRejected, write_labelled
 
-NODE_NAME = "fmvnet_node"
 INPUT_TOPIC = f"/{NODE_NAME}/input/points"
 OUTPUT_TOPIC = f"/{NODE_NAME}/output/labels"
 STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"
