@@ -48,7 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lie import so3_exp, so3_log
+from .compiled import kernel
+from .lie import so3_log
 from .readers import DataError
 
 
@@ -73,7 +74,7 @@ KITTI_SWEEP = SweepConvention(clockwise=True, start_azimuth_deg=180.0, reference
 
 def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP) -> np.ndarray:
     """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (eq:relative_timestamp)."""
-    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0]).astype(np.float64))
+    theta = np.degrees(np.arctan2(points[:, 1], points[:, 0]), dtype=np.float64)
     offset = convention.start_azimuth_deg - theta if convention.clockwise else theta - convention.start_azimuth_deg
     return np.mod(offset, 360.0) / 360.0
 
@@ -145,10 +146,60 @@ def sequence_velocities(
     return constant_velocity(poses_lidar[first], poses_lidar[second], float(times[second] - times[first]))
 
 
-def _motion(rel_time: np.ndarray, angular_velocity: np.ndarray, linear_velocity: np.ndarray):
-    s = np.asarray(rel_time, dtype=np.float64)[:, None]
-    rotation = so3_exp(s * np.asarray(angular_velocity, dtype=np.float64))
-    return rotation, s * np.asarray(linear_velocity, dtype=np.float64)
+@kernel
+def _rotate_about_axis(
+    points: np.ndarray,
+    cos_angle: np.ndarray,
+    sin_angle: np.ndarray,
+    rel_time: np.ndarray,
+    axis: np.ndarray,
+    linear_velocity: np.ndarray,
+    inverse: bool,
+    out: np.ndarray,
+) -> None:
+    """out[:, :3] = Exp(s phi) p + s v, or with ``inverse`` Exp(s phi)^-1 (p - s v), per point.
+
+    Every point turns about the same unit ``axis`` (phi / |phi|) by its own angle s |phi|, so
+    Exp is Rodrigues' formula on the vector, R q = q cos a + (k x q) sin a + k (k . q)(1 - cos a),
+    with no 3x3 matrix per point; the inverse turns by -a.
+    """
+    kx, ky, kz = axis[0], axis[1], axis[2]
+    for i in range(points.shape[0]):
+        s = rel_time[i]
+        x, y, z = np.float64(points[i, 0]), np.float64(points[i, 1]), np.float64(points[i, 2])
+        sin_a = sin_angle[i]
+        if inverse:
+            x -= s * linear_velocity[0]
+            y -= s * linear_velocity[1]
+            z -= s * linear_velocity[2]
+            sin_a = -sin_a
+        cos_a = cos_angle[i]
+        along = (kx * x + ky * y + kz * z) * (1.0 - cos_a)
+        rx = x * cos_a + (ky * z - kz * y) * sin_a + kx * along
+        ry = y * cos_a + (kz * x - kx * z) * sin_a + ky * along
+        rz = z * cos_a + (kx * y - ky * x) * sin_a + kz * along
+        if not inverse:
+            rx += s * linear_velocity[0]
+            ry += s * linear_velocity[1]
+            rz += s * linear_velocity[2]
+        out[i, 0], out[i, 1], out[i, 2] = rx, ry, rz
+
+
+def _moved(
+    points: np.ndarray, rel_time: np.ndarray, angular_velocity: np.ndarray, linear_velocity: np.ndarray,
+    inverse: bool, who: str,
+) -> np.ndarray:
+    if len(rel_time) != len(points):
+        raise ValueError(f"{who}: {len(rel_time)} times for {len(points)} points")
+    rel_time = np.asarray(rel_time, dtype=np.float64)
+    angular_velocity = np.asarray(angular_velocity, dtype=np.float64)
+    speed = float(np.linalg.norm(angular_velocity))
+    axis = angular_velocity / speed if speed > 0 else np.array([0.0, 0.0, 1.0])
+    angle = rel_time * speed
+    out = points.copy()
+    _rotate_about_axis(points, np.cos(angle), np.sin(angle), rel_time, axis,
+                       np.asarray(linear_velocity, dtype=np.float64), inverse, out)
+    return out
 
 
 def skew(
@@ -162,13 +213,7 @@ def skew(
     ``rel_time`` is seconds from the reference instant (:func:`relative_time_from_azimuth`).
     Returns an array of the input's dtype and shape.
     """
-    if len(rel_time) != len(points):
-        raise ValueError(f"skew: {len(rel_time)} times for {len(points)} points")
-    rotation, shift = _motion(rel_time, angular_velocity, linear_velocity)
-    out = points.copy()
-    # R^T q per point: einsum over the row index of R.
-    out[:, :3] = np.einsum("nji,nj->ni", rotation, points[:, :3].astype(np.float64) - shift)
-    return out
+    return _moved(points, rel_time, angular_velocity, linear_velocity, True, "skew")
 
 
 def deskew(
@@ -178,12 +223,7 @@ def deskew(
     linear_velocity: np.ndarray,
 ) -> np.ndarray:
     """Inverse of :func:`skew` (motion compensation): ``p = Exp(s phi) p* + s v``; extra columns kept."""
-    if len(rel_time) != len(points):
-        raise ValueError(f"deskew: {len(rel_time)} times for {len(points)} points")
-    rotation, shift = _motion(rel_time, angular_velocity, linear_velocity)
-    out = points.copy()
-    out[:, :3] = np.einsum("nij,nj->ni", rotation, points[:, :3].astype(np.float64)) + shift
-    return out
+    return _moved(points, rel_time, angular_velocity, linear_velocity, False, "deskew")
 
 
 def skew_sequence_scan(

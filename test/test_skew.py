@@ -89,6 +89,17 @@ def test_skew_hand_computed():
         skew(points, rel[:1], np.zeros(3), np.zeros(3))
 
 
+def test_skew_equals_eq_raw_point_with_the_matrix_exponential_about_any_axis():
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-50, 50, size=(500, 4))
+    rel = rng.uniform(-0.05, 0.05, size=500)
+    angular, linear = np.array([0.4, -0.9, 2.0]), np.array([12.0, 1.5, -0.4])
+    expected = np.stack([so3_exp(s * angular).T @ (p[:3] - s * linear) for p, s in zip(points, rel)])
+    np.testing.assert_allclose(skew(points, rel, angular, linear)[:, :3], expected, rtol=0, atol=1e-12)
+    expected = np.stack([so3_exp(s * angular) @ p[:3] + s * linear for p, s in zip(points, rel)])
+    np.testing.assert_allclose(deskew(points, rel, angular, linear)[:, :3], expected, rtol=0, atol=1e-12)
+
+
 def test_deskew_is_the_exact_inverse_of_skew():
     rng = np.random.default_rng(3)
     points = rng.uniform(-80, 80, size=(20000, 4))
