@@ -79,6 +79,12 @@ class Normalization:
     means: tuple[float, float, float, float, float]
     stds: tuple[float, float, float, float, float]
 
+    def __post_init__(self) -> None:
+        if len(self.means) != 5 or len(self.stds) != 5:
+            raise ConfigError(f"normalization needs 5 means and 5 stds, got {len(self.means)} and {len(self.stds)}")
+        if min(self.stds) <= 0:
+            raise ConfigError(f"normalization stds must be positive, got {list(self.stds)}")
+
 
 @dataclass(frozen=True)
 class ClassMap:
@@ -166,7 +172,10 @@ def dataset_config(name: str) -> DatasetConfig:
             learning_map=learning_map,
             raw_ids=tuple(int(c["raw_id"]) for c in classes),
         )
-        normalization = Normalization(tuple(norm["means"]), tuple(norm["stds"]))
+        try:
+            normalization = Normalization(tuple(norm["means"]), tuple(norm["stds"]))
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from err
         config = DatasetConfig(
             name=data["name"],
             sensor=sensor_profile(data["sensor"]),
@@ -179,6 +188,4 @@ def dataset_config(name: str) -> DatasetConfig:
         raise ConfigError(f"{path}: missing key {err}") from err
     if max(learning_map.values()) >= class_map.num_classes:
         raise ConfigError(f"{path}: learning_map names a train id beyond the class list")
-    if len(normalization.means) != 5 or len(normalization.stds) != 5:
-        raise ConfigError(f"{path}: normalization needs 5 means and 5 stds")
     return config

@@ -58,12 +58,8 @@ class PipelineConfig:
             problems.append(f"knni_window {self.knni_window} is not an odd number >= 3")
         if self.nla_window < 1 or self.nla_window % 2 == 0:
             problems.append(f"nla_window {self.nla_window} is not a positive odd number")
-        if not isinstance(self.normalization, Normalization):
+        if not isinstance(self.normalization, Normalization):  # which checks its own values
             problems.append("normalization is not a fmvnet_core.config.Normalization")
-        elif len(self.normalization.means) != 5 or len(self.normalization.stds) != 5:
-            problems.append("normalization needs 5 means and 5 stds")
-        elif min(self.normalization.stds) <= 0:
-            problems.append("normalization stds must be positive")
         if problems:
             raise ConfigError("PipelineConfig: " + "; ".join(problems))
 
@@ -98,18 +94,10 @@ class PipelineConfig:
         required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
         unknown = set(data) - known
         missing = required - set(data)
-        if unknown or missing:
-            raise ConfigError(
-                "PipelineConfig.from_dict: "
-                + "; ".join(
-                    part
-                    for part in (
-                        f"unknown keys {sorted(unknown)}" if unknown else "",
-                        f"missing keys {sorted(missing)}" if missing else "",
-                    )
-                    if part
-                )
-            )
+        problems = [f"unknown keys {sorted(unknown)}"] if unknown else []
+        problems += [f"missing keys {sorted(missing)}"] if missing else []
+        if problems:
+            raise ConfigError("PipelineConfig.from_dict: " + "; ".join(problems))
         values = dict(data)
         norm = values["normalization"]
         try:

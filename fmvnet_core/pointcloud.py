@@ -47,15 +47,9 @@ _DATATYPE_TO_NUMPY: dict[int, str] = {
     FLOAT32: "f4",
     FLOAT64: "f8",
 }
+#: The inverse, keyed by numpy's (kind, itemsize).
 _NUMPY_TO_DATATYPE: dict[tuple[str, int], int] = {
-    ("i", 1): INT8,
-    ("u", 1): UINT8,
-    ("i", 2): INT16,
-    ("u", 2): UINT16,
-    ("i", 4): INT32,
-    ("u", 4): UINT32,
-    ("f", 4): FLOAT32,
-    ("f", 8): FLOAT64,
+    (code[0], int(code[1])): datatype for datatype, code in _DATATYPE_TO_NUMPY.items()
 }
 # RViz and PCL read a packed colour from a FLOAT32 field holding the bytes of 0x00RRGGBB.
 PACKED_COLOUR_FIELDS = ("rgb", "rgba")

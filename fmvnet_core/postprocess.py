@@ -1,8 +1,9 @@
 """Back-projection of per-pixel predictions onto the points.
 
-Each function answers *which pixel(s)* a point takes its label from; callers gather
-``label_image.ravel()[idx]`` (and the confidence the same way), so one lookup serves labels,
-confidences and any other per-pixel output.
+:func:`lut_pixels` and :func:`nla_pixels` answer *which pixel* a point takes its label from;
+callers gather ``label_image.ravel()[idx]`` (and the confidence the same way), so one lookup
+serves labels, confidences and any other per-pixel output. :func:`knn_vote` votes among
+several pixels and so returns the labels themselves.
 
 * :func:`lut_pixels`: the paper's LUT (sec:scan_unfolding++, Fig. look_up_table): each point
   reads its own pixel.
@@ -68,10 +69,10 @@ class _Windows:
         return padded.reshape(-1)
 
     def candidates(self, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(window^2, M) padded flat indices of the windows centred on ``(v, u)``, row-major
-        over the window (first axis) so that reductions over it run along whole rows."""
+        """(M, window^2) padded flat indices of the windows centred on ``(v, u)``, each window
+        row-major."""
         base = (v.astype(np.intp) + self.half) * self.padded_width + (u.astype(np.intp) + self.half)
-        return self.offsets[:, None] + base[None, :]
+        return base[:, None] + self.offsets[None, :]
 
 
 def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
@@ -188,7 +189,7 @@ def knn_vote(
         raise DataError(f"knn_vote: label image holds ids outside 0..{num_classes - 1}")
     num_points = projection.num_points
     windows = _Windows(projection.height, projection.width, search)
-    candidates = windows.candidates(projection.v, projection.u).T  # (N, search^2)
+    candidates = windows.candidates(projection.v, projection.u)  # (N, search^2)
     distance = _padded_range(windows, range_image)[candidates]
     distance -= point_range[:, None]
     np.abs(distance, out=distance)

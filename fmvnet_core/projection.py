@@ -22,7 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from .compiled import kernel
-from .readers import DataError
+from .readers import DataError, check_point_shape
 from .rings import azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
@@ -70,14 +70,6 @@ def point_ranges(points: np.ndarray) -> np.ndarray:
     return _point_ranges(np.asarray(points, dtype=np.float32))
 
 
-def _check_points(points: np.ndarray, who: str) -> None:
-    if not isinstance(points, np.ndarray) or points.ndim != 2 or points.shape[1] < 3:
-        shape = getattr(points, "shape", None)
-        raise DataError(f"{who}: expected an (N, >=3) point array, got shape {shape}")
-    if points.shape[0] == 0:
-        raise DataError(f"{who}: the scan has no points")
-
-
 def _check_size(height: int, width: int, who: str) -> None:
     if height <= 0 or width <= 0:
         raise DataError(f"{who}: the range image must be at least 1x1, got {height}x{width}")
@@ -120,7 +112,7 @@ def spherical_projection(
     points outside the vertical field of view pile up on the first or last row, as there.
     """
     who = "spherical_projection"
-    _check_points(points, who)
+    check_point_shape(points, who)
     _check_size(height, width, who)
     fov_up = np.radians(fov_up_deg)
     fov_down = np.radians(fov_down_deg)
@@ -153,7 +145,7 @@ def scan_unfolding(
     laser, so ``height`` must exceed every ring index.
     """
     who = "scan_unfolding"
-    _check_points(points, who)
+    check_point_shape(points, who)
     _check_size(height, width, who)
     ring_index = np.asarray(ring_index)
     if ring_index.shape != (points.shape[0],):

@@ -15,12 +15,17 @@ class DataError(ValueError):
     """An input file or array is malformed; the message names it and says how."""
 
 
-def check_points(points: np.ndarray, source: str) -> np.ndarray:
-    """Validate an (N, C >= 3) float array of points: non-empty and finite."""
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise DataError(f"{source}: expected an (N, >=3) point array, got shape {points.shape}")
+def check_point_shape(points: np.ndarray, source: str) -> None:
+    """An (N, C >= 3) array of points with N > 0 (values not looked at)."""
+    if not isinstance(points, np.ndarray) or points.ndim != 2 or points.shape[1] < 3:
+        raise DataError(f"{source}: expected an (N, >=3) point array, got shape {getattr(points, 'shape', None)}")
     if points.shape[0] == 0:
         raise DataError(f"{source}: the scan has no points")
+
+
+def check_points(points: np.ndarray, source: str) -> np.ndarray:
+    """Validate an (N, C >= 3) float array of points: non-empty and finite."""
+    check_point_shape(points, source)
     bad = ~np.isfinite(points).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])

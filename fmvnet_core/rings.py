@@ -53,8 +53,7 @@ def azimuth_deg(points: np.ndarray) -> np.ndarray:
     """Horizontal angle in [0, 360) degrees (Alg. 1 lines 1-4), float32."""
     theta = np.arctan2(points[:, 1], points[:, 0]).astype(np.float32, copy=False)
     theta *= np.float32(180.0 / np.pi)
-    negative = theta < 0
-    theta += np.float32(360.0) * negative
+    np.add(theta, np.float32(360.0), out=theta, where=theta < 0)
     # arctan2 of a tiny negative y can round to exactly 360 after the shift.
     theta[theta >= 360.0] = 0.0
     return theta
