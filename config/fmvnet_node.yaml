@@ -17,11 +17,11 @@ fmvnet_node:
     # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os128, pandora40); empty
     # = the sensor of the model's training data.
     sensor_profile: ""
-    # Lasers of the sensor (16, 32, 64, 128 ...); 0 = from sensor_profile, else the model's range-
-    # image height. With scan unfolding (SU++) it must equal the model's height. Range: 0 .. 1024.
+    # Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the model's
+    # training sensor). With scan unfolding (SU++) it must equal the model's height. Range: 0 .. 1024.
     num_rings: 0
     # Upper vertical field of view, used only by spherical projection; fov_up_deg = fov_down_deg =
-    # 0 takes it from sensor_profile, else from the model. Range: -90 .. 90.
+    # 0 takes it from sensor_profile (empty: the model's training sensor). Range: -90 .. 90.
     fov_up_deg: 0.0
     # Lower vertical field of view (see fov_up_deg). Range: -90 .. 90.
     fov_down_deg: 0.0
@@ -38,7 +38,8 @@ fmvnet_node:
     # (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, reject = skip the
     # scan. Organised clouds use their row as ring. One of: rig, sp, reject.
     missing_ring: "rig"
-    # Scans with fewer points are skipped. Range: 1 .. 1e+08.
+    # Scans with fewer points (width x height, missing returns included) are skipped.
+    # Range: 1 .. 1e+08.
     min_points: 100
     # Scans with more points are skipped; 0 = 2 x rings x max_ring_points of the sensor profile.
     # Range: 0 .. 1e+08.

@@ -82,8 +82,8 @@ class HealthMonitor:
             level, problems = WARN, ["no input scans"]
         elif window["idle"] == received:
             problems = ["idle: nothing subscribes to any output"]
-        if processing:
-            median = float(np.median(processing))
+        median = float(np.median(processing)) if processing else None
+        if median is not None:
             if median > 2 * self.max_processing_ms:
                 level = ERROR
                 problems.append(f"median processing {median:.1f} ms > 2 x budget {self.max_processing_ms:g} ms")
@@ -101,7 +101,7 @@ class HealthMonitor:
             "dropped (newer scan arrived first)": str(window["dropped"]),
             "malformed": str(window["rejected"]),
             "idle (no subscribers)": str(window["idle"]),
-            "median processing ms": f"{np.median(processing):.2f}" if processing else "-",
+            "median processing ms": f"{median:.2f}" if median is not None else "-",
             "max processing ms": f"{max(processing):.2f}" if processing else "-",
             "median latency ms": f"{np.median(latency):.2f}" if latency else "-",
             "processing budget ms": f"{self.max_processing_ms:g}",

@@ -263,7 +263,7 @@ class ScanLabeller:
     def _check_intensity(self, scan: InputScan) -> None:
         if self._intensity_warned:
             return
-        peak = float(scan.points[:, 3].max())
+        peak = scan.peak_intensity
         if peak > 2 * self._train_intensity_max:
             self._intensity_warned = True
             self._log.warning(

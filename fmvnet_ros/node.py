@@ -69,12 +69,9 @@ class FmvnetNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         params = self._declare_parameters()
-        self._params = params
         log = self.get_logger()
 
         self._labeller = ScanLabeller(params, log)
-        self._class_names = self._labeller.class_names
-        self._colors = self._labeller.colors
         self._filtered_ids = self._class_ids(params["filtered_classes"])
         self._crop_box = self._box(params["filtered_crop_box"])
 
@@ -141,13 +138,14 @@ class FmvnetNode(Node):
         return values
 
     def _class_ids(self, names: list[str]) -> np.ndarray:
-        unknown = [n for n in names if n and n not in self._class_names]
+        class_names = self._labeller.class_names
+        unknown = [n for n in names if n and n not in class_names]
         if unknown:
             raise StartupError(
                 f"parameter filtered_classes: unknown class(es) {', '.join(unknown)}; the model's classes are "
-                + ", ".join(self._class_names)
+                + ", ".join(class_names)
             )
-        return np.array([self._class_names.index(n) for n in names if n], dtype=np.int64)
+        return np.array([class_names.index(n) for n in names if n], dtype=np.int64)
 
     @staticmethod
     def _box(values: list[float]) -> np.ndarray | None:
@@ -196,7 +194,7 @@ class FmvnetNode(Node):
                 self._reject(None, "cdr", str(err))
                 continue
             try:
-                self._process(cloud, start)
+                self._process(cloud, start, time.perf_counter())
             except ScanRejected as err:
                 self._reject(cloud.header, err.kind, str(err))
             except Exception:  # keep serving the next scan; the first failure is shown in full
@@ -221,7 +219,7 @@ class FmvnetNode(Node):
 
     # --- processing ---------------------------------------------------------------------------
 
-    def _process(self, cloud: RawCloud, start: float) -> None:
+    def _process(self, cloud: RawCloud, start: float, parsed: float) -> None:
         result = self._labeller.label(
             cloud.data, cloud.fields, cloud.width, cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian,
             self._twist,
@@ -232,7 +230,7 @@ class FmvnetNode(Node):
         done = time.perf_counter()
         # "convert" also covers parsing the serialized message, which happens before label().
         timings = dict(result.timings_ms)
-        timings["convert"] += (assigned - start) * 1e3 - sum(result.timings_ms.values())
+        timings["convert"] += (parsed - start) * 1e3
         timings["publish"] = (done - assigned) * 1e3
         timings["total"] = (done - start) * 1e3
         now = self.get_clock().now().nanoseconds * 1e-9
@@ -260,10 +258,9 @@ class FmvnetNode(Node):
             count, buffer = write_filtered(scan, keep)
             self._filtered_pub.publish(cloud_message(cloud.header, scan.fields, scan.point_step, buffer, count))
         if self._range_pub.get_subscription_count():
-            values = np.ascontiguousarray(range_image, dtype=np.float32)
-            self._range_pub.publish(self._image(cloud, values, "32FC1"))
+            self._range_pub.publish(self._image(cloud, range_image, "32FC1"))
         if self._label_image_pub.get_subscription_count():
-            self._label_image_pub.publish(self._image(cloud, self._colors[label_image], "rgb8"))
+            self._label_image_pub.publish(self._image(cloud, self._labeller.colors[label_image], "rgb8"))
 
     @staticmethod
     def _image(cloud, values: np.ndarray, encoding: str) -> Image:
@@ -284,9 +281,9 @@ class FmvnetNode(Node):
             hardware_id=self._labeller.model_path.name,
             values=[KeyValue(key=k, value=v) for k, v in report.values.items()],
         )
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        diagnostics = DiagnosticArray(status=[status])
+        diagnostics.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(diagnostics)
 
 
 def main(args: list[str] | None = None) -> int:

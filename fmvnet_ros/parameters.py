@@ -47,15 +47,15 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "num_rings",
         0,
-        "Lasers of the sensor (16, 32, 64, 128 ...); 0 = from sensor_profile, else the model's "
-        "range-image height. With scan unfolding (SU++) it must equal the model's height.",
+        "Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the "
+        "model's training sensor). With scan unfolding (SU++) it must equal the model's height.",
         (0, 1024),
     ),
     ParameterSpec(
         "fov_up_deg",
         0.0,
         "Upper vertical field of view, used only by spherical projection; fov_up_deg = "
-        "fov_down_deg = 0 takes it from sensor_profile, else from the model.",
+        "fov_down_deg = 0 takes it from sensor_profile (empty: the model's training sensor).",
         (-90.0, 90.0),
     ),
     ParameterSpec("fov_down_deg", 0.0, "Lower vertical field of view (see fov_up_deg).", (-90.0, 90.0)),
@@ -86,7 +86,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "reject = skip the scan. Organised clouds use their row as ring.",
         choices=MISSING_RING_POLICIES,
     ),
-    ParameterSpec("min_points", 100, "Scans with fewer points are skipped.", (1, 100_000_000)),
+    ParameterSpec("min_points", 100, "Scans with fewer points (width x height, missing returns included) are skipped.", (1, 100_000_000)),
     ParameterSpec(
         "max_points",
         0,

@@ -59,13 +59,17 @@ class InputScan:
 
     cloud: np.ndarray  # (N,) structured view of the message buffer, buffer order
     fields: tuple[pc.Field, ...]
-    point_step: int
     valid: np.ndarray | None  # (N,) bool, the points given to the pipeline; None = all
     points: np.ndarray  # (M,) valid points as (M, 4) float32 x, y, z, scaled intensity
     ring_index: np.ndarray | None  # (M,) int32; None = no rings, project spherically
     ring_source: str  # "field", "row", "rig" or "none"
     azimuth: np.ndarray | None  # (M,) azimuth_deg of the points when RIG computed it, else None
     rel_time: np.ndarray | None  # (M,) float64 seconds since the first point, from the time field
+    peak_intensity: float  # largest (scaled) intensity of the valid points
+
+    @property
+    def point_step(self) -> int:
+        return self.cloud.dtype.itemsize
 
 
 def _xyzi(cloud: np.ndarray, intensity_field: str) -> np.ndarray:
@@ -101,23 +105,27 @@ def _coordinate(cloud: np.ndarray, name: str) -> np.ndarray:
 
 
 @kernel
-def _returns(points: np.ndarray) -> tuple[np.ndarray, int, int]:
-    """One pass over (N, 4) x, y, z, intensity: (valid (N,) bool, corrupt count, first corrupt).
+def _returns(points: np.ndarray) -> tuple[np.ndarray, int, int, float]:
+    """One pass over (N, 4) x, y, z, intensity: (valid (N,) bool, corrupt count, first corrupt,
+    largest intensity of a valid point).
 
     Valid: all four finite and not all of x, y, z exactly 0. A missing return (x, y, z all
     NaN, or all 0) is neither valid nor corrupt; any other non-finite value is corrupt.
     """
     valid = np.empty(points.shape[0], dtype=np.bool_)
     corrupt, first_corrupt = 0, -1
+    peak = -np.inf
     for i in range(points.shape[0]):
         x, y, z, intensity = points[i, 0], points[i, 1], points[i, 2], points[i, 3]
         finite = np.isfinite(x) and np.isfinite(y) and np.isfinite(z) and np.isfinite(intensity)
         valid[i] = finite and (x != 0 or y != 0 or z != 0)
+        if valid[i] and intensity > peak:
+            peak = intensity
         if not finite and not (np.isnan(x) and np.isnan(y) and np.isnan(z)):
             corrupt += 1
             if first_corrupt < 0:
                 first_corrupt = i
-    return valid, corrupt, first_corrupt
+    return valid, corrupt, first_corrupt, float(peak)
 
 
 def read_scan(
@@ -170,7 +178,7 @@ def read_scan(
     if settings.intensity_scale != 1.0:
         points[:, 3] *= np.float32(settings.intensity_scale)
 
-    valid, corrupt, first = _returns(points)
+    valid, corrupt, first, peak_intensity = _returns(points)
     if corrupt:
         raise ScanRejected(
             "non_finite",
@@ -203,13 +211,13 @@ def read_scan(
     return InputScan(
         cloud=cloud,
         fields=tuple(fields),
-        point_step=point_step,
         valid=None if all_valid else valid,
         points=valid_points,
         ring_index=ring,
         ring_source=source,
         azimuth=azimuth,
         rel_time=rel_time,
+        peak_intensity=peak_intensity,
     )
 
 
@@ -256,7 +264,6 @@ class LabelledLayout:
 
     fields: tuple[pc.Field, ...]
     point_step: int
-    input_step: int
     renamed: tuple[str, ...] = ()  # input fields published as input_<name> (e.g. a ground-truth label)
 
     @cached_property
@@ -286,7 +293,7 @@ def labelled_layout(fields: tuple[pc.Field, ...], input_step: int) -> LabelledLa
         pc.Field("confidence", base + 4, pc.FLOAT32),
         pc.Field("label", base + 8, pc.UINT16),
     )
-    return LabelledLayout(fields=fields + extra, point_step=base + 12, input_step=input_step, renamed=renamed)
+    return LabelledLayout(fields=fields + extra, point_step=base + 12, renamed=renamed)
 
 
 def write_labelled(
@@ -348,10 +355,12 @@ def filtered_mask(
     if crop_box is not None:
         xyz = scan.points[:, :3]
         keep &= ~((xyz >= crop_box[:3]) & (xyz <= crop_box[3:])).all(axis=1)
-    keep = _every_point(scan, keep)  # False at missing returns
-    if scan.valid is not None and 0 not in removed_classes:
-        keep[~scan.valid] = True
-    return keep
+    if scan.valid is None:
+        return keep
+    # Missing returns have label 0: kept unless class 0 is removed.
+    every = np.full(scan.valid.shape, 0 not in removed_classes)
+    every[scan.valid] = keep
+    return every
 
 
 def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]:
