@@ -12,15 +12,12 @@ from fmvnet_core.projection import scan_unfolding, spherical_projection
 from fmvnet_core.readers import DataError
 from fmvnet_core.rings import ring_indices
 
-
-def _points(xyz) -> np.ndarray:
-    xyz = np.asarray(xyz, dtype=np.float32)
-    return np.concatenate([xyz, np.zeros((len(xyz), 1), np.float32)], axis=1)
+from helpers import points_xyzi
 
 
 def test_k_ratio_and_upper_bound_on_a_collision():
     # points 0 and 2 share pixel (0, 0); 2 is nearer and keeps it, 0 reads 2's label
-    points = _points([[4, 0, 0], [0, 1, 0], [2, 0.001, 0]])
+    points = points_xyzi([[4, 0, 0], [0, 1, 0], [2, 0.001, 0]])
     projection = scan_unfolding(points, np.zeros(3, np.int32), 1, 4)
     assert k_ratio(projection) == pytest.approx(2 / 3)
     assert upper_bound_labels(np.array([5, 6, 7]), projection).tolist() == [7, 6, 7]

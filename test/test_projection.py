@@ -12,15 +12,12 @@ from fmvnet_core.projection import EMPTY, scan_unfolding, spherical_projection
 from fmvnet_core.readers import DataError
 from fmvnet_core.rings import ring_indices
 
-
-def _points(xyz) -> np.ndarray:
-    xyz = np.asarray(xyz, dtype=np.float32)
-    return np.concatenate([xyz, np.full((len(xyz), 1), 0.5, np.float32)], axis=1)
+from helpers import points_xyzi
 
 
 def test_scan_unfolding_pixels_follow_eq_u_v_coords():
     # azimuths 0, 90, 180, 270 deg and just below 360 on an 8-wide image
-    points = _points([[1, 0, 0], [0, 2, 0], [-3, 0, 0], [0, -4, 0], [5, -0.01, 0]])
+    points = points_xyzi([[1, 0, 0], [0, 2, 0], [-3, 0, 0], [0, -4, 0], [5, -0.01, 0]])
     ring = np.array([0, 1, 2, 3, 3], dtype=np.int32)
     projection = scan_unfolding(points, ring, height=4, width=8)
     assert projection.u.tolist() == [0, 2, 4, 6, 7]
@@ -35,7 +32,7 @@ def test_scan_unfolding_pixels_follow_eq_u_v_coords():
 def test_collision_nearest_point_wins_and_ties_go_to_the_lower_index():
     # pixel (0, 0): points 1 (r 4) and 2 (r ~2) -> 2 wins; pixel (0, 1): points 0 (r 5),
     # 3 and 4 (both r 3) -> 3 wins, the lower index of the tie
-    points = _points([[0, 5, 0], [4, 0, 0], [2, 0.001, 0], [0, 3, 0], [0, 3, 0]])
+    points = points_xyzi([[0, 5, 0], [4, 0, 0], [2, 0.001, 0], [0, 3, 0], [0, 3, 0]])
     projection = scan_unfolding(points, np.zeros(5, dtype=np.int32), height=1, width=4)
     assert projection.u.tolist() == [1, 0, 0, 1, 1]
     assert projection.pixel_point[0].tolist() == [2, 3, EMPTY, EMPTY]
@@ -44,7 +41,7 @@ def test_collision_nearest_point_wins_and_ties_go_to_the_lower_index():
 
 def test_point_zero_is_kept_not_mistaken_for_empty():
     # RangeNet++ tests proj_idx > 0 and drops point 0; here it owns its pixel
-    points = _points([[1, 0, 0], [0, 1, 0]])
+    points = points_xyzi([[1, 0, 0], [0, 1, 0]])
     projection = scan_unfolding(points, np.array([0, 0]), height=1, width=4)
     assert projection.pixel_point[0, 0] == 0
     assert projection.kept[0]
@@ -57,7 +54,7 @@ def test_spherical_projection_matches_rangenet_formula():
     # forward point at pitch 0: u = 0.5 W, v = floor((1 - 25/28) H); upward pitch above fov_up
     # clamps to row 0, one below fov_down to the last row; a point straight left (yaw 90)
     # lands at u = 0.25 W
-    points = _points([[10, 0, 0], [10, 0, 10], [10, 0, -10], [0, 10, 0]])
+    points = points_xyzi([[10, 0, 0], [10, 0, 10], [10, 0, -10], [0, 10, 0]])
     projection = spherical_projection(points, height=64, width=2048, fov_up_deg=3.0, fov_down_deg=-25.0)
     assert projection.u.tolist() == [1024, 1024, 1024, 512]
     assert projection.v.tolist() == [int(np.floor((1 - 25 / 28) * 64)), 0, 63, 6]
@@ -75,7 +72,7 @@ def test_scan_unfolding_reuses_the_azimuths_rig_computed(kitti_sequence):
 
 
 def test_projection_errors_name_the_problem():
-    points = _points([[1, 0, 0], [0, 1, 0]])
+    points = points_xyzi([[1, 0, 0], [0, 1, 0]])
     with pytest.raises(DataError, match="ring index 4 does not fit a range image of height 4"):
         scan_unfolding(points, np.array([0, 4]), height=4, width=8)
     with pytest.raises(DataError, match="negative ring index -1"):
