@@ -94,6 +94,20 @@ class ConfusionMatrix:
         total = self.counts.sum()
         return float(np.trace(self.counts) / total) if total else float("nan")
 
+    def scores(self, names: Sequence[str]) -> dict[str, object]:
+        """The scores as plain JSON-able values: ``points`` (counted), ``iou`` (class name -> IoU
+        of each non-ignored class), ``miou``, ``miou_present`` and ``accuracy`` (fractions)."""
+        if len(names) != self.num_classes:
+            raise ValueError(f"ConfusionMatrix.scores: {len(names)} names for {self.num_classes} classes")
+        iou = self.iou()
+        return {
+            "points": int(self.counts.sum()),
+            "iou": {names[c]: float(iou[c]) for c in self.scored_classes},
+            "miou": self.miou(),
+            "miou_present": self.miou(present_only=True),
+            "accuracy": self.accuracy(),
+        }
+
     def table(self, names: Sequence[str]) -> str:
         """A printable per-class table: name, IoU %, ground-truth points."""
         if len(names) != self.num_classes:

@@ -105,15 +105,7 @@ def run_bag(args: argparse.Namespace) -> int:
         return 1
     names = dataset_config(args.dataset).classes.names
     if args.json:
-        iou = matrix.iou()
-        print(json.dumps({
-            "scans": scans,
-            "points": int(matrix.counts.sum()),
-            "iou": {names[c]: float(iou[c]) for c in matrix.scored_classes},
-            "miou": matrix.miou(),
-            "miou_present": matrix.miou(present_only=True),
-            "accuracy": matrix.accuracy(),
-        }, indent=2))
+        print(json.dumps({"scans": scans, **matrix.scores(names)}, indent=2))
     else:
         print(f"{scans} scans, {int(matrix.counts.sum())} labelled points")
         print(matrix.table(names))
