@@ -68,12 +68,6 @@ class _Windows:
             inner[:, half + width :] = inner[:, half : 2 * half]
         return padded.reshape(-1)
 
-    def candidates(self, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(M, window^2) padded flat indices of the windows centred on ``(v, u)``, each window
-        row-major."""
-        base = (v.astype(np.intp) + self.half) * self.padded_width + (u.astype(np.intp) + self.half)
-        return base[:, None] + self.offsets[None, :]
-
 
 def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
     """Padded range with empty pixels (range <= 0) at +inf, so that no point is close to them."""
@@ -187,24 +181,74 @@ def knn_vote(
     labels = np.asarray(label_image)
     if labels.size and (labels.min() < 0 or labels.max() >= num_classes):
         raise DataError(f"knn_vote: label image holds ids outside 0..{num_classes - 1}")
-    num_points = projection.num_points
     windows = _Windows(projection.height, projection.width, search)
-    candidates = windows.candidates(projection.v, projection.u)  # (N, search^2)
-    distance = _padded_range(windows, range_image)[candidates]
-    distance -= point_range[:, None]
-    np.abs(distance, out=distance)
-    distance[:, (search * search) // 2] = 0.0  # a point is at distance 0 from its own pixel
-    distance *= _inverse_gaussian(search, sigma)
-    nearest = np.argpartition(distance, k - 1, axis=1)[:, :k]
-    nearest_distance = np.take_along_axis(distance, nearest, axis=1)
-    padded_labels = windows.pad(labels.astype(np.intp), 0)
-    votes = padded_labels[np.take_along_axis(candidates, nearest, axis=1)]
-    counts = np.isfinite(nearest_distance) & (votes != 0)
-    if cutoff > 0:
-        counts &= nearest_distance <= cutoff
-    point_of_vote = np.broadcast_to(np.arange(num_points)[:, None], votes.shape)
-    tally = np.bincount(
-        (point_of_vote * num_classes + votes)[counts], minlength=num_points * num_classes
-    ).reshape(num_points, num_classes)
-    # Column 0 never gets a vote, so a point without votes lands on 0 by argmax.
-    return tally.argmax(axis=1).astype(np.uint16)
+    votes = np.empty(projection.num_points, dtype=np.uint16)
+    _knn_vote(
+        _padded_range(windows, range_image),
+        windows.pad(labels.astype(np.int64), 0),
+        windows.offsets,
+        windows.padded_width,
+        np.asarray(point_range, dtype=np.float32),
+        projection.v,
+        projection.u,
+        windows.half,
+        _inverse_gaussian(search, sigma),
+        k,
+        float(cutoff),
+        int(num_classes),
+        votes,
+    )
+    return votes
+
+
+@kernel
+def _knn_vote(
+    padded_range: np.ndarray,
+    padded_labels: np.ndarray,
+    offsets: np.ndarray,
+    padded_width: int,
+    point_range: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    half: int,
+    inverse_gaussian: np.ndarray,
+    k: int,
+    cutoff: float,
+    num_classes: int,
+    votes: np.ndarray,
+) -> None:
+    """votes[i] = the winning class of point i (see :func:`knn_vote`)."""
+    size = offsets.shape[0]
+    own = size // 2
+    nearest_distance = np.empty(k, dtype=np.float32)  # the k nearest so far, ascending
+    nearest_pixel = np.empty(k, dtype=np.int64)
+    tally = np.zeros(num_classes, dtype=np.int64)
+    for i in range(point_range.shape[0]):
+        centre = (v[i] + half) * padded_width + u[i] + half
+        found = 0
+        for w in range(size):
+            pixel = centre + offsets[w]
+            distance = np.float32(0.0) if w == own else abs(padded_range[pixel] - point_range[i]) * inverse_gaussian[w]
+            if found == k and not distance < nearest_distance[k - 1]:
+                continue  # not among the k nearest (equal distances: the earlier pixel stays)
+            slot = found if found < k else k - 1
+            while slot > 0 and nearest_distance[slot - 1] > distance:
+                if slot < k:
+                    nearest_distance[slot] = nearest_distance[slot - 1]
+                    nearest_pixel[slot] = nearest_pixel[slot - 1]
+                slot -= 1
+            nearest_distance[slot] = distance
+            nearest_pixel[slot] = pixel
+            found = min(found + 1, k)
+        tally[:] = 0
+        for j in range(found):
+            distance = nearest_distance[j]
+            if not np.isfinite(distance) or (cutoff > 0 and distance > cutoff):
+                break  # ascending: the rest are empty pixels or beyond the cutoff too
+            tally[padded_labels[nearest_pixel[j]]] += 1
+        tally[0] = 0  # class 0 never votes
+        winner = 0
+        for label in range(1, num_classes):
+            if tally[label] > tally[winner]:
+                winner = label
+        votes[i] = winner
