@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import json
-import struct
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -14,13 +12,8 @@ from bag_helpers import random_model
 from fmvnet_core.bags import bag_topics, read_clouds
 from fmvnet_core.engine import read_metadata
 from fmvnet_ros.commands.replay import OUTPUT_TOPIC, SHIPPED_MODEL
+from helpers import png_size
 from ros_helpers import REPO, domain_id
-
-
-def _png_size(path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    return struct.unpack(">II", data[16:24])
 
 
 @pytest.mark.ros
@@ -34,19 +27,18 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
     else:
         model_args, width = ["--model", str(random_model(tmp_path_factory, kitti_sequence)), "-p", "max_points:=200000"], 256
     out = tmp_path / "demo"
-    started = time.monotonic()
     # As a user runs it: the CLI in its own process, from the source tree (finds the shipped model).
     result = subprocess.run(
         [sys.executable, "-m", "fmvnet_ros.cli", "demo", "--out", str(out), "--scans", "3",
          "--domain-id", str(domain_id()), *model_args],
         cwd=REPO, capture_output=True, text=True, timeout=300,
     )
-    elapsed = time.monotonic() - started
     assert result.returncode == 0, result.stdout + result.stderr
-    assert elapsed < 120, f"the demo took {elapsed:.0f} s"
     summary = json.loads((out / "latency.json").read_text())
     assert (summary["published"], summary["received"], summary["dropped"]) == (3, 3, 0)
-    assert summary["latency_ms"]["n"] == 3
+    latency = summary["latency_ms"]  # reported, not judged: speed is the benchmarks' business
+    assert latency["n"] == 3
+    assert 0 < latency["min"] <= latency["median"] <= latency["p90"] <= latency["p99"] <= latency["max"], latency
     topics = bag_topics(out / "labelled_bag")
     assert topics[OUTPUT_TOPIC] == ("sensor_msgs/msg/PointCloud2", 3)
     assert topics["/velodyne_points"][1] == 3 and topics["/tf"][1] == 3
@@ -54,7 +46,7 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
         assert len(labelled.cloud) == len(source.cloud) > 100_000
         assert (labelled.cloud["ring"] == source.cloud["ring"]).all()
     for name in ("range", "predicted_labels", "ground_truth"):
-        assert _png_size(out / f"{name}.png") == (width, 64 * 4)
+        assert png_size(out / f"{name}.png") == (width, 64 * 4)
     assert "mIoU" in (out / "iou.txt").read_text()
     for text in ("labelled bag:", "latency table:", "image:", "end-to-end"):
         assert text in result.stdout
