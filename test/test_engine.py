@@ -84,6 +84,13 @@ def conv_graph(weight: np.ndarray, bias: np.ndarray, meta: ModelMetadata | None)
     return model
 
 
+def reference(weight: np.ndarray, bias: np.ndarray, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The graph's labels and confidences computed with numpy: argmax and max softmax of the 1x1 conv."""
+    logits = np.einsum("ck,khw->chw", weight[:, :, 0, 0], tensor) + bias[:, None, None]
+    softmax = np.exp(logits - logits.max(0)) / np.exp(logits - logits.max(0)).sum(0)
+    return logits.argmax(0), softmax.max(0)
+
+
 @pytest.fixture
 def weights() -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(3)
@@ -103,12 +110,11 @@ def test_run_gives_argmax_labels_and_max_softmax(model_path, weights):
     engine = InferenceEngine(model_path, threads=1)
     tensor = np.random.default_rng(0).normal(size=(6, HEIGHT, WIDTH)).astype(np.float32)
     label, confidence = engine.run(tensor)
-    logits = np.einsum("ck,khw->chw", weight[:, :, 0, 0], tensor) + bias[:, None, None]
-    softmax = np.exp(logits - logits.max(0)) / np.exp(logits - logits.max(0)).sum(0)
+    expected_label, expected_confidence = reference(weight, bias, tensor)
     assert label.dtype == np.uint16 and label.shape == (HEIGHT, WIDTH)
     assert confidence.dtype == np.float32 and confidence.shape == (HEIGHT, WIDTH)
-    np.testing.assert_array_equal(label, logits.argmax(0))
-    np.testing.assert_allclose(confidence, softmax.max(0), rtol=1e-5)
+    np.testing.assert_array_equal(label, expected_label)
+    np.testing.assert_allclose(confidence, expected_confidence, rtol=1e-5)
     assert engine.metadata == metadata()
     assert engine.providers == ["CPUExecutionProvider"]
 
@@ -131,8 +137,12 @@ def test_a_fixed_size_model_refuses_other_sizes(model_path):
 def test_a_dynamic_model_runs_any_size(tmp_path, weights):
     path = tmp_path / "dynamic.onnx"
     onnx.save(conv_graph(*weights, metadata(dynamic_shape=True)), str(path))
-    label, confidence = InferenceEngine(path).run(np.zeros((6, 4, 40), np.float32))
+    tensor = np.random.default_rng(1).normal(size=(6, 4, 40)).astype(np.float32)  # not 8x16
+    label, confidence = InferenceEngine(path).run(tensor)
+    expected_label, expected_confidence = reference(*weights, tensor)
     assert label.shape == confidence.shape == (4, 40)
+    np.testing.assert_array_equal(label, expected_label)
+    np.testing.assert_allclose(confidence, expected_confidence, rtol=1e-5)
 
 
 def test_metadata_round_trip_through_json_and_the_file(model_path):
