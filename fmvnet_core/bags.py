@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -86,35 +86,42 @@ def _header(stamp_ns: int, frame_id: str):
     return header_type(stamp=_time_msg(stamp_ns), frame_id=frame_id)
 
 
-def cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
-    """An unorganised (height 1) PointCloud2 message holding the structured array ``cloud``."""
+def message_fields(msg) -> tuple[Field, ...]:
+    """The :class:`~fmvnet_core.pointcloud.Field` s of a PointCloud2 message (any message type
+    with ``name, offset, datatype, count`` fields: ``rosbags`` or rclpy)."""
+    return tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
+
+
+def point_cloud2(header, fields: Sequence[Field], point_step: int, data, width: int, height: int = 1,
+                 is_dense: bool = True):
+    """A little-endian ``rosbags`` PointCloud2 around ``data`` (any buffer of
+    ``width * height * point_step`` bytes, viewed, not copied) with packed rows."""
     types = typestore().types
-    fields, point_step, data = array_to_cloud(cloud)
     point_field = types["sensor_msgs/msg/PointField"]
     return types[CLOUD_TYPE](
-        header=_header(stamp_ns, frame_id),
-        height=1,
-        width=len(cloud),
+        header=header,
+        height=height,
+        width=width,
         fields=[point_field(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields],
         is_bigendian=False,
         point_step=point_step,
-        row_step=point_step * len(cloud),
+        row_step=point_step * width,
         data=np.frombuffer(data, dtype=np.uint8),
-        is_dense=True,
+        is_dense=is_dense,
     )
 
 
+def cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
+    """An unorganised (height 1) PointCloud2 message holding the structured array ``cloud``."""
+    fields, point_step, data = array_to_cloud(cloud)
+    return point_cloud2(_header(stamp_ns, frame_id), fields, point_step, data, len(cloud))
+
+
 def cloud_from_message(msg) -> np.ndarray:
-    """The structured ``(height * width,)`` array of a (deserialised) PointCloud2 message."""
-    fields = [Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    """The structured ``(height * width,)`` array of a (deserialised) PointCloud2 message: a
+    view of its buffer where rows are packed (:func:`~fmvnet_core.pointcloud.cloud_to_array`)."""
     return cloud_to_array(
-        bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data,
-        fields,
-        msg.width,
-        msg.height,
-        msg.point_step,
-        msg.row_step,
-        msg.is_bigendian,
+        msg.data, message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
     )
 
 
@@ -213,9 +220,9 @@ class BagWriter:
         """Write an already serialised message."""
         self._writer.write(self._connection(message.topic, message.msgtype, latched), message.log_time_ns, message.data)
 
-    def write_cloud(self, topic: str, cloud: np.ndarray, stamp_ns: int, frame_id: str, log_time_ns: int | None = None) -> None:
-        msg = cloud_message(cloud, stamp_ns, frame_id)
-        self.write_message(topic, CLOUD_TYPE, msg, stamp_ns if log_time_ns is None else log_time_ns)
+    def write_cloud(self, topic: str, cloud: np.ndarray, stamp_ns: int, frame_id: str) -> None:
+        """Write ``cloud`` as a PointCloud2 stamped and logged at ``stamp_ns``."""
+        self.write_message(topic, CLOUD_TYPE, cloud_message(cloud, stamp_ns, frame_id), stamp_ns)
 
     def write_tf(self, poses: Sequence[np.ndarray], stamp_ns: int, parents: Sequence[str], children: Sequence[str], static: bool = False) -> None:
         msg = tf_message(poses, stamp_ns, parents, children)
@@ -289,24 +296,53 @@ def bag_topics(bag: str | Path) -> dict[str, tuple[str, int]]:
         return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
 
 
+def _cloud_topics(reader) -> list[str]:
+    return sorted({c.topic for c in reader.connections if c.msgtype == CLOUD_TYPE})
+
+
 def cloud_topics(bag: str | Path) -> list[str]:
     """The PointCloud2 topics of a bag, sorted."""
-    return sorted(t for t, (msgtype, _) in bag_topics(bag).items() if msgtype == CLOUD_TYPE)
+    with _reader(bag) as reader:
+        return _cloud_topics(reader)
+
+
+def _choose_cloud_topic(
+    bag, clouds: list[str], topic: str | None, exclude: Sequence[str], accept: Callable[[str], bool] | None,
+    what: str, option: str | None,
+) -> str:
+    if topic is not None:
+        if topic not in clouds:
+            raise BagError(f"{bag}: no PointCloud2 topic {topic!r} (has: {', '.join(clouds) or 'none'})")
+        return topic
+    found = [t for t in clouds if t not in exclude and (accept is None or accept(t))]
+    if len(found) != 1:
+        raise BagError(
+            f"{bag}: {len(found) or 'no'} {what}"
+            + (f" ({', '.join(found)}); choose one" + (f" with {option}" if option else "") if found else "")
+        )
+    return found[0]
+
+
+def resolve_cloud_topic(
+    bag: str | Path,
+    topic: str | None = None,
+    *,
+    exclude: Sequence[str] = (),
+    accept: Callable[[str], bool] | None = None,
+    what: str = "PointCloud2 topics",
+    option: str | None = "--topic",
+) -> str:
+    """The cloud topic to read from ``bag``: ``topic`` when given (it must be a PointCloud2
+    topic of the bag), else the bag's only PointCloud2 topic outside ``exclude`` for which
+    ``accept(topic)`` holds; a :class:`BagError` otherwise, describing the candidates as ``what``
+    and naming ``option`` as the way to choose."""
+    return _choose_cloud_topic(bag, cloud_topics(bag), topic, exclude, accept, what, option)
 
 
 def read_clouds(bag: str | Path, topic: str | None = None) -> Iterator[BagCloud]:
     """The PointCloud2 messages of ``topic`` (default: the bag's only cloud topic) in log order."""
     with _reader(bag) as reader:
-        clouds = sorted({c.topic for c in reader.connections if c.msgtype == CLOUD_TYPE})
-        if topic is None:
-            if len(clouds) != 1:
-                raise BagError(
-                    f"{bag}: {'no' if not clouds else len(clouds)} PointCloud2 topics"
-                    + (f" ({', '.join(clouds)}); choose one" if clouds else "")
-                )
-            topic = clouds[0]
-        elif topic not in clouds:
-            raise BagError(f"{bag}: no PointCloud2 topic {topic!r} (has: {', '.join(clouds) or 'none'})")
+        topic = _choose_cloud_topic(bag, _cloud_topics(reader), topic, (), None, "PointCloud2 topics", None)
         connections = [c for c in reader.connections if c.topic == topic]
         for connection, log_time, raw in reader.messages(connections=connections):
             msg = reader.deserialize(raw, connection.msgtype)
@@ -384,7 +420,8 @@ def write_scan_bag(
     Each scan gives one cloud on ``topic`` and, when it has a pose, one ``world_frame ->
     frame_id`` transform on ``/tf`` at the same stamp. ``static_transforms`` (pose of child in
     parent, parent, child) go once on ``/tf_static`` (latched QoS) at the first stamp.
-    ``on_scan(index)`` is called after each scan (progress reporting). The bag appears at
+    ``on_scan(count)`` is called after each scan with the number of scans written so far
+    (progress reporting). The bag appears at
     ``out`` only when every scan was written (:func:`open_bag_writer`).
     """
     count = 0
@@ -440,11 +477,12 @@ def deserialize(data: bytes, msgtype: str):
     return typestore().deserialize_cdr(data, msgtype)
 
 
-def write_raw_bag(out: str | Path, messages, storage: str = "mcap", latched_topics: Sequence[str] = (TF_STATIC_TOPIC,)) -> int:
-    """Write serialised :class:`RawMessage` s as a new bag (atomically, see :func:`open_bag_writer`)."""
+def write_raw_bag(out: str | Path, messages, storage: str = "mcap") -> int:
+    """Write serialised :class:`RawMessage` s as a new bag (atomically, see :func:`open_bag_writer`);
+    ``/tf_static`` gets latched QoS."""
     count = 0
     with open_bag_writer(out, storage) as writer:
         for message in messages:
-            writer.write_raw(message, latched=message.topic in latched_topics)
+            writer.write_raw(message, latched=message.topic == TF_STATIC_TOPIC)
             count += 1
     return count

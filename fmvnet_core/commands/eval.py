@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 
-from ..bags import BagError, cloud_topics, read_clouds
+from ..bags import BagError, read_clouds, resolve_cloud_topic
 from ..config import dataset_config
 from ..metrics import ConfusionMatrix
 from ..readers import DataError
@@ -55,17 +55,10 @@ def _holds(bag: Path, topic: str, wanted: str) -> bool:
 
 
 def _find_topic(bag: Path, wanted: str, chosen: str | None) -> str:
-    """The cloud topic holding ground truth or predictions (see :func:`_holds`)."""
-    if chosen is not None:
-        return chosen
-    found = [topic for topic in cloud_topics(bag) if _holds(bag, topic, wanted)]
-    if len(found) != 1:
-        kind = "predicted labels (label + confidence fields)" if wanted == "prediction" else "ground-truth labels (a label field, no confidence)"
-        raise BagError(
-            f"{bag}: {len(found)} PointCloud2 topics with {kind}"
-            + (f": {', '.join(found)}; choose one with --{wanted}-topic" if found else "")
-        )
-    return found[0]
+    """``chosen``, else the only cloud topic holding ground truth or predictions (see :func:`_holds`)."""
+    kind = "predicted labels (label + confidence fields)" if wanted == "prediction" else "ground-truth labels (a label field, no confidence)"
+    return resolve_cloud_topic(bag, chosen, accept=lambda topic: _holds(bag, topic, wanted),
+                               what=f"PointCloud2 topics with {kind}", option=f"--{wanted}-topic")
 
 
 def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_topic: str | None = None,

@@ -35,7 +35,6 @@ from fmvnet_core.bags import (
     BagError,
     cloud_from_message,
     cloud_message,
-    cloud_topics,
     deserialize,
     read_raw_messages,
     scan_cloud,
@@ -50,7 +49,7 @@ from fmvnet_core.png import write_png
 from fmvnet_core.readers import DataError
 from fmvnet_core.commands.kitti2bag import kitti_scans
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
-from fmvnet_ros.commands.replay import OfflineLabeller, node_parameters, parse_overrides, resolve_model, stats
+from fmvnet_ros.commands.replay import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model, stats
 from fmvnet_ros.scan_io import ScanRejected
 
 
@@ -86,12 +85,8 @@ def _kitti_clouds(path: Path, scans: str | None) -> list:
 
 
 def _bag_clouds(bag: Path, topic: str | None) -> list:
-    topics = cloud_topics(bag)
-    if topic is None:
-        if len(topics) != 1:
-            raise BagError(f"{bag}: {len(topics)} PointCloud2 topics ({', '.join(topics)}); choose one with --topic")
-        topic = topics[0]
-    return [deserialize(m.data, CLOUD_TYPE) for m in read_raw_messages(bag, [topic])]
+    """The clouds of ``--topic``, else of the bag's only input topic (as ``fmvnet replay`` picks it)."""
+    return [deserialize(m.data, CLOUD_TYPE) for m in read_raw_messages(bag, [input_topic(bag, topic)])]
 
 
 def _points(msg) -> np.ndarray:

@@ -42,7 +42,6 @@ import yaml
 from fmvnet_core import bags
 from fmvnet_core.config import config_dir
 from fmvnet_core.engine import ModelError
-from fmvnet_core.pointcloud import Field
 from fmvnet_core.progress import Progress
 from fmvnet_core.readers import DataError
 from fmvnet_ros.parameters import PARAMETERS, SHIPPED_MODEL
@@ -140,25 +139,13 @@ class OfflineLabeller:
     def label(self, msg) -> tuple[object, dict[str, float]]:
         """A deserialised PointCloud2 -> (labelled PointCloud2 message, stage timings in ms)."""
         start = time.perf_counter()
-        fields = tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
         result = self.labeller.label(
-            msg.data, fields, msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
+            msg.data, bags.message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
         )
         assigned = time.perf_counter()
         layout, buffer = write_labelled(result.scan, result.labels, result.confidence, self.labeller.packed_colors)
-        types = bags.typestore().types
-        point_field = types["sensor_msgs/msg/PointField"]
-        out = types[bags.CLOUD_TYPE](
-            header=msg.header,
-            height=msg.height,
-            width=msg.width,
-            fields=[point_field(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in layout.fields],
-            is_bigendian=False,
-            point_step=layout.point_step,
-            row_step=layout.point_step * msg.width,
-            data=np.frombuffer(buffer, dtype=np.uint8),
-            is_dense=msg.is_dense,
-        )
+        out = bags.point_cloud2(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height,
+                                msg.is_dense)
         done = time.perf_counter()
         timings = dict(result.timings_ms)
         timings["publish"] = (done - assigned) * 1e3
@@ -210,20 +197,13 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def _cloud_topic(bag: Path, topic: str | None) -> str:
-    clouds = bags.cloud_topics(bag)
-    if topic is not None:
-        if topic not in clouds:
-            raise bags.BagError(f"{bag}: no PointCloud2 topic {topic!r} (has: {', '.join(clouds) or 'none'})")
-        return topic
-    inputs = [t for t in clouds if t != OUTPUT_TOPIC]
-    if len(inputs) != 1:
-        raise bags.BagError(f"{bag}: {len(inputs)} PointCloud2 topics ({', '.join(inputs)}); choose one with --topic")
-    return inputs[0]
+def input_topic(bag: Path, topic: str | None) -> str:
+    """``--topic``, else the bag's only cloud topic other than the node's labelled output."""
+    return bags.resolve_cloud_topic(bag, topic, exclude=(OUTPUT_TOPIC,))
 
 
 def replay_offline(bag: Path, out: Path, model: Path, values: dict, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
-    topic = _cloud_topic(bag, topic)
+    topic = input_topic(bag, topic)
     labeller = OfflineLabeller(model, values)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
@@ -353,7 +333,7 @@ def replay_live(
 
     if rate <= 0:
         raise ValueError(f"--rate must be > 0, got {rate}")
-    topic = _cloud_topic(bag, topic)
+    topic = input_topic(bag, topic)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
