@@ -10,13 +10,15 @@ from pathlib import Path
 import numpy as np
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: zlib level of the pixel data (zlib's default trade-off of size and speed).
+_COMPRESSION = 6
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
 
-def encode_png(image: np.ndarray, compression: int = 6) -> bytes:
+def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an (H, W) grey or (H, W, 3) RGB uint8 image."""
     image = np.asarray(image)
     if image.dtype != np.uint8:
@@ -37,7 +39,7 @@ def encode_png(image: np.ndarray, compression: int = 6) -> bytes:
     return (
         _SIGNATURE
         + _chunk(b"IHDR", header)
-        + _chunk(b"IDAT", zlib.compress(raw, compression))
+        + _chunk(b"IDAT", zlib.compress(raw, _COMPRESSION))
         + _chunk(b"IEND", b"")
     )
 

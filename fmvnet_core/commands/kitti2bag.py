@@ -74,7 +74,7 @@ def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_off
             points = skew_sequence_scan(points, poses, times, number, sensor.scan_period_s)
         # RIG needs the stored (sensor) order
         ring = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, source).ring_index
-        seconds = float(times[number]) if times is not None else number * sensor.scan_period_s
+        seconds = scan.stamp if scan.stamp is not None else number * sensor.scan_period_s  # times.txt
         yield BagScan(
             stamp_ns=stamp_to_ns(time_offset + seconds),
             points=points,
@@ -95,7 +95,7 @@ def nuscenes_scan(path: Path, sensor: SensorProfile, time_offset: float) -> BagS
     return BagScan(stamp_ns=stamp_ns, points=points, ring_index=ring, time=sweep_time(points, sensor))
 
 
-def convert(args: argparse.Namespace, stream=None) -> int:
+def convert(args: argparse.Namespace) -> int:
     """Write the bag; returns the number of clouds. Raises DataError / BagError on bad input."""
     if args.nuscenes:
         if args.skew or args.scans:
@@ -110,7 +110,7 @@ def convert(args: argparse.Namespace, stream=None) -> int:
         calib = sequence.calib
         # Tr maps velodyne coordinates to cam0 coordinates, so cam0's pose in the LiDAR frame is Tr^-1.
         static = [(np.linalg.inv(calib["Tr"]), args.frame, "camera")] if calib is not None else []
-    progress = Progress(len(scans) if args.nuscenes else len(sequence), f"kitti2bag {args.out.name}", stream)
+    progress = Progress(len(scans) if args.nuscenes else len(sequence), f"kitti2bag {args.out.name}")
     return write_scan_bag(
         args.out,
         scans,
