@@ -21,11 +21,13 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
+from fmvnet_core.commands.stats import parse_widths
 from fmvnet_core.config import dataset_config
 from fmvnet_core.engine import PROVIDER_PREFERENCE, InferenceEngine
 from fmvnet_core.export import build_metadata, export_model, scan_tensors
 from fmvnet_core.models import create_model
 from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.readers import DataError
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
@@ -55,11 +57,16 @@ def _cpu_name() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scans", type=Path, required=True, help="SemanticKITTI-layout sequence folder")
-    parser.add_argument("--widths", type=int, nargs="+", default=[512, 1024, 2048])
+    parser.add_argument("--widths", nargs="+", default=["512,1024,2048"],
+                        help="image widths, comma- or space-separated (default 512,1024,2048)")
     parser.add_argument("--precisions", nargs="+", default=["fp32", "fp16", "int8"])
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--threads", type=int, default=None, help="intra-op threads (default: all cores)")
     args = parser.parse_args(argv)
+    try:
+        args.widths = parse_widths(",".join(args.widths))
+    except DataError as err:
+        parser.error(str(err))
 
     providers = [p for p in PROVIDER_PREFERENCE if p in ort.get_available_providers()]
     num_classes = dataset_config(DATASET).classes.num_classes

@@ -30,6 +30,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..allocator import retain_freed_memory
+from ..commands.stats import parse_widths
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..pipeline import Pipeline, PipelineConfig
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
-        widths = [int(w) for w in args.widths.split(",")]
+        widths = parse_widths(args.widths)
         sequence = SemanticKittiSequence(args.kitti, scans=args.scans)
         scans = [sequence[i].points for i in range(len(sequence))]
     except (DataError, ValueError) as err:

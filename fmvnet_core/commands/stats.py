@@ -1,5 +1,7 @@
-"""``fmvnet stats SEQUENCE_DIR``: the paper's tab:su++_sp on a SemanticKITTI sequence.
+"""``fmvnet stats SEQUENCE_DIR``: the paper's tab:su++_sp on a sequence (SemanticKITTI by default).
 
+The folder is read with ``--dataset``'s adapter (:func:`fmvnet_core.datasets.registry.open_folder`);
+rings are the dataset's own where it stores them, else RIG's. SK settings need poses and times.
 For SP and SU++, on the scans as stored (deskewed, DSK) and re-skewed (SK, ``fmvnet_core.skew``),
 at each width: K_ratio (eq:ratio_kept_points, kept points over all points of the chosen scans)
 and, over the chosen scans that have labels, the upper-bound mIoU (sec:metrics_for_kept_points). The mIoU averages
@@ -12,37 +14,36 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..config import dataset_config
-from ..datasets.semantickitti import SemanticKittiSequence
+from ..datasets import ScanSequence
+from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix, upper_bound_labels
 from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..readers import DataError
 from ..rings import checked_ring_indices
 from ..skew import skew_sequence_scan
+from ..training.setting import PAPER_SETTINGS, parse_setting
 
-#: Setting name -> (projection, skewed?), in the order of tab:su++_sp.
-SETTINGS = {
-    "sp_dsk": ("sp", False),
-    "sp_sk": ("sp", True),
-    "su_dsk": ("su++", False),
-    "su_sk": ("su++", True),
-}
+#: The settings of tab:su++_sp (the paper's, without KNNI), in its order.
+SETTINGS = tuple(name for name in PAPER_SETTINGS if not parse_setting(name).knni)
 PAPER_LABELS = {"sp_dsk": "SP+DSK", "sp_sk": "SP+SK", "su_dsk": "SU+++DSK", "su_sk": "SU+++SK"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("sequence", help="SemanticKITTI sequence folder (with velodyne/, labels/, poses.txt ...)")
+    parser.add_argument("sequence", help="sequence folder of --dataset, e.g. SemanticKITTI's (velodyne/, labels/, poses.txt ...)")
     parser.add_argument("--scans", help="scan range A-B (inclusive), default all")
     parser.add_argument("--widths", default="512,1024,2048", help="comma-separated image widths")
-    parser.add_argument("--dataset", default="semantickitti", help="config/datasets/<name>.yaml for classes and sensor")
+    parser.add_argument("--dataset", default="semantickitti", help="dataset of the folder: its adapter, classes and sensor (config/datasets/<name>.yaml)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
-def _widths(text: str) -> list[int]:
+def parse_widths(text: str) -> list[int]:
+    """``--widths`` text: comma-separated positive image widths, e.g. ``512,1024,2048``."""
     try:
         widths = [int(w) for w in text.split(",") if w.strip()]
     except ValueError as err:
@@ -52,13 +53,15 @@ def _widths(text: str) -> list[int]:
     return widths
 
 
-def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "semantickitti") -> dict[str, Any]:
-    """The numbers of tab:su++_sp for ``sequence``; SK settings need poses and times."""
-    config = dataset_config(dataset)
+def compute(sequence: ScanSequence, widths: list[int], dataset: str | None = None) -> dict[str, Any]:
+    """The numbers of tab:su++_sp for ``sequence`` (classes and sensor of ``dataset``, default the
+    sequence's); SK settings need poses and times."""
+    config = dataset_config(dataset or sequence.dataset)
     sensor = config.sensor
     classes = config.classes
-    can_skew = sequence.poses_lidar is not None and sequence.times is not None
-    settings = [name for name, (_, skewed) in SETTINGS.items() if can_skew or not skewed]
+    poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)
+    can_skew = poses is not None and times is not None
+    settings = [name for name in SETTINGS if can_skew or not parse_setting(name).skewed]
     kept = {(s, w): 0 for s in settings for w in widths}
     matrices = {(s, w): ConfusionMatrix(classes.num_classes) for s in settings for w in widths}
     total_points = 0
@@ -66,13 +69,19 @@ def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "
     scans = []
     for index in range(len(sequence)):
         scan = sequence[index]
-        rings = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, f"scan {scan.scan_id}")
+        if scan.ring_index is not None:  # stored by the dataset
+            ring_index = scan.ring_index
+            per_ring = np.bincount(ring_index)
+            num_rings, max_ring_points = len(per_ring), int(per_ring.max(initial=0))
+        else:
+            rings = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, f"scan {scan.scan_id}")
+            ring_index, num_rings, max_ring_points = rings.ring_index, rings.num_rings, rings.max_ring_points
         scans.append(
             {
                 "scan": scan.scan_id,
                 "num_points": int(len(scan.points)),
-                "num_rings": rings.num_rings,
-                "max_ring_points": rings.max_ring_points,
+                "num_rings": num_rings,
+                "max_ring_points": max_ring_points,
                 "labelled": scan.labels is not None,
             }
         )
@@ -81,21 +90,20 @@ def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "
         labelled += labels is not None
         skewed = None
         if can_skew:
-            skewed = skew_sequence_scan(
-                scan.points, sequence.poses_lidar, sequence.times, sequence.scan_number(index), sensor.scan_period_s
-            )
+            number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
+            skewed = skew_sequence_scan(scan.points, poses, times, number, sensor.scan_period_s)
         for setting in settings:
-            method, use_skewed = SETTINGS[setting]
-            points = skewed if use_skewed else scan.points
+            parsed = parse_setting(setting)
+            points = skewed if parsed.skewed else scan.points
             for width in widths:
                 projection: Projection
-                if method == "sp":
+                if parsed.projection == "sp":
                     projection = spherical_projection(
                         points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg
                     )
                 else:
                     # The laser of a point does not change when it is re-skewed: same rings.
-                    projection = scan_unfolding(points, rings.ring_index, sensor.num_rings, width)
+                    projection = scan_unfolding(points, ring_index, sensor.num_rings, width)
                 kept[setting, width] += int(np.count_nonzero(projection.pixel_point != EMPTY))
                 if labels is not None:
                     matrices[setting, width].update(labels, upper_bound_labels(labels, projection))
@@ -112,8 +120,8 @@ def compute(sequence: SemanticKittiSequence, widths: list[int], dataset: str = "
     return result
 
 
-def format_table(result: dict[str, Any], widths: list[int]) -> str:
-    header = f"{'method':<10}" + "".join(f" | {f'64x{w}':^17}" for w in widths)
+def format_table(result: dict[str, Any], widths: list[int], height: int = 64) -> str:
+    header = f"{'method':<10}" + "".join(f" | {f'{height}x{w}':^17}" for w in widths)
     sub = f"{'':<10}" + "".join(f" | {'K_ratio':>8} {'mIoU':>8}" for _ in widths)
     lines = [header, sub, "-" * len(sub)]
     for setting, per_width in result["settings"].items():
@@ -141,14 +149,14 @@ def format_table(result: dict[str, Any], widths: list[int]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        widths = _widths(args.widths)
-        sequence = SemanticKittiSequence(args.sequence, scans=args.scans)
-        result = compute(sequence, widths, args.dataset)
+        widths = parse_widths(args.widths)
+        sequence = open_folder(args.dataset, Path(args.sequence), args.scans)
+        result = compute(sequence, widths)
     except DataError as err:
         print(f"fmvnet stats: {err}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(format_table(result, widths))
+        print(format_table(result, widths, dataset_config(sequence.dataset).sensor.num_rings))
     return 0
