@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -10,8 +11,11 @@ import numpy as np
 import pytest
 
 from fmvnet_core.datasets.nuscenes import NuScenesSequence, read_lidarseg_labels
+from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.datasets.semanticposs import SemanticPossSequence, read_poss_rings
+from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.readers import DataError
+from fmvnet_core.training.data import RangeImageDataset
 
 
 def _poss_sequence(root: Path, rings_cols: list[tuple[int, int]]) -> Path:
@@ -101,3 +105,28 @@ def test_nuscenes_tables_labels_and_split(tmp_path, nuscenes_scan):
     with pytest.raises(DataError, match="3 labels for a sweep of 34688 points"):
         np.zeros(3, np.uint8).tofile(tmp_path / "bad.bin")
         read_lidarseg_labels(tmp_path / "bad.bin", 34688)
+
+
+def test_nuscenes_cache_follows_the_lidarseg_file(tmp_path, nuscenes_scan):
+    """The label file is a source file of the sample: changing it changes the cache key."""
+    _nuscenes_tables(tmp_path, nuscenes_scan, np.full(34688, 17))  # 17: car
+    seq = NuScenesSequence(tmp_path, version="v1.0-mini", split="val")
+    label_file = tmp_path / "lidarseg" / "v1.0-mini" / "sd1_lidarseg.bin"
+    assert seq.source_files(0) == [seq.sweep_path(0), label_file]
+    config, cache = PipelineConfig.from_dataset("nuscenes"), tmp_path / "cache"
+    data = RangeImageDataset([seq], "su_dsk", config, cache_dir=cache)
+    key = data.cache_key(0)
+    car = data.classes.names.index("car")
+    assert set(np.unique(data.sample(0)[1])) == {0, car}
+    np.full(34688, 30, dtype=np.uint8).tofile(label_file)  # 30: vegetation, same size
+    os.utime(label_file, ns=(1, 1))
+    assert data.cache_key(0) != key
+    fresh = RangeImageDataset([seq], "su_dsk", config, cache_dir=cache).sample(0)[1]
+    assert set(np.unique(fresh)) == {0, data.classes.names.index("vegetation")}
+
+
+def test_scan_range_errors_name_the_option(tmp_path, nuscenes_scan):
+    with pytest.raises(DataError, match=r"^data.train\[0\].scans '5-9': no scans in that range \(have 0..0\)"):
+        open_folder("nuscenes", nuscenes_scan.parent, "5-9", option="data.train[0].scans")
+    with pytest.raises(DataError, match=r"^--scans 'a-b': expected A-B"):
+        NuScenesSequence(nuscenes_scan.parent, scans="a-b")

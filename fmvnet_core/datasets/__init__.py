@@ -8,9 +8,12 @@ benchmarks all read scans through these adapters.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol, Sequence
 
 import numpy as np
+
+from ..readers import DataError
 
 
 @dataclass(frozen=True)
@@ -25,7 +28,7 @@ class Scan:
 
 
 class ScanSequence(Protocol):
-    """What every adapter offers: indexed scans, their ids, and the dataset config name."""
+    """What every adapter offers: indexed scans, their ids, their files, the dataset config name."""
 
     dataset: str  # name of config/datasets/<dataset>.yaml
 
@@ -35,3 +38,23 @@ class ScanSequence(Protocol):
     def __len__(self) -> int: ...
 
     def __getitem__(self, index: int) -> Scan: ...
+
+    def source_files(self, index: int) -> list[Path]:
+        """The existing files scan ``index`` is made from (points, labels, rings, poses, ...)."""
+        ...
+
+
+def parse_scan_range(text: str | None, numbers: Sequence[int], option: str = "--scans") -> list[int]:
+    """Positions in ``numbers`` (the available scan numbers) of those in ``"A-B"`` (inclusive)
+    or ``"A"``; None -> all. ``option`` names where the text came from, for the error messages."""
+    if text is None:
+        return list(range(len(numbers)))
+    first, _, last = text.partition("-")
+    try:
+        lo, hi = int(first), int(last or first)
+    except ValueError as err:
+        raise DataError(f"{option} {text!r}: expected A-B with integer scan numbers") from err
+    chosen = [i for i, number in enumerate(numbers) if lo <= number <= hi]
+    if not chosen:
+        raise DataError(f"{option} {text!r}: no scans in that range (have {numbers[0]}..{numbers[-1]})")
+    return chosen

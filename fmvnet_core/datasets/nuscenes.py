@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from ..readers import DataError, read_nuscenes_scan
-from . import Scan
-from .semantickitti import parse_scan_range
+from . import Scan, parse_scan_range
 
 
 def read_lidarseg_labels(path: str | Path, num_points: int) -> np.ndarray:
@@ -52,8 +52,17 @@ def read_split(root: Path, split: str) -> list[str]:
     return [line.strip() for line in path.read_text().splitlines() if line.strip()]
 
 
+class Sweep(NamedTuple):
+    path: Path  # the .pcd.bin file
+    labels: Path | None  # its lidarseg file, where the tables list one
+    stamp: float | None  # seconds since the scene's first keyframe, where the tables give it
+
+
 class NuScenesSequence:
-    """Keyframe LIDAR_TOP sweeps of a nuScenes folder, in time order (see the module docstring)."""
+    """Keyframe LIDAR_TOP sweeps of a nuScenes folder, in time order (see the module docstring).
+
+    Scan ids are the sweeps' positions in that order (``000000`` ...), which ``scans`` selects from.
+    """
 
     dataset = "nuscenes"
 
@@ -63,32 +72,25 @@ class NuScenesSequence:
         version: str = "v1.0-trainval",
         split: str | None = None,
         scans: str | None = None,
+        option: str = "--scans",
     ):
         self.root = Path(root)
         tables = self.root / version
-        self._labels: list[Path | None]
-        self._stamps: list[float | None]
         if (tables / "sample_data.json").is_file():
-            self._files, self._labels, self._stamps = self._from_tables(tables, version, split)
+            sweeps = self._from_tables(tables, split)
         else:
             if split is not None:
                 raise DataError(f"{tables}: split {split!r} needs the nuScenes tables (sample_data.json ...)")
             folder = self.root / "samples" / "LIDAR_TOP"
             folder = folder if folder.is_dir() else self.root
-            self._files = sorted(folder.glob("*.pcd.bin"))
-            self._labels = [None] * len(self._files)
-            self._stamps = [None] * len(self._files)
-        if not self._files:
+            sweeps = [Sweep(path, None, None) for path in sorted(folder.glob("*.pcd.bin"))]
+        if not sweeps:
             raise DataError(f"{self.root}: no LIDAR_TOP .pcd.bin sweeps found")
-        ids = [f"{i:06d}" for i in range(len(self._files))]
-        chosen = parse_scan_range(scans, ids)
-        keep = [int(i) for i in chosen]
-        self._scan_ids = chosen
-        self._files = [self._files[i] for i in keep]
-        self._labels = [self._labels[i] for i in keep]
-        self._stamps = [self._stamps[i] for i in keep]
+        chosen = parse_scan_range(scans, range(len(sweeps)), option)
+        self._sweeps = [sweeps[i] for i in chosen]
+        self._scan_ids = [f"{i:06d}" for i in chosen]
 
-    def _from_tables(self, tables: Path, version: str, split: str | None):
+    def _from_tables(self, tables: Path, split: str | None) -> list[Sweep]:
         sample_data = _load_table(tables / "sample_data.json")
         samples = {s["token"]: s for s in _load_table(tables / "sample.json")}
         scenes = {s["token"]: s["name"] for s in _load_table(tables / "scene.json")}
@@ -106,27 +108,28 @@ class NuScenesSequence:
             label = lidarseg.get(record["token"])
             rows.append((scene, record["timestamp"], self.root / name, self.root / label if label else None))
         rows.sort(key=lambda r: (r[0], r[1]))
-        start = {}
+        start: dict[str, int] = {}
         for scene, stamp, _, _ in rows:
             start.setdefault(scene, stamp)
-        return (
-            [r[2] for r in rows],
-            [r[3] for r in rows],
-            [(r[1] - start[r[0]]) * 1e-6 for r in rows],
-        )
+        return [Sweep(path, label, (stamp - start[scene]) * 1e-6) for scene, stamp, path, label in rows]
 
     @property
     def scan_ids(self) -> list[str]:
         return self._scan_ids
 
     def __len__(self) -> int:
-        return len(self._scan_ids)
+        return len(self._sweeps)
 
     def __getitem__(self, index: int) -> Scan:
-        points, ring = read_nuscenes_scan(self._files[index])
-        label_path = self._labels[index]
-        labels = read_lidarseg_labels(label_path, len(points)) if label_path is not None else None
-        return Scan(self._scan_ids[index], points, ring, labels, self._stamps[index])
+        sweep = self._sweeps[index]
+        points, ring = read_nuscenes_scan(sweep.path)
+        labels = read_lidarseg_labels(sweep.labels, len(points)) if sweep.labels is not None else None
+        return Scan(self._scan_ids[index], points, ring, labels, sweep.stamp)
 
     def sweep_path(self, index: int) -> Path:
-        return self._files[index]
+        return self._sweeps[index].path
+
+    def source_files(self, index: int) -> list[Path]:
+        """The sweep and its lidarseg label file, where present."""
+        sweep = self._sweeps[index]
+        return [f for f in (sweep.path, sweep.labels) if f is not None and f.is_file()]

@@ -16,22 +16,7 @@ from ..readers import (
     read_poses,
     read_times,
 )
-from . import Scan
-
-
-def parse_scan_range(text: str | None, available: list[str]) -> list[str]:
-    """``"A-B"`` (inclusive) or ``"A"`` -> the available scan ids in that range; None -> all."""
-    if text is None:
-        return available
-    first, _, last = text.partition("-")
-    try:
-        lo, hi = int(first), int(last or first)
-    except ValueError as err:
-        raise DataError(f"--scans {text!r}: expected A-B with integer scan numbers") from err
-    chosen = [s for s in available if lo <= int(s) <= hi]
-    if not chosen:
-        raise DataError(f"--scans {text!r}: no scans in that range (have {available[0]}..{available[-1]})")
-    return chosen
+from . import Scan, parse_scan_range
 
 
 class SemanticKittiSequence:
@@ -39,7 +24,8 @@ class SemanticKittiSequence:
 
     dataset = "semantickitti"
 
-    def __init__(self, path: str | Path, scans: str | None = None):
+    def __init__(self, path: str | Path, scans: str | None = None, option: str = "--scans"):
+        """``scans``: an ``"A-B"`` range (:func:`parse_scan_range`; ``option`` names its source)."""
         self.path = Path(path)
         velodyne = self.path / "velodyne"
         if not velodyne.is_dir():
@@ -47,7 +33,8 @@ class SemanticKittiSequence:
         available = sorted(p.stem for p in velodyne.glob("*.bin"))
         if not available:
             raise DataError(f"{velodyne}: no .bin scans")
-        self._scan_ids = parse_scan_range(scans, available)
+        numbers = [int(s) for s in available]
+        self._scan_ids = [available[i] for i in parse_scan_range(scans, numbers, option)]
 
     @property
     def scan_ids(self) -> list[str]:
@@ -60,17 +47,25 @@ class SemanticKittiSequence:
         """Index into the sequence's poses/times of the ``index``-th selected scan."""
         return int(self._scan_ids[index])
 
+    def scan_path(self, index: int) -> Path:
+        return self.path / "velodyne" / f"{self._scan_ids[index]}.bin"
+
     def label_path(self, index: int) -> Path:
         return self.path / "labels" / f"{self._scan_ids[index]}.label"
 
+    def source_files(self, index: int) -> list[Path]:
+        """The scan, its labels and the sequence's calib, poses and times, where present."""
+        files = [self.scan_path(index), self.label_path(index)]
+        files += [self.path / name for name in ("calib.txt", "poses.txt", "times.txt")]
+        return [f for f in files if f.is_file()]
+
     def __getitem__(self, index: int) -> Scan:
-        scan_id = self._scan_ids[index]
-        points = read_kitti_scan(self.path / "velodyne" / f"{scan_id}.bin")
+        points = read_kitti_scan(self.scan_path(index))
         label_path = self.label_path(index)
         labels = read_kitti_labels(label_path, len(points)) if label_path.is_file() else None
         times = self.times
-        stamp = float(times[int(scan_id)]) if times is not None else None
-        return Scan(scan_id=scan_id, points=points, ring_index=None, labels=labels, stamp=stamp)
+        stamp = float(times[self.scan_number(index)]) if times is not None else None
+        return Scan(scan_id=self._scan_ids[index], points=points, ring_index=None, labels=labels, stamp=stamp)
 
     @cached_property
     def calib(self) -> dict[str, np.ndarray] | None:

@@ -50,6 +50,10 @@ class SemanticPossSequence(SemanticKittiSequence):
     def tag_path(self, index: int) -> Path:
         return self.path / "tag" / f"{self.scan_ids[index]}.tag"
 
+    def source_files(self, index: int) -> list[Path]:
+        tag = self.tag_path(index)
+        return super().source_files(index) + ([tag] if tag.is_file() else [])
+
     def __getitem__(self, index: int) -> Scan:
         scan = super().__getitem__(index)
         sensor = dataset_config(self.dataset).sensor

@@ -20,8 +20,9 @@ points in sensor order — before augmentation, which breaks that order), augmen
 through :class:`fmvnet_core.pipeline.Pipeline`, then crop a random window of columns when
 training at a lower width. Samples without augmentation can be cached as ``.npz``; the cache
 key hashes the setting, the pipeline config, the crop-free sample identity and the size and
-mtime of every source file, and is stored in the file and checked again on load, so a cache
-never serves images made under other settings or from changed data.
+mtime of every file the adapter reads the scan from (``source_files``), and is stored in the
+file and checked again on load, so a cache never serves images made under other settings or
+from changed data.
 """
 
 from __future__ import annotations
@@ -52,20 +53,6 @@ def _file_stats(paths: list[Path]) -> list[list]:
         stat = os.stat(path)
         out.append([str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns])
     return out
-
-
-def _source_files(sequence: ScanSequence, index: int) -> list[Path]:
-    """Every file a sample is made from, for the cache key (scan, labels, tags, poses, times)."""
-    scan_id = sequence.scan_ids[index]
-    files: list[Path] = []
-    root = getattr(sequence, "path", None)
-    if root is not None:
-        for folder, ext in (("velodyne", "bin"), ("labels", "label"), ("tag", "tag")):
-            files.append(Path(root) / folder / f"{scan_id}.{ext}")
-        files += [Path(root) / "poses.txt", Path(root) / "times.txt", Path(root) / "calib.txt"]
-    elif hasattr(sequence, "sweep_path"):
-        files.append(sequence.sweep_path(index))
-    return [f for f in files if f.is_file()]
 
 
 class RangeImageDataset(Dataset):
@@ -149,7 +136,7 @@ class RangeImageDataset(Dataset):
             "pipeline": self.pipeline_config.to_dict(),
             "dataset": self.dataset,
             "scan": sequence.scan_ids[index],
-            "files": _file_stats(_source_files(sequence, index)),
+            "files": _file_stats(sequence.source_files(index)),
         }
 
     def _image(self, points: LabelledPoints) -> tuple[np.ndarray, np.ndarray]:
