@@ -15,14 +15,14 @@ su_sk_knni    SU++         skewed (skew.py)        yes (the config's variant, A 
 (``su_dsk_knni`` / ``sp_sk_knni`` parse too; datasets without poses, whose scans carry their
 rings, train on ``su_dsk_knni``.) Skewing needs the sequence's LiDAR poses and times.
 
-Per sample: read the scan, map labels to train ids, skew, find the rings (RIG, Alg. 1, on the
-points in sensor order — before augmentation, which breaks that order), augment, project
-through :class:`fmvnet_core.pipeline.Pipeline`, then crop a random window of columns when
-training at a lower width. Samples without augmentation can be cached as ``.npz``; the cache
-key hashes the setting, the pipeline config, the crop-free sample identity and the size and
-mtime of every file the adapter reads the scan from (``source_files``), and is stored in the
-file and checked again on load, so a cache never serves images made under other settings or
-from changed data.
+Per sample: read the scan, map labels to train ids, skew; when augmenting, find the rings for
+SU++ (RIG, Alg. 1, on the points in sensor order, which augmentation breaks) and augment; project
+through :class:`fmvnet_core.pipeline.Pipeline` (which runs RIG itself on points not augmented),
+then crop a random window of columns when training at a lower width. Samples without
+augmentation can be cached as ``.npz``; the cache key hashes the setting, the pipeline config,
+the crop-free sample identity and the size and mtime of every file the adapter reads the scan
+from (``source_files``), and is stored in the file and checked again on load, so a cache never
+serves images made under other settings or from changed data.
 """
 
 from __future__ import annotations
@@ -113,18 +113,22 @@ class RangeImageDataset(Dataset):
         self.epoch = epoch
 
     # -- points ---------------------------------------------------------------------------
-    def labelled_points(self, item: int) -> LabelledPoints:
-        """The item's points (skewed as the setting says), train-id labels and ring indices."""
+    def _scan_points(self, item: int) -> LabelledPoints:
+        """The item's points (skewed as the setting says), train-id labels and stored rings, if any."""
         seq_index, index = self.items[item]
-        sequence = self.sequences[seq_index]
-        scan, points = scan_points(sequence, index, self.setting)
+        scan, points = scan_points(self.sequences[seq_index], index, self.setting)
         if scan.labels is None:
             raise DataError(f"{self.dataset} scan {scan.scan_id}: no labels, cannot train on it")
-        labels = self.classes.to_train(scan.labels)
-        ring = scan.ring_index
-        if self.setting.projection == "su++" and ring is None:
-            ring = ring_indices(points, max_rings=self.pipeline_config.height).ring_index
-        return LabelledPoints(points, labels, ring)
+        return LabelledPoints(points, self.classes.to_train(scan.labels), scan.ring_index)
+
+    def labelled_points(self, item: int) -> LabelledPoints:
+        """:meth:`_scan_points` with ring indices for SU++ from RIG where the scan stores none:
+        RIG reads the rings off the sensor order, which augmentation breaks."""
+        points = self._scan_points(item)
+        if self.setting.projection != "su++" or points.ring_index is not None:
+            return points
+        rings = ring_indices(points.points, max_rings=self.pipeline_config.height).ring_index
+        return LabelledPoints(points.points, points.labels, rings)
 
     # -- images ---------------------------------------------------------------------------
     def cache_key(self, item: int) -> dict:
@@ -140,12 +144,14 @@ class RangeImageDataset(Dataset):
         }
 
     def _image(self, points: LabelledPoints) -> tuple[np.ndarray, np.ndarray]:
+        # Without rings (SU++, points as read: not augmented) the pipeline runs RIG itself and
+        # projects with RIG's azimuths.
         prepared = self.pipeline.preprocess(points.points, points.ring_index, points.labels)
         return prepared.tensor, prepared.image.labels
 
     def _cached_image(self, item: int) -> tuple[np.ndarray, np.ndarray]:
         if self.cache_dir is None:
-            return self._image(self.labelled_points(item))
+            return self._image(self._scan_points(item))
         key = self.cache_key(item)
         text = json.dumps(key, sort_keys=True)
         path = self.cache_dir / f"{hashlib.sha256(text.encode()).hexdigest()[:32]}.npz"
@@ -153,7 +159,7 @@ class RangeImageDataset(Dataset):
             with np.load(path) as stored:
                 if str(stored["key"]) == text:
                     return stored["input"], stored["labels"]
-        tensor, labels = self._image(self.labelled_points(item))
+        tensor, labels = self._image(self._scan_points(item))
         self.cache_dir.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
         np.savez(tmp, input=tensor, labels=labels, key=np.array(text))
