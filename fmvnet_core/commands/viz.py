@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
+from ..pipeline import PipelineConfig
 from ..png import write_png
 from ..projection import scan_unfolding, spherical_projection
 from ..range_image import RangeImage, build_range_image, knni
@@ -75,10 +76,11 @@ def render(
     dataset: str,
     width: int | None = None,
 ) -> dict[str, RangeImage]:
-    """The three range images of Fig. 1: SP, SU++ and SU++ with KNNI-A."""
-    config = dataset_config(dataset)
-    sensor = config.sensor
-    width = width or sensor.width
+    """The three range images of Fig. 1: SP, SU++ and SU++ with the dataset's KNNI (window and
+    variant of :meth:`PipelineConfig.from_dataset`: KNNI-A 3)."""
+    sensor = dataset_config(dataset).sensor
+    pipeline = PipelineConfig.from_dataset(dataset, width)
+    width = pipeline.width
     if ring_index is None:
         ring_index = checked_ring_indices(points, sensor.num_rings, sensor.max_ring_points).ring_index
     sp = spherical_projection(points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg)
@@ -86,7 +88,7 @@ def render(
     return {
         "sp": build_range_image(points, sp, labels),
         "su": su,
-        "su_knni": knni(su, 3, "A"),
+        "su_knni": knni(su, pipeline.knni_window, pipeline.knni_variant),
     }
 
 

@@ -31,6 +31,7 @@ from fmvnet_core.commands.viz import label_colors, range_colors
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import ModelError, read_metadata
+from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
 from fmvnet_core.progress import Progress
 from fmvnet_core.projection import scan_unfolding
@@ -72,16 +73,21 @@ def simulated_scans(num_scans: int, seed: int) -> list[BagScan]:
 
 
 def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) -> list[Path]:
-    """PNGs of the first labelled scan: SU++ +KNNI range, predicted labels, ground truth."""
+    """PNGs of the first labelled scan: SU++ range (with the model's KNNI, if it has one),
+    predicted labels, ground truth."""
     metadata = read_metadata(model)
-    height, width = int(metadata.pipeline["height"]), int(metadata.pipeline["width"])
+    pipeline = PipelineConfig.from_dict(metadata.pipeline)
+    height, width = pipeline.height, pipeline.width
     colors = metadata.colors_array
     cloud = next(iter(read_clouds(labelled_bag, OUTPUT_TOPIC))).cloud
     points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
     projection = scan_unfolding(points, cloud["ring"].astype(np.int32), height, width)
     paths = []
+    image = build_range_image(points, projection)
+    if pipeline.knni_variant != "none":
+        image = knni(image, pipeline.knni_window, pipeline.knni_variant)
     images = {
-        "range": range_colors(knni(build_range_image(points, projection), 3, "A")),
+        "range": range_colors(image),
         "predicted_labels": label_colors(build_range_image(points, projection, cloud["label"]), colors),
     }
     truth = next(iter(read_clouds(input_bag))).cloud
