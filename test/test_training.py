@@ -179,6 +179,7 @@ def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path, capsys):
         data = _config(kitti_sequence, tmp_path / out, **run)
         data["optim"]["epochs"] = 1
         data["augment"]["lasermix"] = 0.0  # PolarMix alone exercises the mixing draws; keeps CI time low
+        data["data"]["val"] = [{"sequence": "00", "scans": "2"}]
         return TrainConfig.from_dict(data)
 
     whole = Trainer(config("whole"))
@@ -206,7 +207,10 @@ def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path, capsys):
     scores = json.loads(capsys.readouterr().out)
     assert scores["scans"] == ["000002"] and scores["setting"] == "su_sk_knni" and len(scores["iou"]) == 19
     assert scores["points"] == int((dataset_config("semantickitti").classes.to_train(SemanticKittiSequence(kitti_sequence, "2")[0].labels) > 0).sum())
-    assert 0.0 <= scores["miou"] <= 1.0
+    # The checkpoint, scored by fmvnet eval, scores what the trainer's own validation gave.
+    val = resumed.history[-1]
+    assert set(val["val_iou"]) == set(scores["iou"]) and "unlabeled" not in scores["iou"]
+    assert scores["miou"] == pytest.approx(val["val_miou"], abs=1e-9)
 
 
 @pytest.mark.slow

@@ -40,9 +40,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from .. import __version__
 from ..config import dataset_config
 from ..datasets import ScanSequence
-from ..datasets.nuscenes import NuScenesSequence
-from ..datasets.semantickitti import SemanticKittiSequence
-from ..datasets.semanticposs import SemanticPossSequence
+from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix
 from ..models import create_model
 from ..pipeline import PipelineConfig
@@ -50,7 +48,7 @@ from .augment import AugmentConfig
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
 from .losses import LossWeights, SegmentationLoss, class_weights
-from .setting import parse_setting, setting_pipeline_config
+from .setting import parse_setting
 
 SECTIONS = ("model", "data", "augment", "optim", "loss", "run")
 
@@ -118,27 +116,24 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return out
 
 
-def open_sequences(dataset: str, root: str | Path, entries: list) -> list[ScanSequence]:
+def open_sequences(dataset: str, root: str | Path, entries: list, where: str = "data.train") -> list[ScanSequence]:
     """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}`` or ``{split: name}``.
 
     SemanticKITTI / SemanticPOSS read ``<root>/sequences/NN``; a split name expands to the
     sequences of ``config/datasets/<dataset>.yaml``. nuScenes takes ``{split: name, version: ...}``.
+    ``where`` names the config list, for error messages.
     """
     root = Path(root)
     out: list[ScanSequence] = []
-    for entry in entries:
+    for position, entry in enumerate(entries):
         entry = {"sequence": entry} if isinstance(entry, str) else dict(entry)
+        option = f"{where}[{position}].scans"
         if dataset == "nuscenes":
-            out.append(NuScenesSequence(root, entry.get("version", "v1.0-trainval"), entry.get("split"), entry.get("scans")))
+            version = entry.get("version", "v1.0-trainval")
+            out.append(open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split")))
             continue
-        adapter = {"semantickitti": SemanticKittiSequence, "semanticposs": SemanticPossSequence}.get(dataset)
-        if adapter is None:
-            raise ValueError(f"no dataset adapter for {dataset!r}")
-        if "split" in entry:
-            names = dataset_config(dataset).splits[entry["split"]]
-        else:
-            names = [str(entry["sequence"])]
-        out += [adapter(root / "sequences" / name, entry.get("scans")) for name in names]
+        names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
+        out += [open_folder(dataset, root / "sequences" / name, entry.get("scans"), option=option) for name in names]
     return out
 
 
@@ -147,7 +142,6 @@ def open_sequences(dataset: str, root: str | Path, entries: list) -> list[ScanSe
 class DistContext:
     rank: int
     world: int
-    local_rank: int
     device: torch.device
 
     @property
@@ -176,7 +170,7 @@ def init_distributed(device_name: str) -> DistContext:
         torch.cuda.set_device(device)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if use_cuda else "gloo", init_method="env://")
-    return DistContext(rank, world, local_rank, device)
+    return DistContext(rank, world, device)
 
 
 # -- schedule, checkpoints -------------------------------------------------------------------
@@ -225,19 +219,17 @@ class Trainer:
         self.out_dir = Path(run["out_dir"])
         self.seed = int(run["seed"])
         torch.manual_seed(self.seed)
-        np.random.seed(self.seed)
 
         self.dataset_name = data["dataset"]
-        self.classes = dataset_config(self.dataset_name).classes
-        base = PipelineConfig.from_dataset(self.dataset_name, width=data.get("width"))
-        self.setting = parse_setting(data["setting"])
-        self.pipeline_config = setting_pipeline_config(base, self.setting)
         augment_config = AugmentConfig.from_dict(config.augment) if config.augment is not None else None
         self.train_set = RangeImageDataset(
-            open_sequences(self.dataset_name, data["root"], data["train"]), data["setting"], base,
+            open_sequences(self.dataset_name, data["root"], data["train"]), data["setting"],
+            PipelineConfig.from_dataset(self.dataset_name, width=data.get("width")),
             augment_config, data.get("crop_width"), data.get("cache_dir"), self.seed, int(data.get("repeat", 1)),
         )
-        self.val_sequences = open_sequences(self.dataset_name, data["root"], data.get("val") or [])
+        self.classes, self.setting = self.train_set.classes, self.train_set.setting
+        self.pipeline_config = self.train_set.pipeline_config
+        self.val_sequences = open_sequences(self.dataset_name, data["root"], data.get("val") or [], "data.val")
 
         batch = int(optim["batch_size"])
         if batch % self.ctx.world:
@@ -481,7 +473,7 @@ class Trainer:
         if len(set(digests)) != 1:
             raise RuntimeError(f"the {self.ctx.world} ranks ended with different weights: {digests}")
 
-    def _end_epoch(self, seconds: float, eval_every: int) -> dict[str, Any]:
+    def _end_epoch(self, seconds: float, eval_every: int) -> None:
         keys = sorted(self.epoch_sums)
         sums = self.ctx.all_sum(np.array([self.epoch_sums[k] for k in keys]))
         metrics: dict[str, Any] = {"epoch": self.epoch + 1, "step": self.step, "lr": self.scheduler.get_last_lr()[0],
@@ -492,7 +484,8 @@ class Trainer:
         if self.val_sequences and eval_every and (self.epoch % eval_every == 0 or self.epoch == self.epochs):
             matrix = self.evaluate(self.val_sequences)
             metrics["val_miou"] = matrix.miou()
-            metrics["val_iou"] = dict(zip(self.classes.names[1:], [float(v) for v in matrix.iou()[1:]]))
+            iou = matrix.iou()
+            metrics["val_iou"] = {self.classes.names[c]: float(iou[c]) for c in matrix.scored_classes}
             self.log(matrix.table(self.classes.names))
         self.history.append(metrics)
         self.log(
@@ -501,7 +494,6 @@ class Trainer:
         )
         self.write_metrics()
         self.save()
-        return metrics
 
     def write_metrics(self) -> None:
         if not self.ctx.main:
