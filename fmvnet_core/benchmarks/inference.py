@@ -11,10 +11,10 @@ percentile) of ``--repeats`` runs after warm-up, one (6, 64, W) image per run.
 from __future__ import annotations
 
 import argparse
+import itertools
 import platform
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,8 @@ import torch
 
 from fmvnet_core.commands.stats import parse_widths
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import PROVIDER_PREFERENCE, InferenceEngine
+from fmvnet_core.benchmarks.preprocess import time_call
+from fmvnet_core.engine import InferenceEngine, resolve_providers
 from fmvnet_core.export import build_metadata, export_model, scan_tensors
 from fmvnet_core.models import create_model
 from fmvnet_core.pipeline import PipelineConfig
@@ -34,13 +35,10 @@ DATASET = "semantickitti"
 
 
 def _timed(step, tensors: list[np.ndarray], repeats: int) -> tuple[float, float]:
-    for tensor in tensors[:2]:  # warm-up beyond the engine's own
-        step(tensor)
-    times = []
-    for i in range(repeats):
-        start = time.perf_counter()
-        step(tensors[i % len(tensors)])
-        times.append((time.perf_counter() - start) * 1e3)
+    """(median, p90) ms of ``step`` over the tensors in turn, after two warm-up calls beyond the
+    engine's own."""
+    inputs = itertools.cycle(tensors)
+    times = time_call(lambda: step(next(inputs)), repeats, warmup=2)
     return statistics.median(times), float(np.percentile(times, 90))
 
 
@@ -68,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     except DataError as err:
         parser.error(str(err))
 
-    providers = [p for p in PROVIDER_PREFERENCE if p in ort.get_available_providers()]
+    providers = resolve_providers(None)  # every available one, in the engine's order of preference
     num_classes = dataset_config(DATASET).classes.num_classes
     torch.manual_seed(0)
     model = create_model(ARCH, num_classes, aux_heads=False).eval()

@@ -3,8 +3,10 @@
     python -m fmvnet_core.benchmarks.preprocess --kitti SEQUENCE_DIR [--widths 512,1024,2048]
         [--repeats 50] [--scans A-B] [--json] [--default-allocator]
 
-Every figure is what :class:`~fmvnet_core.pipeline.Pipeline` measures of itself while it runs,
-so stages add up to the totals and are those the node reports. Three pre-processings
+The stages are what :class:`~fmvnet_core.pipeline.Pipeline` measures of itself while it runs
+(the figures the node reports); the totals are wall time around each ``Pipeline.preprocess``
+call, so they hold the stages plus the little between them, and ``nla`` is wall time around
+:func:`~fmvnet_core.postprocess.nla_pixels`. Three pre-processings
 (the paper's tab:time_consumed): ``sp`` (spherical projection + range image + tensor),
 ``su++`` (RIG + scan unfolding + range image + tensor) and ``su++_knni`` (the same with KNNI-A:
 what a ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048). Stages of
@@ -15,7 +17,7 @@ scans and repetitions. Pin it to one core (``taskset -c 1 python -m ...``).
 
 The process keeps freed memory for the next scan as the node does
 (:func:`fmvnet_core.allocator.retain_freed_memory`); ``--default-allocator`` measures without.
-:func:`stage_times` and :func:`format_table` are reused by ``fmvnet bench``.
+:func:`stage_times` (with :data:`PREPROCESSINGS` and :data:`STAGES`) is reused by ``fmvnet bench``.
 """
 
 from __future__ import annotations
@@ -45,9 +47,10 @@ STAGES = (*SU_STAGES, "sp_image", "nla")
 TARGETS_MS = {("su++_knni", 2048): 3.0, ("nla", 2048): 5.0}
 
 
-def time_call(fn: Callable[[], Any], repeats: int) -> list[float]:
-    """Milliseconds of ``repeats`` calls of ``fn`` (after one untimed warm-up call)."""
-    fn()
+def time_call(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> list[float]:
+    """Milliseconds of ``repeats`` calls of ``fn`` (after ``warmup`` untimed calls)."""
+    for _ in range(warmup):
+        fn()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -58,25 +61,25 @@ def time_call(fn: Callable[[], Any], repeats: int) -> list[float]:
 
 def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dict[str, list[float]]:
     """ms of each of :data:`STAGES` and :data:`PREPROCESSINGS` for one scan, ``repeats`` times,
-    under ``config`` (its size, normalisation, windows); each pipeline is warmed up first."""
+    under ``config`` (its size, normalisation, windows); each pipeline, and NLA, is warmed up
+    first. Call it once per scan with all the repeats: each call builds and warms the pipelines."""
     pipelines = {
         name: Pipeline(dataclasses.replace(config, projection=projection, knni_variant=variant))
         for name, (projection, variant) in PREPROCESSINGS.items()
     }
     times: dict[str, list[float]] = {name: [] for name in (*STAGES, *PREPROCESSINGS)}
-    for pipeline in pipelines.values():
-        pipeline.preprocess(points)
+    last = {name: pipeline.preprocess(points) for name, pipeline in pipelines.items()}  # warm-up
     for _ in range(repeats):
         for name, pipeline in pipelines.items():
             start = time.perf_counter()
-            prepared = pipeline.preprocess(points)
+            prepared = last[name] = pipeline.preprocess(points)
             times[name].append((time.perf_counter() - start) * 1e3)
             if name == "su++_knni":
                 for stage, own_name in SU_STAGES.items():
                     times[stage].append(prepared.timings_ms[own_name])
             elif name == "sp":
                 times["sp_image"].append(prepared.timings_ms["project"])
-    filled = pipelines["su++_knni"].preprocess(points)
+    filled = last["su++_knni"]  # NLA back-projects the KNNI-filled image, as the node does
     projection = filled.projection
     times["nla"] = time_call(
         lambda: nla_pixels(filled.image.values[0], projection.point_range, projection, config.nla_window), repeats

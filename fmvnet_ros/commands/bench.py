@@ -6,8 +6,8 @@ Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat
   projection + range image + tensor), ``su++`` (RIG + scan unfolding + range image + tensor) and
   ``su++_knni`` (the same with KNNI-A), with the stages of
   :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_image``, ``knni``, ``tensor``,
-  ``sp_image``) and ``nla`` (7x7 back-projection), at ``--height`` x ``--width``, as the
-  pipelines time themselves;
+  ``sp_image``: the pipelines' own timings) and ``nla`` (7x7 back-projection), at ``--height`` x
+  ``--width``; the three totals and ``nla`` are wall time around the calls;
 * **node path** (with a model): the ROS node's own per-scan work on each PointCloud2, as
   ``fmvnet replay`` runs it without ROS: ``convert`` (decode the buffer), ``project``,
   ``knni``, ``inference``, ``nla``, ``publish`` (encode the labelled cloud) and ``total``
@@ -147,11 +147,12 @@ def run_bench(args: argparse.Namespace) -> dict:
     pre: dict[str, list[float]] = {}
     node: dict[str, list[float]] = {}
     scans = [_points(m) for m in messages]
-    for _ in range(args.repeat):
-        for msg, points in zip(messages, scans):
-            for stage, times in stage_times(points, config, 1).items():
-                pre.setdefault(stage, []).extend(times)
-            if labeller is not None:
+    for points in scans:  # all repeats of a scan in one call: it builds and warms the pipelines
+        for stage, times in stage_times(points, config, args.repeat).items():
+            pre.setdefault(stage, []).extend(times)
+    if labeller is not None:
+        for _ in range(args.repeat):
+            for msg in messages:
                 try:
                     _, timings = labeller.label(msg)
                 except ScanRejected as err:
