@@ -6,7 +6,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from fmvnet_core.models import STEMS, create_model, inference_parameters, model_names
+from fmvnet_core.models import STEMS, create_model, model_names
 from fmvnet_core.models.complexity import PAPER_FIGURES, count_macs, parameter_count
 from fmvnet_core.models.layers import adaptive_avg_pool2d
 from fmvnet_core.models.stems import build_stem
@@ -64,21 +64,31 @@ def test_aux_heads_train_and_can_be_left_out():
     assert model.backbone.downsamples[0][0].weight.grad is not None
     plain = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False).train()
     assert plain(torch.randn(2, 6, 8, 32))[1] == []
-    # the aux heads never count as inference parameters
-    assert inference_parameters(model) == inference_parameters(plain) == sum(p.numel() for p in plain.parameters())
+    # parameter_count (the inference graph) is the model without its aux heads
+    aux = sum(p.numel() for p in model.aux_heads.parameters())
+    assert aux > 0 and parameter_count("fast_fmvnet", NUM_CLASSES) == sum(p.numel() for p in model.parameters()) - aux
 
 
-@pytest.mark.parametrize(("name", "stem"), list(PAPER_FIGURES))
-def test_parameter_counts_within_two_percent_of_the_paper(name, stem):
+# The paper gives FMVNet-BN as 59.3 M, FMVNet's 59.25 M to one decimal: BN and LN have the
+# same affine parameters, so the two counts are equal (checked below), not compared with 59.3.
+STEM_FIGURES = [key for key in PAPER_FIGURES if key[0] != "fmvnet_bn"]
+
+
+@pytest.mark.parametrize(("name", "stem"), STEM_FIGURES)
+def test_parameter_counts_within_10k_of_the_paper(name, stem):
+    """Within 0.01 M of the paper's figure: finer than the 0.01-0.09 M by which the stems differ."""
     paper_m = PAPER_FIGURES[(name, stem)][0]
-    assert parameter_count(name, NUM_CLASSES, stem) / 1e6 == pytest.approx(paper_m, rel=0.02)
+    assert parameter_count(name, NUM_CLASSES, stem) == pytest.approx(paper_m * 1e6, abs=0.01e6)
+
+
+def test_fmvnet_bn_has_fmvnets_parameter_count():
+    assert parameter_count("fmvnet_bn", NUM_CLASSES) == parameter_count("fmvnet", NUM_CLASSES)
 
 
 def test_fast_fmvnet_macs_match_the_papers_flops():
-    """tab:fmvnet_depth_channels: 190.60 G at 6x64x2048 -- the paper's "FLOPs" are MACs."""
+    """tab:fmvnet_depth_channels: 190.60 G at 6x64x2048 -- the paper's "FLOPs" are MACs, not 2 x MACs."""
     macs = count_macs("fast_fmvnet", NUM_CLASSES, (6, 64, 2048))
     assert macs / 1e9 == pytest.approx(190.60, rel=0.02)
-    assert 2 * macs / 1e9 > 1.9 * 190.60  # counting FLOPs = 2 MACs would be twice the paper's figure
 
 
 @pytest.mark.parametrize(("height", "width"), [(8, 256), (2, 8), (7, 13), (1, 5), (4, 64), (16, 512)])

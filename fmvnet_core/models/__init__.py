@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .fmvnet import ARCHITECTURES, ArchConfig, FMVNet, inference_parameters
+from .fmvnet import ARCHITECTURES, ArchConfig, FMVNet
 from .stems import STEMS
 
-__all__ = ["ARCHITECTURES", "STEMS", "ArchConfig", "FMVNet", "create_model", "inference_parameters", "model_names"]
+__all__ = ["ARCHITECTURES", "STEMS", "ArchConfig", "FMVNet", "create_model", "model_names"]
 
 
 def model_names() -> list[str]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from . import create_model, inference_parameters
+from . import create_model
 
 
 def count_macs(name: str, num_classes: int, shape: tuple[int, int, int], stem: str = "fmvnet") -> int:
@@ -29,9 +29,9 @@ def count_macs(name: str, num_classes: int, shape: tuple[int, int, int], stem: s
 
 
 def parameter_count(name: str, num_classes: int, stem: str = "fmvnet") -> int:
-    """Parameters of the inference graph (aux heads excluded), built on the meta device."""
+    """Parameters of the inference graph (built without the training-only aux heads, on the meta device)."""
     with torch.device("meta"):
-        return inference_parameters(create_model(name, num_classes, stem=stem))
+        return sum(p.numel() for p in create_model(name, num_classes, stem=stem, aux_heads=False).parameters())
 
 
 # The paper's figures (M parameters, G "FLOPs" = G MACs at 6x64x2048, 20 SemanticKITTI classes):

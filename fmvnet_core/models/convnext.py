@@ -60,7 +60,6 @@ class ConvNeXt(nn.Module):
         super().__init__()
         if len(depths) != len(dims):
             raise ValueError(f"depths {depths} and dims {dims} must have the same length")
-        self.dims = tuple(dims)
         self.downsamples = nn.ModuleList([build_stem(stem, in_channels, dims[0], norm)])
         for i in range(1, len(dims)):
             self.downsamples.append(nn.Sequential(norm_2d(norm, dims[i - 1]), nn.Conv2d(dims[i - 1], dims[i], 2, 2)))

@@ -9,7 +9,7 @@ The variants are named configurations of one network (``ARCHITECTURES``):
   (``tab:fmvnet_depth_channels``, 4.31 M parameters).
 
 Auxiliary FCN heads on stages 3 and 4 (``sec:auxiliary_heads_weights``) only run in training;
-they are not part of the inference graph (``inference_parameters`` excludes them).
+they are not part of the inference graph (``create_model(..., aux_heads=False)`` leaves them out).
 """
 
 from __future__ import annotations
@@ -58,7 +58,6 @@ class FMVNet(nn.Module):
     ) -> None:
         super().__init__()
         self.config = config
-        self.num_classes = num_classes
         self.backbone = ConvNeXt(
             in_channels, config.depths, config.dims, config.norm, stem, config.drop_path_rate, config.layer_scale_init
         )
@@ -76,8 +75,3 @@ class FMVNet(nn.Module):
         aux = [resize(head(features[i]), size) for head, i in zip(self.aux_heads, self.config.aux_stages)]
         return logits, aux
 
-
-def inference_parameters(model: FMVNet) -> int:
-    """Parameters of the inference graph (backbone + UPer head; auxiliary heads excluded)."""
-    aux = sum(p.numel() for p in model.aux_heads.parameters())
-    return sum(p.numel() for p in model.parameters()) - aux
