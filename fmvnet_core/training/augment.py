@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..lie import so3_exp
+
 
 @dataclass(frozen=True)
 class LabelledPoints:
@@ -41,9 +43,7 @@ def _with_xyz(scan: LabelledPoints, xyz: np.ndarray) -> LabelledPoints:
 
 
 def _rotate_z(xyz: np.ndarray, angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
-    return xyz @ rotation.T
+    return xyz @ so3_exp([0.0, 0.0, angle]).astype(np.float32).T
 
 
 def random_scaling(scan: LabelledPoints, rng: np.random.Generator, low: float = 0.95, high: float = 1.05) -> LabelledPoints:
