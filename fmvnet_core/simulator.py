@@ -3,7 +3,7 @@
 It produces what SemanticKITTI cannot: the *raw* (skewed) scan, its exact deskewed twin, the
 true per-point firing times and ring indices, LiDAR-frame poses and per-point SemanticKITTI
 labels. Tests use it where real data cannot show exact ground truth (skew vs deskew, RIG),
-and ``fmvnet demo`` / training use it as a stand-in sensor.
+and ``fmvnet demo`` uses it as a stand-in sensor (training does not use it).
 
 Scene (world frame = LiDAR frame of scan 0 at its reference instant, ground at z = -height):
 the vehicle drives at constant speed and yaw rate, so its path is a straight line or a
@@ -51,6 +51,8 @@ MATERIALS: dict[str, float] = {
     "vegetation": 0.45,
     "person": 0.30,
 }
+#: Index of each material in :data:`MATERIALS` (the code the per-point arrays hold).
+_MATERIAL_CODE = {name: i for i, name in enumerate(MATERIALS)}
 
 
 def hdl64e_s2_elevations_deg() -> np.ndarray:
@@ -338,16 +340,39 @@ def simulate_sequence(
     margin = sensor.max_range_m
     travelled = speed_mps * sensor.scan_period_s * num_scans
     prims, parking = _street_scene(rng, trajectory, -margin, travelled + margin, -sensor.height_m)
-    scene = _Scene(trajectory, prims, parking, -margin)
+    scene = _Scene.build(trajectory, prims, parking, -margin)
     return [_simulate_scan(i, rng, scene, sensor) for i in range(num_scans)]
 
 
 @dataclass(frozen=True)
 class _Scene:
+    """The street and what every scan of it reads: the primitives also as arrays, once."""
+
     trajectory: Trajectory
     prims: _Primitives
     parking: np.ndarray  # (2, blocks) bool: left / right side of the block has a parking bay
     arc_min: float  # arc length where the first block starts
+    centers: np.ndarray  # (P, 3) primitive centres
+    sizes: np.ndarray  # (P, 3) primitive sizes (see BOX, CYLINDER, ELLIPSOID)
+    material: np.ndarray  # (P,) int64 material code of each primitive
+    instance: np.ndarray  # (P + 1,) uint32 instance id of each primitive, then 0 for the ground
+    raw_ids: np.ndarray  # (materials,) uint32 SemanticKITTI raw id of each material
+    remission: np.ndarray  # (materials,) float64 mean remission of each material
+
+    @classmethod
+    def build(cls, trajectory: Trajectory, prims: _Primitives, parking: np.ndarray, arc_min: float) -> "_Scene":
+        return cls(
+            trajectory=trajectory,
+            prims=prims,
+            parking=parking,
+            arc_min=arc_min,
+            centers=np.asarray(prims.center),
+            sizes=np.asarray(prims.size),
+            material=np.array([_MATERIAL_CODE[m] for m in prims.material], dtype=np.int64),
+            instance=np.append(np.asarray(prims.instance, dtype=np.uint32), np.uint32(0)),
+            raw_ids=_material_raw_ids(),
+            remission=np.array(list(MATERIALS.values())),
+        )
 
 
 def _ground_material(scene: _Scene, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -357,7 +382,7 @@ def _ground_material(scene: _Scene, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     beyond = np.where(left, lateral - ROAD_EDGE[1.0], -lateral - ROAD_EDGE[-1.0])
     block = np.clip(((arc - scene.arc_min) // BLOCK_M).astype(np.int64), 0, scene.parking.shape[1] - 1)
     bay = scene.parking[np.where(left, 0, 1), block]
-    code = {name: i for i, name in enumerate(MATERIALS)}
+    code = _MATERIAL_CODE
     return np.select(
         [beyond <= 0, (beyond <= PARKING_WIDTH) & bay, beyond <= PARKING_WIDTH + SIDEWALK_WIDTH],
         [code["road"], code["parking"], code["sidewalk"]],
@@ -404,8 +429,7 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
 
     # Primitives, each against the firings inside its azimuth window seen from mid-sweep.
     px, py, _ = trajectory.pose_at(stamp)
-    centers = np.asarray(prims.center)
-    sizes = np.asarray(prims.size)
+    centers, sizes = scene.centers, scene.sizes
     extent = np.hypot(sizes[:, 0], sizes[:, 1]) + trajectory.speed_mps * period  # footprint + travel
     offset = centers[:, :2] - np.array([px, py])
     dist = np.hypot(offset[:, 0], offset[:, 1])
@@ -433,16 +457,14 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
     valid = np.isfinite(best_t) & (best_t >= sensor.min_range_m) & (best_t <= sensor.max_range_m) & ~lost
 
     # Materials -> labels and remission; the ground's material from where it is hit.
-    prim_material = np.array([list(MATERIALS).index(m) for m in prims.material], dtype=np.int64)
-    material = np.where(best_id >= 0, prim_material[np.maximum(best_id, 0)], 0)
+    material = np.where(best_id >= 0, scene.material[np.maximum(best_id, 0)], 0)
     ground = valid & (best_id < 0)
     ring_g, fire_g = np.nonzero(ground)
     hit_xy = origin[fire_g, :2] + best_t[ring_g, fire_g, None] * direction[ring_g, fire_g, :2]
     material[ground] = _ground_material(scene, hit_xy[:, 0], hit_xy[:, 1])
-    raw_id = _material_raw_ids()
-    instance = np.append(np.asarray(prims.instance, dtype=np.uint32), np.uint32(0))[best_id]  # -1 -> 0
-    labels = raw_id[material] | (instance << np.uint32(16))
-    remission = np.array(list(MATERIALS.values()))[material]
+    instance = scene.instance[best_id]  # -1 -> the appended 0
+    labels = scene.raw_ids[material] | (instance << np.uint32(16))
+    remission = scene.remission[material]
     remission = np.clip(remission + rng.normal(0.0, sensor.remission_noise, remission.shape), 0.0, 0.99)
 
     # KITTI storage order: ring by ring, each by increasing sensor azimuth in [0, 2pi).
