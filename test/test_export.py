@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import InferenceEngine, ModelError, read_metadata
+from fmvnet_core.engine import INPUT_NAME, InferenceEngine, ModelError, read_metadata
 from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet, create_model
 from fmvnet_core.pipeline import PipelineConfig
@@ -50,6 +50,23 @@ def checkpoint(tmp_path_factory):
     return path
 
 
+def _onnx_vs_torch(path, model, sequence, scans: str) -> tuple[float, float]:
+    """max |dlogit| and argmax agreement of the ONNX file's logits vs torch on real scans."""
+    import onnxruntime as ort
+
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    _, tensors = scan_tensors(sequence, InferenceEngine(path).pipeline_config, scans)
+    max_d, agree, total = 0.0, 0, 0
+    for tensor in tensors:
+        label, logits = session.run(["label", "logits"], {INPUT_NAME: tensor[None]})
+        with torch.no_grad():
+            ref = model(torch.from_numpy(tensor)[None])[0].numpy()
+        max_d = max(max_d, float(np.abs(logits[0] - ref).max()))
+        agree += int((label[0] == ref.argmax(0)).sum())
+        total += label[0].size
+    return max_d, agree / total
+
+
 @pytest.fixture(scope="module")
 def exported(checkpoint, kitti_sequence):
     out = checkpoint.parent / "fast.onnx"
@@ -58,7 +75,7 @@ def exported(checkpoint, kitti_sequence):
 
 
 @pytest.mark.slow
-def test_checkpoint_export_carries_everything_the_node_needs(exported):
+def test_checkpoint_export_carries_everything_the_node_needs(exported, checkpoint, kitti_sequence):
     meta = read_metadata(exported)
     classes = dataset_config("semantickitti").classes
     assert (meta.architecture, meta.stem, meta.dataset) == ("fast_fmvnet", "fmvnet", "semantickitti")
@@ -68,9 +85,13 @@ def test_checkpoint_export_carries_everything_the_node_needs(exported):
     assert PipelineConfig.from_dict(meta.pipeline) == pipeline_at(512)
     assert meta.trained and meta.training_data == "test checkpoint: random weights"
     assert (meta.checkpoint["epoch"], meta.checkpoint["step"], meta.checkpoint["source"]) == (2, 40, "fast.pt")
+    # The recorded verification is what ONNX Runtime vs torch give on those scans, recomputed here.
     check = meta.verification
     assert check["scans"] == ["000000", "000001", "000002"] and check["passed"]
-    assert check["max_abs_dlogit"] <= 1e-3 and check["argmax_agreement"] >= 0.999
+    max_d, agreement = _onnx_vs_torch(exported, load_checkpoint(checkpoint)[0], kitti_sequence, "0-2")
+    assert max_d <= 1e-3 and agreement >= 0.999  # fp32's documented bounds
+    assert check["max_abs_dlogit"] == pytest.approx(max_d, rel=0.1, abs=1e-6)
+    assert check["argmax_agreement"] == pytest.approx(agreement, abs=1e-4)
     graph = onnx.load(str(exported))
     assert max(o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")) >= 17
     assert not [i.name for i in graph.graph.initializer if "aux_heads" in i.name]  # training-only heads dropped
@@ -120,7 +141,9 @@ def test_reduced_precision_exports_verify_and_report(precision, tmp_path, kitti_
     assert f"verification {precision}: 2 scans" in printed and "UNTRAINED random init" in printed
     meta = read_metadata(out)
     assert meta.precision == precision and not meta.trained and meta.training_data.startswith("untrained")
-    assert meta.verification["argmax_agreement"] >= THRESHOLDS[precision].min_agreement
+    check = meta.verification
+    assert (check["precision"], check["scans"], check["passed"]) == (precision, ["000000", "000001"], True)
+    assert f"argmax agreement {100 * check['argmax_agreement']:.3f} % -> pass" in printed
     graph = onnx.load(str(out))
     ops = {node.op_type for node in graph.graph.node}
     if precision == "int8":
@@ -128,8 +151,21 @@ def test_reduced_precision_exports_verify_and_report(precision, tmp_path, kitti_
     else:
         assert any(i.data_type == onnx.TensorProto.FLOAT16 for i in graph.graph.initializer)
     assert graph.graph.input[0].type.tensor_type.elem_type == onnx.TensorProto.FLOAT  # io stays fp32
-    label, confidence = InferenceEngine(out).run(np.zeros((6, 64, 256), np.float32))
+    # The torch original: --random-init's weights, from the seed recorded in the metadata. The
+    # recorded verification is what its scans give, recomputed here; on a scan the export did not
+    # verify on, the reduced model still agrees with torch.
+    torch.manual_seed(meta.checkpoint["seed"])
+    model = create_model("fast_fmvnet", NUM_CLASSES, aux_heads=False).eval()
+    max_d, agreement = _onnx_vs_torch(out, model, kitti_sequence, "0-1")
+    assert check["max_abs_dlogit"] == pytest.approx(max_d, rel=0.1, abs=1e-6)
+    assert check["argmax_agreement"] == pytest.approx(agreement, abs=1e-3)
+    engine = InferenceEngine(out)
+    _, tensors = scan_tensors(kitti_sequence, engine.pipeline_config, "2")
+    label, confidence = engine.run(tensors[0])
+    with torch.no_grad():
+        logits = model(torch.from_numpy(tensors[0])[None])[0]
     assert label.shape == (64, 256) and confidence.dtype == np.float32
+    assert (label == logits.argmax(0).numpy()).mean() >= THRESHOLDS[precision].min_agreement
 
 
 @pytest.mark.slow
