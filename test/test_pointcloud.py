@@ -13,6 +13,8 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan
 from fmvnet_core.rings import ring_indices
 
+from helpers import structured_cloud
+
 # A Velodyne-driver-like layout: x y z intensity (f32), ring (u16), padding to 32 bytes.
 XYZIR = [
     pc.Field("x", 0, pc.FLOAT32),
@@ -33,9 +35,10 @@ def _pack_xyzir(points: np.ndarray, ring: np.ndarray, point_step: int = 32) -> b
 
 
 def test_datatype_codes_match_sensor_msgs():
-    point_field = pytest.importorskip("sensor_msgs.msg").PointField
+    from sensor_msgs.msg import PointField  # the "ros" extra, a test dependency: no skip
+
     for code, name in pc.DATATYPE_NAMES.items():
-        assert getattr(point_field, name) == code
+        assert getattr(PointField, name) == code
 
 
 def test_view_of_real_scan_matches_struct_encoding(kitti_sequence):
@@ -56,12 +59,9 @@ def test_round_trip_keeps_bytes_and_declares_rgb_float32(kitti_sequence):
     dtype = np.dtype({"names": ["x", "y", "z", "intensity", "rgb", "label"],
                       "formats": ["<f4", "<f4", "<f4", "<f4", "<u4", "<u2"],
                       "offsets": [0, 4, 8, 12, 16, 20], "itemsize": 24})
-    cloud = np.zeros(len(points), dtype=dtype)
-    for i, name in enumerate(["x", "y", "z", "intensity"]):
-        cloud[name] = points[:, i]
     colours = np.array([[245, 150, 100], [0, 0, 255]], dtype=np.uint8)
-    cloud["rgb"] = pc.pack_rgb(colours)[np.arange(len(points)) % 2]
-    cloud["label"] = np.arange(len(points)) % 20
+    cloud = structured_cloud(points, dtype, rgb=pc.pack_rgb(colours)[np.arange(len(points)) % 2],
+                             label=np.arange(len(points)) % 20)
     fields, point_step, data = pc.array_to_cloud(cloud)
     assert point_step == 24 and len(data) == 24 * len(points)
     rgb = next(f for f in fields if f.name == "rgb")
