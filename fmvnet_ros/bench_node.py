@@ -3,9 +3,10 @@
     python -m fmvnet_ros.bench_node --model MODEL.onnx --kitti SEQUENCE_DIR [--scans 0-5]
         [--repeats 2] [--no-ring] [--threads N]
 
-Starts the installed ``fmvnet_node`` (with config/fmvnet_node.yaml, reliable input QoS) in its
-own process, publishes each scan as a PointCloud2 in the ``fmvnet kitti2bag`` layout (x, y, z, intensity,
-time float32 and, unless ``--no-ring``, a uint16 ``ring`` from RIG), waits for the
+Starts the installed ``fmvnet_node`` in its own process as ``fmvnet replay --live`` does
+(:func:`fmvnet_ros.commands.replay.live_node`: the node's parameter file, reliable QoS both
+ways), publishes each scan as a PointCloud2 in the ``fmvnet kitti2bag`` layout (x, y, z,
+intensity, time float32 and, unless ``--no-ring``, a uint16 ``ring`` from RIG), waits for the
 labelled cloud, and collects ``~/debug/processing_time/<stage>_ms``. Prints the median of every
 stage over all scans and repetitions, and the node's own overhead: total minus inference.
 A random-init model is fine for timing: ``fmvnet export --random-init fast_fmvnet --width 2048``.
@@ -15,74 +16,39 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64
 
-from fmvnet_core.bags import scan_cloud
-from fmvnet_core.commands.kitti2bag import kitti_scans
-from fmvnet_core.config import dataset_config
-from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_ros.commands.bench import kitti_clouds
+from fmvnet_ros.commands.replay import STAGE_TOPIC, STAGE_WAIT_S, live_node
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.node import NODE_NAME, STAGES
+from fmvnet_ros.node import STAGES
 
-PARAM_FILE = Path(__file__).resolve().parent.parent / "config" / "fmvnet_node.yaml"
+#: Seconds to wait for each labelled cloud.
+RESULT_TIMEOUT_S = 120.0
 
 
 def _clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[np.ndarray]:
     """The scans in the ``fmvnet kitti2bag`` layout (ring from RIG, per-point time)."""
-    sequence = SemanticKittiSequence(sequence_dir, scans)
-    sensor = dataset_config(sequence.dataset).sensor
-    clouds = [scan_cloud(s.points, s.ring_index, s.time) for s in kitti_scans(sequence, sensor, 0.0, skew=False)]
+    clouds = [cloud for _, cloud in kitti_clouds(sequence_dir, scans)]
     if not with_ring:
         clouds = [repack_fields(cloud[["x", "y", "z", "intensity", "time"]]) for cloud in clouds]
     return clouds
 
 
-class _Collector:
-    def __init__(self, node) -> None:
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.cond = threading.Condition()
-        self.labels = 0
-        self.times: dict[str, list[float]] = {stage: [] for stage in STAGES}
-        self.publisher = node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", qos)
-        node.create_subscription(PointCloud2, f"/{NODE_NAME}/output/labels", self._on_labels, qos)
-        for stage in STAGES:
-            node.create_subscription(Float64, f"/{NODE_NAME}/debug/processing_time/{stage}_ms",
-                                     self._on_time(stage), 10)
-
-    def _on_labels(self, _msg) -> None:
-        with self.cond:
-            self.labels += 1
-            self.cond.notify_all()
-
-    def _on_time(self, stage: str):
-        def record(msg: Float64) -> None:
-            with self.cond:
-                self.times[stage].append(msg.data)
-                self.cond.notify_all()
-        return record
-
-    def wait(self, count: int, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        with self.cond:
-            while time.monotonic() < deadline and not (
-                self.labels >= count and all(len(v) >= count for v in self.times.values())
-            ):
-                self.cond.wait(0.1)
-            return self.labels >= count
+def _wait_for_stage_topics(recorder, timeout: float) -> None:
+    """Until the node's per-stage timing topics are discovered (then a moment to match them)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not all(
+        recorder.node.count_publishers(f"{STAGE_TOPIC}{stage}_ms") for stage in STAGES
+    ):
+        time.sleep(0.05)
+    time.sleep(1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,45 +63,35 @@ def main(argv: list[str] | None = None) -> int:
 
     clouds = _clouds(args.kitti, args.scans, not args.no_ring)
     domain = 100 + os.getpid() % 100
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
-    node_cmd = [str(Path(sys.executable).parent / "fmvnet_node"), "--ros-args", "--params-file", str(PARAM_FILE),
-                "-p", f"model_path:={args.model.resolve()}", "-p", "qos.input.reliability:=reliable",
-                "-p", f"threads:={args.threads}"]
-    with tempfile.TemporaryFile("w+") as log:
-        process = subprocess.Popen(node_cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=domain)
-        peer = rclpy.create_node("fmvnet_bench_node", context=context)
-        collector = _Collector(peer)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(peer)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
+    overrides = {"threads": args.threads, "debug.publish_timings": True}
+    sent = 0
+    with tempfile.TemporaryDirectory(prefix="fmvnet-bench-node-") as tmp:
+        node_log = Path(tmp) / "fmvnet_node.log"
         try:
-            deadline = time.monotonic() + 90
-            while time.monotonic() < deadline and not (
-                collector.publisher.get_subscription_count() and peer.count_publishers(f"/{NODE_NAME}/output/labels")
-            ):
-                time.sleep(0.1)
-            time.sleep(1.0)
-            sent = 0
-            for _ in range(args.repeats):
-                for cloud in clouds:
-                    sent += 1
-                    collector.publisher.publish(array_message(cloud, time.time_ns(), "velodyne"))
-                    if not collector.wait(sent, 120):
-                        log.seek(0)
-                        print(f"no labelled cloud for scan {sent}; node log:\n{log.read()}", file=sys.stderr)
-                        return 1
-        finally:
-            process.send_signal(signal.SIGINT)
-            process.wait(30)
-            executor.shutdown()
-            peer.destroy_node()
-            rclpy.shutdown(context=context)
+            with live_node(args.model.resolve(), None, overrides, domain, node_log, "fmvnet_bench_node",
+                           keep_outputs=False) as (recorder, _):
+                _wait_for_stage_topics(recorder, 10.0)
+                for _ in range(args.repeats):
+                    for cloud in clouds:
+                        stamp = time.time_ns()
+                        recorder.publisher.publish(array_message(cloud, stamp, "velodyne"))
+                        sent += 1
+                        if not recorder.wait_for(stamp, RESULT_TIMEOUT_S):
+                            print(f"no labelled cloud for scan {sent}; node log:\n{node_log.read_text()}", file=sys.stderr)
+                            return 1
+                        recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
+                with recorder.lock:
+                    stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in STAGES}
+        except (RuntimeError, FileNotFoundError) as err:
+            print(f"bench_node: {err}", file=sys.stderr)
+            return 1
 
-    times = {stage: np.array(values[:sent]) for stage, values in collector.times.items()}
-    overhead = times["total"] - times["inference"]
+    times = {stage: np.array(values[:sent]) for stage, values in stage_ms.items()}
+    missing = [stage for stage, values in times.items() if len(values) < sent]
+    if missing:
+        print(f"bench_node: no timing on some scans for {', '.join(missing)}", file=sys.stderr)
+    scored = min(len(times["total"]), len(times["inference"]))
+    overhead = times["total"][:scored] - times["inference"][:scored]
     print(f"fmvnet_node stage medians over {sent} scans ({len(clouds)} real scans x {args.repeats}), "
           f"model {args.model.name}, input {'without' if args.no_ring else 'with'} ring field:")
     for stage in STAGES:

@@ -74,14 +74,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
 
 
-def _kitti_clouds(path: Path, scans: str | None) -> list:
-    """PointCloud2 messages of real scans, in the ``fmvnet kitti2bag`` layout (ring from RIG)."""
+def kitti_clouds(path: Path, scans: str | None) -> list[tuple[int, np.ndarray]]:
+    """(stamp ns, structured cloud) of real scans in the ``fmvnet kitti2bag`` layout (x, y, z,
+    intensity, time, ring from RIG), stamped from ``times.txt``."""
     sequence = SemanticKittiSequence(path, scans)
     sensor = dataset_config(sequence.dataset).sensor
     return [
-        cloud_message(scan_cloud(scan.points, scan.ring_index, scan.time), scan.stamp_ns, "velodyne")
+        (scan.stamp_ns, scan_cloud(scan.points, scan.ring_index, scan.time))
         for scan in kitti_scans(sequence, sensor, 0.0, skew=False)
     ]
+
+
+def _kitti_clouds(path: Path, scans: str | None) -> list:
+    """PointCloud2 messages of :func:`kitti_clouds`."""
+    return [cloud_message(cloud, stamp_ns, "velodyne") for stamp_ns, cloud in kitti_clouds(path, scans)]
 
 
 def _bag_clouds(bag: Path, topic: str | None) -> list:

@@ -33,8 +33,10 @@ import sys
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import yaml
@@ -256,13 +258,15 @@ def node_command(model: Path, params: Path | None, overrides: dict[str, object] 
 
 
 class _Recorder:
-    """rclpy side of a live replay: publishes raw clouds, records raw outputs and stage timings."""
+    """rclpy side of a live replay: publishes raw clouds, records raw outputs (or, without
+    ``keep_outputs``, only when each arrived) and stage timings."""
 
-    def __init__(self, node, reliable_qos):
+    def __init__(self, node, reliable_qos, keep_outputs: bool = True):
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import Float64
 
         self.node = node
+        self.keep_outputs = keep_outputs
         self.lock = threading.Condition()
         self.outputs: dict[int, tuple[float, bytes]] = {}  # header stamp -> (receive time, raw)
         self.stages: dict[str, list[float]] = {}
@@ -278,7 +282,7 @@ class _Recorder:
     def _on_output(self, raw: bytes) -> None:
         now = time.perf_counter()
         with self.lock:
-            self.outputs[bags.header_stamp_ns(raw)] = (now, bytes(raw))
+            self.outputs[bags.header_stamp_ns(raw)] = (now, bytes(raw) if self.keep_outputs else b"")
             self.lock.notify_all()
 
     def _stage_callback(self, stage: str):
@@ -313,6 +317,62 @@ class _Recorder:
         return True
 
 
+@contextmanager
+def live_node(
+    model: Path,
+    params: Path | None,
+    overrides: dict[str, object] | None,
+    domain: int,
+    node_log: Path,
+    peer_name: str = "fmvnet_replay",
+    keep_outputs: bool = True,
+) -> Iterator[tuple[_Recorder, subprocess.Popen]]:
+    """``fmvnet_node`` (:func:`node_command`) in its own process on ROS domain ``domain``,
+    writing to ``node_log``, and an rclpy peer node ``peer_name`` with a :class:`_Recorder`
+    spun in a thread (``keep_outputs``: whether it keeps the labelled clouds). Yields (recorder, process) once the node's input and output topics are
+    matched (a RuntimeError if the node exits or takes over :data:`STARTUP_TIMEOUT_S`); stops
+    the node (SIGINT) and the peer on the way out."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    command = node_command(model, params, overrides)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node(peer_name, context=context)
+    recorder = _Recorder(node, qos, keep_outputs)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    process = None
+    try:
+        with node_log.open("w") as log_file:
+            process = subprocess.Popen(command, env=env, stdout=log_file, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not recorder.ready():
+            if process.poll() is not None:
+                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} at start-up:\n{node_log.read_text()[-3000:]}")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"fmvnet_node did not come up within {STARTUP_TIMEOUT_S:.0f} s (log: {node_log})")
+            time.sleep(0.05)
+        yield recorder, process
+    finally:
+        if process is not None and process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        spinner.join(timeout=5)
+
+
 def replay_live(
     bag: Path,
     out: Path,
@@ -327,42 +387,19 @@ def replay_live(
     log_dir: Path | None = None,
     overrides: dict[str, object] | None = None,
 ) -> ReplaySummary:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-
     if rate <= 0:
         raise ValueError(f"--rate must be > 0, got {rate}")
     topic = input_topic(bag, topic)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="fmvnet-replay-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     node_log = log_dir / "fmvnet_node.log"
     summary = ReplaySummary(mode="live", published=0, received=0, out=str(out), node_log=str(node_log))
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    node = rclpy.create_node("fmvnet_replay", context=context)
-    recorder = _Recorder(node, qos)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
-    with node_log.open("w") as log_file:
-        process = subprocess.Popen(node_command(model, params, overrides), env=env, stdout=log_file, stderr=subprocess.STDOUT)
     published_at: dict[int, float] = {}
-    try:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while not recorder.ready():
-            if process.poll() is not None:
-                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} at start-up:\n{node_log.read_text()[-3000:]}")
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"fmvnet_node did not come up within {STARTUP_TIMEOUT_S:.0f} s (log: {node_log})")
-            time.sleep(0.05)
+    with live_node(model, params, overrides, domain, node_log) as (recorder, process):
         progress = Progress(len(clouds), f"replay --live {bag.name}")
         start_wall = time.perf_counter()
         first_log = clouds[0].log_time_ns if clouds else 0
@@ -386,18 +423,6 @@ def replay_live(
         with recorder.lock:
             outputs = dict(recorder.outputs)
             summary.stage_ms = {k: list(v) for k, v in recorder.stages.items()}
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        spinner.join(timeout=5)
 
     log_times = {bags.header_stamp_ns(m.data): m.log_time_ns for m in clouds}
     labelled = []
