@@ -5,7 +5,8 @@
 - :class:`NodeProcess`: the installed ``fmvnet_node`` executable with the shipped parameter file,
   its stderr captured to a file, stopped with SIGINT;
 - :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
-  collects what it publishes.
+  collects what it publishes;
+- :func:`wait_until`: the one polling loop, for conditions nobody notifies.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +29,18 @@ from fmvnet_ros.labeller import NODE_NAME
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
+
+
+def wait_until(predicate: Callable[[], object], timeout: float, period: float = 0.1) -> bool:
+    """Poll ``predicate`` every ``period`` s until it is true (True) or ``timeout`` s pass (False).
+    It is evaluated once more at the deadline, so a slow poll never misses the last chance."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(min(period, max(0.0, deadline - time.monotonic())))
 
 
 def domain_id() -> int:
@@ -79,12 +93,7 @@ class NodeProcess:
 
     def wait_for_log(self, text: str, timeout: float) -> str:
         """Wait until ``text`` appears in the log (or the process exits); return the log."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            log = self.stderr_text()
-            if text in log or self.process.poll() is not None:
-                return self.stderr_text()
-            time.sleep(0.1)
+        wait_until(lambda: text in self.stderr_text() or self.process.poll() is not None, timeout)
         return self.stderr_text()
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
@@ -112,12 +121,13 @@ class Peer:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id())
         self.node = rclpy.create_node("fmvnet_test_peer", context=self.context)
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", qos)
-        self.received: dict[str, list] = {topic: [] for topic in topics}
+        self.qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.publisher = self.node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", self.qos)
+        self.received: dict[str, list] = {}
+        self._subscriptions: dict[str, object] = {}
         self._cond = threading.Condition()
         for topic, msg_type in topics.items():
-            self.node.create_subscription(msg_type, topic, self._recorder(topic), qos)
+            self.subscribe(topic, msg_type)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -136,15 +146,39 @@ class Peer:
                 self._cond.notify_all()
         return record
 
+    def subscribe(self, topic: str, msg_type: type):
+        """Record ``topic`` (reliable QoS) into ``received[topic]``, so :meth:`wait_for` covers it."""
+        with self._cond:
+            self.received[topic] = []
+        subscription = self.node.create_subscription(msg_type, topic, self._recorder(topic), self.qos)
+        self._subscriptions[topic] = subscription
+        return subscription
+
+    def unsubscribe(self, topic: str) -> None:
+        self.node.destroy_subscription(self._subscriptions.pop(topic))
+
+    def wait_matched(self, publishers: tuple = (), topics: tuple[str, ...] = (), timeout: float = 30.0) -> bool:
+        """True once each of ``publishers`` has a subscriber and each subscribed ``topic`` a publisher."""
+        def matched() -> bool:
+            return (all(pub.get_subscription_count() for pub in publishers)
+                    and all(self._subscriptions[topic].get_publisher_count() for topic in topics))
+        if not wait_until(matched, timeout):
+            return False
+        time.sleep(0.5)  # let the other side of the match settle too
+        return True
+
     def wait_connected(self, topic: str, timeout: float = 30.0) -> bool:
         """True once the node subscribes to our input and publishes ``topic`` to us."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.publisher.get_subscription_count() and self.node.count_publishers(topic):
-                time.sleep(0.5)  # let the node's side of the match settle too
-                return True
-            time.sleep(0.1)
-        return False
+        return self.wait_matched((self.publisher,), (topic,), timeout)
+
+    def diagnostic(self, status_prefix: str, key: str) -> str | None:
+        """The latest value of ``key`` in a /diagnostics status whose name starts with ``status_prefix``
+        (None before one arrives); needs ``/diagnostics`` among the recorded topics."""
+        with self._cond:
+            messages = list(self.received["/diagnostics"])
+        values = {kv.key: kv.value for m in messages for status in m.status
+                  if status.name.startswith(status_prefix) for kv in status.values}
+        return values.get(key)
 
     def wait_for(self, topic: str, count: int, timeout: float) -> list:
         deadline = time.monotonic() + timeout
