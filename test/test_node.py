@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import functools
+import re
 import shutil
 import signal
 import subprocess
@@ -25,9 +26,11 @@ import yaml
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.rings import ring_indices
+from fmvnet_ros.messages import array_message, message_array
 from fmvnet_ros.parameters import PARAMETERS
 
-from ros_helpers import NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, export_random_model
+from helpers import structured_cloud
+from ros_helpers import NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, export_random_model, wait_until
 
 THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
 LABELS = f"/{NODE_NAME}/output/labels"
@@ -55,12 +58,41 @@ def _flatten(tree: dict, prefix: str = "") -> dict:
     return out
 
 
+def _normalised(text: str) -> str:
+    """Whitespace runs as one space; a word hyphenated across a line break joined again."""
+    return " ".join(re.sub(r"(?<=\w-)\n\s*", "", text).split())
+
+
+def _key_comments(text: str) -> dict[str, str]:
+    """Dotted parameter name (below ros__parameters) -> the comment lines just above its key."""
+    out, comments, stack = {}, [], []  # stack: (indent, key) of the enclosing mappings
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("#"):
+            comments.append(stripped[1:].strip())
+            continue
+        match = re.match(r"( *)([\w.]+):", line)
+        if match:
+            indent = len(match.group(1))
+            while stack and stack[-1][0] >= indent:
+                stack.pop()
+            stack.append((indent, match.group(2)))
+            names = [key for _, key in stack]
+            if names[:2] == ["fmvnet_node", "ros__parameters"] and len(names) > 2:
+                out[".".join(names[2:])] = _normalised("\n".join(comments))
+        comments = []  # a comment block belongs to the very next line only
+    return out
+
+
 def test_parameter_file_documents_every_parameter_with_its_default():
-    shipped = _flatten(yaml.safe_load(PARAM_FILE.read_text())["fmvnet_node"]["ros__parameters"])
-    assert shipped == {spec.name: spec.default for spec in PARAMETERS}
     text = PARAM_FILE.read_text()
-    for spec in PARAMETERS:  # each parameter is preceded by its description
-        assert spec.description.split()[0] in text
+    shipped = _flatten(yaml.safe_load(text)["fmvnet_node"]["ros__parameters"])
+    assert shipped == {spec.name: spec.default for spec in PARAMETERS}
+    comments = _key_comments(text)
+    for spec in PARAMETERS:  # each parameter is preceded by its whole description
+        assert comments[spec.name].startswith(_normalised(spec.description)), (
+            f"{spec.name}: the comment above it\n  {comments[spec.name]!r}\ndoes not begin with its "
+            f"description\n  {_normalised(spec.description)!r}")
 
 
 def test_launch_files_start_the_node_with_the_parameter_file():
@@ -91,10 +123,6 @@ def test_runtime_path_never_imports_torch():
 
 
 # --- the node over DDS -------------------------------------------------------------------------
-
-rclpy = pytest.importorskip("rclpy")
-from fmvnet_ros.messages import array_message, message_array  # noqa: E402
-
 
 @pytest.mark.parametrize("frame_id", ["", "a", "abc", "velodyne_top"])  # every string alignment
 def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, frame_id):
@@ -134,11 +162,7 @@ def test_cloud_message_keeps_the_buffer_it_is_given():
 
 
 def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    cloud = np.zeros(len(points), dtype=KITTI_DTYPE)
-    for i, name in enumerate(("x", "y", "z", "intensity")):
-        cloud[name] = points[:, i]
-    cloud["ring"] = ring
-    return cloud
+    return structured_cloud(points, KITTI_DTYPE, ring=ring)
 
 
 @functools.lru_cache(maxsize=4)
@@ -319,19 +343,13 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
     assert node.process.poll() is None
     out = _exchange(peer, array_message(_kitti_cloud(points, ring), 9, "velodyne"))
     assert out.width == len(points)
-    # Repeats are counted, not logged again.
+    # Repeats are counted, not logged again: once /diagnostics has counted the repeat, the node
+    # has handled it (counting and logging happen together), and the log still holds one line.
     peer.publisher.publish(_malformed_cases(points, ring)[3][1])
-    time.sleep(1.0)
+    counted = wait_until(lambda: peer.diagnostic(NODE_NAME, "malformed: big_endian") == "2", timeout=10)
+    assert counted, peer.diagnostic(NODE_NAME, "malformed: big_endian")
+    assert peer.diagnostic(NODE_NAME, "malformed: size") == "1"
     assert node.stderr_text().count("[big_endian]") == 1
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        values = {kv.key: kv.value for m in peer.received["/diagnostics"] for s in m.status
-                  if s.name.startswith(NODE_NAME) for kv in s.values}
-        if values.get("malformed: big_endian") == "2":
-            break
-        time.sleep(0.2)
-    assert values.get("malformed: big_endian") == "2", values
-    assert values.get("malformed: size") == "1"
 
 
 @pytest.fixture(scope="module")
@@ -347,30 +365,20 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
     dtype = np.dtype({"names": ["x", "y", "z", "intensity", "channel"],
                       "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"], "offsets": [0, 4, 8, 12, 16],
                       "itemsize": 18})
-    cloud = np.zeros(len(points), dtype=dtype)
-    for i, name in enumerate(("x", "y", "z", "intensity")):
-        cloud[name] = points[:, i]
-    cloud["channel"] = ring
+    cloud = structured_cloud(points, dtype, channel=ring)
     _, peer = kitti_node  # same domain; the second node gets its own name
     node = NodeProcess(tmp_path / "nuscenes.log", {
         "model_path": nuscenes_model, "threads": THREADS, "qos.input.reliability": "reliable",
         "ring_field": "channel", "sensor_profile": "hdl32e"}, remaps={"__node": "fmvnet_nuscenes"})
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import PointCloud2
 
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    received = []
-    sub = peer.node.create_subscription(PointCloud2, "/fmvnet_nuscenes/output/labels", received.append, qos)
-    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_nuscenes/input/points", qos)
+    labels_topic = "/fmvnet_nuscenes/output/labels"
+    peer.subscribe(labels_topic, PointCloud2)
+    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_nuscenes/input/points", peer.qos)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (pub.get_subscription_count() and sub.get_publisher_count()):
-            time.sleep(0.1)
-        time.sleep(0.5)
+        assert peer.wait_matched((pub,), (labels_topic,), timeout=60), f"node did not come up:\n{node.stderr_text()}"
         pub.publish(array_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not received:
-            time.sleep(0.1)
+        received = peer.wait_for(labels_topic, 1, timeout=60)
         assert received, f"no labelled nuScenes cloud:\n{node.stderr_text()}"
         result = message_array(received[0])
         assert result["channel"].tobytes() == cloud["channel"].tobytes()
@@ -378,7 +386,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         np.testing.assert_array_equal(result["label"], labels)
         assert "32 rings" in node.stderr_text()
     finally:
-        peer.node.destroy_subscription(sub)
+        peer.unsubscribe(labels_topic)
         peer.node.destroy_publisher(pub)
         assert node.stop() == 0
 
@@ -442,7 +450,6 @@ def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_mode
 @pytest.mark.ros
 def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_projection(tmp_path, kitti_model, kitti_scans, kitti_node):
     from nav_msgs.msg import Odometry
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import PointCloud2
 
     from fmvnet_core.skew import relative_time_from_azimuth, skew
@@ -453,38 +460,27 @@ def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_project
     node = NodeProcess(tmp_path / "skew.log", {
         "model_path": kitti_model, "threads": THREADS, "qos.input.reliability": "reliable",
         "skew.odometry_topic": "/odom"}, remaps={"__node": "fmvnet_skew"})
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    received = []
-    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_skew/input/points", qos)
+    labels_topic = "/fmvnet_skew/output/labels"
+    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_skew/input/points", peer.qos)
     odom_pub = peer.node.create_publisher(Odometry, "/odom", 10)
-    sub = None
+    subscribed = False
     cloud = _kitti_cloud(points, ring)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (pub.get_subscription_count() and odom_pub.get_subscription_count()):
-            time.sleep(0.1)
+        assert peer.wait_matched((pub, odom_pub), timeout=60), f"node did not come up:\n{node.stderr_text()}"
         # Nobody subscribes to any output yet: the scan is counted as idle and not processed.
         pub.publish(array_message(cloud, 1_600_000_001_900_000_000, "velodyne"))
-        deadline = time.monotonic() + 10
-        idle = None
-        while time.monotonic() < deadline and idle != "1":
-            idle = next((kv.value for m in peer.received["/diagnostics"] for st in m.status
-                         if st.name.startswith("fmvnet_skew") for kv in st.values if kv.key == "total idle"), None)
-            time.sleep(0.2)
-        assert idle == "1", node.stderr_text()
-        sub = peer.node.create_subscription(PointCloud2, "/fmvnet_skew/output/labels", received.append, qos)
-        while time.monotonic() < deadline + 30 and not sub.get_publisher_count():
-            time.sleep(0.1)
-        time.sleep(0.5)
+        idle = wait_until(lambda: peer.diagnostic("fmvnet_skew", "total idle") == "1", timeout=10)
+        assert idle, f"total idle {peer.diagnostic('fmvnet_skew', 'total idle')}:\n{node.stderr_text()}"
+        peer.subscribe(labels_topic, PointCloud2)
+        subscribed = True
+        assert peer.wait_matched(topics=(labels_topic,), timeout=30), node.stderr_text()
         odom = Odometry()
         odom.twist.twist.angular.z, odom.twist.twist.linear.x = angular[2], linear[0]
-        for _ in range(5):
+        for _ in range(5):  # the node shows no sign of having read it: give it a few copies and time
             odom_pub.publish(odom)
             time.sleep(0.1)
         pub.publish(array_message(cloud, 1_600_000_002_000_000_000, "velodyne"))
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not received:
-            time.sleep(0.1)
+        received = peer.wait_for(labels_topic, 1, timeout=60)
         assert received, f"no labelled cloud:\n{node.stderr_text()}"
         result = message_array(received[0])
         assert result["x"].tobytes() == cloud["x"].tobytes()  # the output keeps the input points
@@ -494,8 +490,8 @@ def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_project
         assert not np.array_equal(labels, _offline(kitti_model, points, ring)[0])
         assert "skewing deskewed input back with the twist of /odom" in node.stderr_text()
     finally:
-        if sub is not None:
-            peer.node.destroy_subscription(sub)
+        if subscribed:
+            peer.unsubscribe(labels_topic)
         peer.node.destroy_publisher(pub)
         peer.node.destroy_publisher(odom_pub)
         assert node.stop() == 0
