@@ -128,6 +128,12 @@ def _returns(points: np.ndarray) -> tuple[np.ndarray, int, int, float]:
     return valid, corrupt, first_corrupt, float(peak)
 
 
+def valid_returns(points: np.ndarray) -> np.ndarray:
+    """(N,) bool: the points of (N, 4) x, y, z, intensity that are returns, by the rule of
+    :func:`read_scan` (all four finite, not all of x, y, z exactly 0)."""
+    return _returns(np.ascontiguousarray(points, dtype=np.float32))[0]
+
+
 def read_scan(
     data: bytes | memoryview | array.array,
     fields: Sequence[pc.Field],

@@ -73,12 +73,9 @@ def run_model(args: argparse.Namespace) -> int:
         print(f"fmvnet eval: {err}", file=sys.stderr)
         return 1
     if args.json:
-        iou = matrix.iou()
         print(json.dumps({
             "model": str(args.source), "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,
-            "points": int(matrix.counts.sum()),
-            "iou": {names[c]: float(iou[c]) for c in matrix.scored_classes},
-            "miou": matrix.miou(), "miou_present": matrix.miou(present_only=True), "accuracy": matrix.accuracy(),
+            **matrix.scores(names),
         }, indent=2))
     else:
         print(f"{description}; {len(sequence)} scans of {args.data} ({setting}, {config.height}x{config.width}, "

@@ -50,7 +50,7 @@ from fmvnet_core.readers import DataError
 from fmvnet_core.commands.kitti2bag import kitti_scans
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.commands.replay import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model, stats
-from fmvnet_ros.scan_io import ScanRejected
+from fmvnet_ros.scan_io import ScanRejected, valid_returns
 
 
 
@@ -99,8 +99,7 @@ def _points(msg) -> np.ndarray:
     """(N, 4) float32 x, y, z, intensity of the returns of a cloud (no NaN, no (0, 0, 0))."""
     cloud = cloud_from_message(msg)
     points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
-    keep = np.isfinite(points).all(axis=1) & (points[:, :3] != 0).any(axis=1)
-    return points[keep]
+    return points[valid_returns(points)]
 
 
 def histogram_png(values_ms, path: Path, bins: int = 40, size: tuple[int, int] = (240, 640)) -> Path:
