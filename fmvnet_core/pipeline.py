@@ -198,7 +198,6 @@ class Pipeline:
             labels = knn_vote(
                 range_image,
                 label_image,
-                projection.point_range,
                 projection,
                 num_classes=int(label_image.max()) + 1,
                 k=config.nla_window,
@@ -209,7 +208,7 @@ class Pipeline:
             pixels = own_pixels
         else:
             if config.postprocess == "nla":
-                pixels = nla_pixels(range_image, projection.point_range, projection, config.nla_window)
+                pixels = nla_pixels(range_image, projection, config.nla_window)
             else:
                 pixels = own_pixels
             labels = np.ascontiguousarray(label_image).ravel()[pixels].astype(np.uint16, copy=False)

@@ -29,14 +29,12 @@ def lut_pixels(projection: Projection) -> np.ndarray:
     return projection.pixel_index
 
 
-def _check(range_image: np.ndarray, point_range: np.ndarray, projection: Projection, window: int, who: str) -> None:
+def _check(range_image: np.ndarray, projection: Projection, window: int, who: str) -> None:
     if range_image.shape != (projection.height, projection.width):
         raise DataError(
             f"{who}: range image {range_image.shape} does not match the projection's "
             f"{projection.height}x{projection.width}"
         )
-    if point_range.shape != (projection.num_points,):
-        raise DataError(f"{who}: {point_range.shape} point ranges for {projection.num_points} points")
     if window < 1 or window % 2 == 0:
         raise ValueError(f"{who}: window must be a positive odd number, got {window}")
 
@@ -118,7 +116,6 @@ def _nla(
 
 def nla_pixels(
     range_image: np.ndarray,
-    point_range: np.ndarray,
     projection: Projection,
     window: int = 7,
 ) -> np.ndarray:
@@ -130,13 +127,13 @@ def nla_pixels(
     non-empty pixel around it reads its own pixel. Only the points that do not own their
     pixel are searched (about 8 % at 64x2048 with SU++).
     """
-    _check(range_image, point_range, projection, window, "nla_pixels")
+    _check(range_image, projection, window, "nla_pixels")
     windows = _Windows(projection.height, projection.width, window)
     pixels = projection.pixel_index.copy()
     _nla(
         _padded_range(windows, range_image),
         windows.padded_width,
-        np.asarray(point_range, dtype=np.float32),
+        projection.point_range,
         projection.v,
         projection.u,
         windows.half,
@@ -156,7 +153,6 @@ def _inverse_gaussian(size: int, sigma: float) -> np.ndarray:
 def knn_vote(
     range_image: np.ndarray,
     label_image: np.ndarray,
-    point_range: np.ndarray,
     projection: Projection,
     num_classes: int,
     k: int = 5,
@@ -170,10 +166,11 @@ def knn_vote(
     r_point| * (1 - gaussian)``, its own pixel counting as distance 0; the ``k`` nearest vote
     with their labels, except votes farther than ``cutoff`` (when ``cutoff > 0``), from empty
     pixels, or for class 0, which never votes. The most voted class wins (lowest id on
-    ties); a point without any vote gets 0 (RangeNet++ would give it class 1).
+    ties; of pixels at equal distances the earlier in the window is nearer); a point without any
+    vote gets 0 (RangeNet++ would give it class 1).
     Defaults are RangeNet++'s (k 5, search 5, sigma 1, cutoff 1); CENet uses 7, 7, 1, 2.
     """
-    _check(range_image, point_range, projection, search, "knn_vote")
+    _check(range_image, projection, search, "knn_vote")
     if label_image.shape != range_image.shape:
         raise DataError(f"knn_vote: label image {label_image.shape} and range image {range_image.shape} differ")
     if not 1 <= k <= search * search:
@@ -188,7 +185,7 @@ def knn_vote(
         windows.pad(labels.astype(np.int64), 0),
         windows.offsets,
         windows.padded_width,
-        np.asarray(point_range, dtype=np.float32),
+        projection.point_range,
         projection.v,
         projection.u,
         windows.half,

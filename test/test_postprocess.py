@@ -40,13 +40,13 @@ def test_nla_owner_keeps_its_pixel_and_others_take_the_closest_range():
          [6, 8, 10, 9, 20],
          [4, 4, 12, 4, 4]], dtype=np.float32)
     projection = _projection([1, 1], [2, 2], [10, 20.4], 3, 5, np.full((3, 5), -1))
-    pixels = nla_pixels(range_image, projection.point_range, projection, window=3)
+    pixels = nla_pixels(range_image, projection, window=3)
     assert pixels.tolist() == [1 * 5 + 2, 0 * 5 + 3]
     # with a 5 x 5 window (1, 4) at range 20 is the closest
-    assert nla_pixels(range_image, projection.point_range, projection, window=5)[1] == 9
+    assert nla_pixels(range_image, projection, window=5)[1] == 9
     # equally close (21 and 20 for a point at 20.5): the first in row-major order, (0, 3)
     tie = _projection([1], [2], [20.5], 3, 5, np.full((3, 5), -1))
-    assert nla_pixels(range_image, tie.point_range, tie, window=5).tolist() == [3]
+    assert nla_pixels(range_image, tie, window=5).tolist() == [3]
 
 
 def test_nla_never_chooses_an_empty_pixel_wraps_columns_and_stops_at_rows():
@@ -54,18 +54,18 @@ def test_nla_never_chooses_an_empty_pixel_wraps_columns_and_stops_at_rows():
     # chosen; its window wraps to column 3, and row -1 does not exist
     range_image = np.array([[0, 0, 9, 5], [0, 0, 0, 0]], dtype=np.float32)
     projection = _projection([0], [0], [0.1], 2, 4, np.full((2, 4), -1))
-    assert nla_pixels(range_image, projection.point_range, projection, window=3).tolist() == [3]
+    assert nla_pixels(range_image, projection, window=3).tolist() == [3]
     # nothing valid around: the point reads its own pixel
     lonely = _projection([1], [1], [3.0], 2, 4, np.full((2, 4), -1))
-    assert nla_pixels(np.zeros((2, 4), np.float32), lonely.point_range, lonely, 3).tolist() == [5]
+    assert nla_pixels(np.zeros((2, 4), np.float32), lonely, 3).tolist() == [5]
 
 
 def test_nla_shape_errors():
     projection = _projection([0], [0], [1.0], 2, 4, np.full((2, 4), -1))
     with pytest.raises(DataError, match="does not match the projection's 2x4"):
-        nla_pixels(np.zeros((3, 4), np.float32), projection.point_range, projection)
+        nla_pixels(np.zeros((3, 4), np.float32), projection)
     with pytest.raises(ValueError, match="positive odd"):
-        nla_pixels(np.zeros((2, 4), np.float32), projection.point_range, projection, window=4)
+        nla_pixels(np.zeros((2, 4), np.float32), projection, window=4)
 
 
 def test_knn_vote_majority_cutoff_and_class_zero_never_votes():
@@ -74,17 +74,17 @@ def test_knn_vote_majority_cutoff_and_class_zero_never_votes():
     label_image = np.array([[3, 0, 7, 3, 0]], dtype=np.uint16)
     projection = _projection([0], [2], [10.0], 1, 5, np.full((1, 5), -1))
     # its own pixel votes 7 (distance 0); class 0 at 10.1 / 10.0 never votes; 3 gets two votes
-    labels = knn_vote(range_image, label_image, projection.point_range, projection, num_classes=8,
+    labels = knn_vote(range_image, label_image, projection, num_classes=8,
                       k=5, search=5, sigma=1.0, cutoff=1.0)
     assert labels.tolist() == [3]
     # k = 1: only the own pixel votes
-    assert knn_vote(range_image, label_image, projection.point_range, projection, 8, k=1, search=5).tolist() == [7]
+    assert knn_vote(range_image, label_image, projection, 8, k=1, search=5).tolist() == [7]
     # cutoff so small only the own pixel survives
-    assert knn_vote(range_image, label_image, projection.point_range, projection, 8, k=5, search=5,
+    assert knn_vote(range_image, label_image, projection, 8, k=5, search=5,
                     cutoff=0.01).tolist() == [7]
     # all votes are class 0 -> 0
     zeros = np.zeros_like(label_image)
-    assert knn_vote(range_image, zeros, projection.point_range, projection, 8, k=5, search=5).tolist() == [0]
+    assert knn_vote(range_image, zeros, projection, 8, k=5, search=5).tolist() == [0]
 
 
 def test_real_scan_round_trip_kept_points_exact_and_nla_beats_lut(kitti_sequence):
@@ -94,8 +94,8 @@ def test_real_scan_round_trip_kept_points_exact_and_nla_beats_lut(kitti_sequence
     image = build_range_image(scan.points, projection, labels)
     lut = image.labels.ravel()[lut_pixels(projection)]
     np.testing.assert_array_equal(lut[projection.kept], labels[projection.kept])
-    nla = image.labels.ravel()[nla_pixels(image.values[0], projection.point_range, projection, 7)]
+    nla = image.labels.ravel()[nla_pixels(image.values[0], projection, 7)]
     np.testing.assert_array_equal(nla[projection.kept], labels[projection.kept])
     assert (nla == labels).mean() > (lut == labels).mean()
-    knn = knn_vote(image.values[0], image.labels, projection.point_range, projection, 20, 7, 7, 1.0, 2.0)
+    knn = knn_vote(image.values[0], image.labels, projection, 20, 7, 7, 1.0, 2.0)
     assert (knn == labels).mean() > 0.97

@@ -82,7 +82,7 @@ def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dic
     filled = last["su++_knni"]  # NLA back-projects the KNNI-filled image, as the node does
     projection = filled.projection
     times["nla"] = time_call(
-        lambda: nla_pixels(filled.image.values[0], projection.point_range, projection, config.nla_window), repeats
+        lambda: nla_pixels(filled.image.values[0], projection, config.nla_window), repeats
     )
     return times
 
