@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import struct
 
 from bag_helpers import TEST_WIDTH, random_model
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES
 from fmvnet_ros.cli import main as fmvnet
+from helpers import png_size
 
 STATS = ("n", "min", "median", "p90", "p99", "max")
 NODE_STAGES = ("convert", "project", "knni", "inference", "nla", "publish", "total")
@@ -52,7 +52,7 @@ def test_bench_json_with_a_model(kitti_sequence, tmp_path_factory, tmp_path, cap
     node = result["node"]
     parts = sum(node[s]["median"] for s in NODE_STAGES[:-1])
     assert node["inference"]["median"] < node["total"]["median"] <= 1.5 * parts
-    assert struct.unpack(">II", png.read_bytes()[16:24]) == (640, 240)
+    assert png_size(png) == (640, 240)  # histogram_png's default size
 
 
 def test_bench_reads_bags_too(kitti_sequence, tmp_path, capsys):

@@ -11,6 +11,7 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan
 from fmvnet_core.rings import azimuth_deg, ring_indices
 from fmvnet_ros import health
+from helpers import structured_cloud
 from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
                                write_labelled)
 
@@ -35,17 +36,10 @@ def kitti(kitti_sequence):
     return points, ring_indices(points).ring_index
 
 
-def _xyzi(points, dtype):
-    cloud = np.zeros(len(points), dtype=dtype)
-    for i, name in enumerate(("x", "y", "z", "intensity")):
-        cloud[name] = points[:, i]
-    return cloud
-
-
 def test_ring_field_cloud_gives_points_and_rings_unchanged(kitti):
     points, ring = kitti
     dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 20)
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["ring"] = ring
     scan = _read(cloud)
     assert scan.valid is None and scan.ring_source == "field" and scan.rel_time is None
@@ -57,7 +51,7 @@ def test_ring_field_cloud_gives_points_and_rings_unchanged(kitti):
 def test_cloud_without_rings_follows_missing_ring(kitti, policy, source):
     points, ring = kitti
     dtype = _layout(["x", "y", "z", "i"], ["<f4"] * 4, [0, 4, 8, 12], 16)  # kitti2bag names it i
-    cloud = _xyzi(points, _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)).view(dtype)
+    cloud = structured_cloud(points, _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)).view(dtype)
     scan = _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring=policy))
     assert scan.ring_source == source
     if policy == "rig":
@@ -76,7 +70,7 @@ def test_cloud_without_rings_follows_missing_ring(kitti, policy, source):
 def test_rings_are_not_read_for_models_on_spherical_projection(kitti):
     points, _ = kitti
     dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 20)
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["ring"] = 99  # out of range for 64 rings: would be rejected if the rings were read
     scan = _read(cloud, dataclasses.replace(SETTINGS, read_rings=False))
     assert scan.ring_index is None and scan.ring_source == "none"
@@ -88,7 +82,7 @@ def test_rings_are_not_read_for_models_on_spherical_projection(kitti):
 def test_a_non_finite_time_field_is_rejected_naming_the_field(kitti):
     points, ring = kitti
     dtype = _layout(["x", "y", "z", "intensity", "time", "ring"], ["<f4"] * 5 + ["<u2"], [0, 4, 8, 12, 16, 20], 22)
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["ring"] = ring
     cloud["time"] = np.linspace(0.0, 0.1, len(points))
     np.testing.assert_allclose(_read(cloud).rel_time, np.linspace(0.0, 0.1, len(points)), atol=1e-7)
@@ -125,7 +119,7 @@ def test_organised_cloud_rows_are_rings_and_missing_returns_are_left_out(kitti):
 def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kitti):
     points, ring = kitti
     dtype = _layout(["x", "y", "z", "intensity", "ring"], ["<f4"] * 4 + ["<u2"], [0, 4, 8, 12, 16], 22)
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["ring"] = ring
     raw = cloud.view(np.uint8).reshape(len(cloud), 22)
     raw[:, 18:] = np.arange(4, dtype=np.uint8) + 200  # padding bytes must survive too
@@ -154,7 +148,7 @@ def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
     truth = read_kitti_labels(kitti_sequence / "labels" / "000000.label", len(points)) & 0xFFFF
     dtype = _layout(["x", "y", "z", "intensity", "ring", "label"], ["<f4"] * 4 + ["<u2", "<u2"],
                     [0, 4, 8, 12, 16, 18], 20)  # kitti2bag: ground truth in a uint16 'label'
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["ring"], cloud["label"] = ring, truth
     scan = _read(cloud)
     predicted = (np.arange(len(points)) % 20).astype(np.uint16)
@@ -169,7 +163,7 @@ def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
 def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
     points, _ = kitti
     dtype = _layout(["x", "y", "z", "intensity"], ["<f4"] * 4, [0, 4, 8, 12], 16)
-    cloud = _xyzi(points, dtype)
+    cloud = structured_cloud(points, dtype)
     cloud["x"][:10] = np.nan
     cloud["y"][:10] = np.nan
     cloud["z"][:10] = np.nan
