@@ -99,16 +99,6 @@ def parse_cloud(raw: bytes) -> RawCloud:
     return RawCloud(header, height, width, tuple(fields), is_bigendian, point_step, row_step, data, is_dense)
 
 
-def message_fields(msg: PointCloud2) -> tuple[pc.Field, ...]:
-    return tuple(pc.Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
-
-
-def message_array(msg: PointCloud2) -> np.ndarray:
-    """Structured (height * width,) view of a message's points (see ``pc.cloud_to_array``)."""
-    return pc.cloud_to_array(msg.data, message_fields(msg), msg.width, msg.height, msg.point_step,
-                             msg.row_step, msg.is_bigendian)
-
-
 def cloud_message(header: Header, fields: tuple[pc.Field, ...] | list[pc.Field], point_step: int,
                   buffer: array.array, width: int, height: int = 1, is_dense: bool = False) -> PointCloud2:
     """A little-endian PointCloud2 around ``buffer`` (``width * height * point_step`` bytes)."""

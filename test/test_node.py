@@ -24,9 +24,10 @@ import pytest
 import yaml
 
 from fmvnet_core import pointcloud as pc
+from fmvnet_core.bags import cloud_from_message
 from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.rings import ring_indices
-from fmvnet_ros.messages import array_message, message_array
+from fmvnet_ros.messages import array_message
 from fmvnet_ros.parameters import PARAMETERS
 
 from helpers import structured_cloud
@@ -241,7 +242,7 @@ def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model
         assert (out.header.frame_id, out.header.stamp.sec, out.header.stamp.nanosec) == (
             "velodyne", *divmod(stamp_ns, 1_000_000_000))
         assert (out.height, out.width) == (1, len(points))
-        result = message_array(out)
+        result = cloud_from_message(out)
         for name in KITTI_DTYPE.names:  # every input field, same points, same order, same bytes
             assert result[name].tobytes() == cloud[name].tobytes(), name
         labels, confidence, colors = _offline(kitti_model, points, ring)
@@ -252,7 +253,7 @@ def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model
         assert rgb.datatype == pc.FLOAT32
     # The optional outputs came too, since this peer subscribes to them.
     filtered = peer.wait_for(FILTERED, 3, 10)[-1]
-    kept = message_array(filtered)
+    kept = cloud_from_message(filtered)
     keep = labels != 0  # filtered_classes: [unlabeled]
     records = cloud.view(np.dtype((np.void, KITTI_DTYPE.itemsize)))  # padding bytes included
     assert kept.tobytes() == records[keep].tobytes()
@@ -293,7 +294,7 @@ def test_organised_cloud_uses_rows_as_rings_and_labels_missing_returns_0(kitti_n
         cloud[name][flat] = points[:, i]
     out = _exchange(peer, array_message(cloud, 1_600_000_001_000_000_000, "os_lidar", height=64))
     assert (out.height, out.width) == (64, width)
-    result = message_array(out)
+    result = cloud_from_message(out)
     for name in dtype.names:
         assert result[name].tobytes() == cloud[name].tobytes(), name
     labels, confidence, _ = _offline(kitti_model, points, ring)
@@ -380,7 +381,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         pub.publish(array_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
         received = peer.wait_for(labels_topic, 1, timeout=60)
         assert received, f"no labelled nuScenes cloud:\n{node.stderr_text()}"
-        result = message_array(received[0])
+        result = cloud_from_message(received[0])
         assert result["channel"].tobytes() == cloud["channel"].tobytes()
         labels, _, _ = _offline(nuscenes_model, points, ring.astype(np.int32))
         np.testing.assert_array_equal(result["label"], labels)
@@ -482,7 +483,7 @@ def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_project
         pub.publish(array_message(cloud, 1_600_000_002_000_000_000, "velodyne"))
         received = peer.wait_for(labels_topic, 1, timeout=60)
         assert received, f"no labelled cloud:\n{node.stderr_text()}"
-        result = message_array(received[0])
+        result = cloud_from_message(received[0])
         assert result["x"].tobytes() == cloud["x"].tobytes()  # the output keeps the input points
         skewed = skew(points, relative_time_from_azimuth(points, 0.1), angular, linear)
         labels, _, _ = _offline(kitti_model, skewed, ring)
