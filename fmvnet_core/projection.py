@@ -76,26 +76,51 @@ def _check_size(height: int, width: int, who: str) -> None:
 
 
 @kernel
-def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY.
+def _take_if_nearer(pixel_point: np.ndarray, nearest: np.ndarray, pixel: int, point: int, point_range: float) -> None:
+    """The LUT's rule for one point: it takes its pixel if the pixel is empty or it is strictly
+    nearer, so in one pass in point order the lowest index wins ties, whatever order the
+    sensor stored its points in."""
+    if pixel_point[pixel] == EMPTY or point_range < nearest[pixel]:
+        pixel_point[pixel] = point
+        nearest[pixel] = point_range
 
-    One pass in point order; a later point takes a pixel only if it is strictly nearer, so
-    the lowest index wins ties, whatever order the sensor stored its points in.
-    """
+
+@kernel
+def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY."""
     pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
     nearest = np.empty(height * width, dtype=np.float32)
     for i in range(v.shape[0]):
-        pixel = v[i] * width + u[i]
-        if pixel_point[pixel] == EMPTY or point_range[i] < nearest[pixel]:
-            pixel_point[pixel] = i
-            nearest[pixel] = point_range[i]
+        _take_if_nearer(pixel_point, nearest, v[i] * width + u[i], i, point_range[i])
     return pixel_point.reshape(height, width)
 
 
-def _lut(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> Projection:
-    if v.shape[0] >= 2**31 - 1:
-        raise DataError(f"{v.shape[0]} points do not fit the int32 point indices of the LUT")
-    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
+@kernel
+def _unfold(
+    points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, height: int, width: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point).
+
+    The same results as ``point_ranges`` + eq:u_v_coords + ``_owners``, without their three
+    scan-sized passes and temporaries (at 64x2048 this saves about a fifth of a millisecond).
+    """
+    num_points = points.shape[0]
+    u = np.empty(num_points, dtype=np.int32)
+    point_range = np.empty(num_points, dtype=np.float32)
+    pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
+    nearest = np.empty(height * width, dtype=np.float32)
+    columns_per_degree = np.float32(width / 360.0)
+    for i in range(num_points):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        point_range[i] = np.sqrt(x * x + y * y + z * z)
+        u[i] = min(np.int32(theta[i] * columns_per_degree), width - 1)
+        _take_if_nearer(pixel_point, nearest, ring_index[i] * width + u[i], i, point_range[i])
+    return u, point_range, pixel_point.reshape(height, width)
+
+
+def _check_point_count(num_points: int) -> None:
+    if num_points >= 2**31 - 1:
+        raise DataError(f"{num_points} points do not fit the int32 point indices of the LUT")
 
 
 def spherical_projection(
@@ -128,7 +153,8 @@ def spherical_projection(
     v = np.floor((1.0 - (pitch + abs(fov_down)) / fov) * height)
     u = np.clip(u, 0, width - 1).astype(np.int32)
     v = np.clip(v, 0, height - 1).astype(np.int32)
-    return _lut(v, u, point_range, height, width)
+    _check_point_count(v.shape[0])
+    return Projection(height, width, v, u, _owners(v, u, point_range, height, width), point_range)
 
 
 def scan_unfolding(
@@ -162,13 +188,15 @@ def scan_unfolding(
             f"{who}: ring index {highest} does not fit a range image of height {height} "
             f"(the scan has at least {highest + 1} rings)"
         )
-    point_range = point_ranges(points)
     if azimuth is None:
         theta = azimuth_deg(points)
     elif azimuth.shape != (points.shape[0],):
         raise DataError(f"{who}: azimuth has shape {azimuth.shape}, expected ({points.shape[0]},)")
     else:
         theta = azimuth
-    u = np.minimum((theta * np.float32(width / 360.0)).astype(np.int32), width - 1)
+    _check_point_count(points.shape[0])
     v = ring_index.astype(np.int32, copy=False)
-    return _lut(v, u, point_range, height, width)
+    u, point_range, pixel_point = _unfold(
+        np.asarray(points, dtype=np.float32), v, np.asarray(theta, dtype=np.float32), height, width
+    )
+    return Projection(height, width, v, u, pixel_point, point_range)

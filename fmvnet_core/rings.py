@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .compiled import kernel
 from .readers import DataError
 
 #: Backward azimuth step (deg) that starts a new ring. Within a ring the largest backward step
@@ -49,13 +50,28 @@ class RingReport:
         return problems
 
 
+_DEGREES_PER_RADIAN = np.float32(180.0 / np.pi)
+_FULL_TURN = np.float32(360.0)
+
+
+@kernel
+def _to_degrees(theta: np.ndarray) -> None:
+    """In place: arctan2's (-pi, pi] radians -> [0, 360) degrees, float32 like numpy would."""
+    for i in range(theta.shape[0]):
+        degrees = theta[i] * _DEGREES_PER_RADIAN
+        if degrees < 0:
+            degrees += _FULL_TURN
+        # arctan2 of a tiny negative y can round to exactly 360 after the shift.
+        if degrees >= _FULL_TURN:
+            degrees = np.float32(0.0)
+        theta[i] = degrees
+
+
 def azimuth_deg(points: np.ndarray) -> np.ndarray:
     """Horizontal angle in [0, 360) degrees (Alg. 1 lines 1-4), float32."""
+    # numpy's arctan2 is SIMD; the conversion is one compiled pass instead of three.
     theta = np.arctan2(points[:, 1], points[:, 0]).astype(np.float32, copy=False)
-    theta *= np.float32(180.0 / np.pi)
-    np.add(theta, np.float32(360.0), out=theta, where=theta < 0)
-    # arctan2 of a tiny negative y can round to exactly 360 after the shift.
-    theta[theta >= 360.0] = 0.0
+    _to_degrees(theta)
     return theta
 
 

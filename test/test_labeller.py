@@ -23,7 +23,7 @@ from ros_helpers import export_random_model
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
 SCRIPT = """
 import json, logging, sys
-from fmvnet_core import pointcloud as pc, postprocess, projection, range_image
+from fmvnet_core import pointcloud as pc, postprocess, projection, range_image, rings
 from fmvnet_core.bags import scan_cloud
 from fmvnet_core.commands.kitti2bag import kitti_scans
 from fmvnet_core.config import dataset_config
@@ -34,7 +34,7 @@ from fmvnet_ros.labeller import ScanLabeller
 
 model, sequence_dir = sys.argv[1:]
 kernels = {
-    "point_ranges": projection._point_ranges, "owners": projection._owners, "gather": range_image._gather,
+    "to_degrees": rings._to_degrees, "unfold": projection._unfold, "gather": range_image._gather,
     "knni": range_image._knni, "normalised": range_image._normalised, "nla": postprocess._nla,
     "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
 }
