@@ -75,12 +75,28 @@ def azimuth_deg(points: np.ndarray) -> np.ndarray:
     return theta
 
 
+@kernel
+def _rings_from_drops(theta: np.ndarray, threshold: np.float32) -> tuple[np.ndarray, int]:
+    """(ring index of every point, points on the longest ring): a new ring starts wherever the
+    azimuth drops by more than ``threshold`` from one point to the next. One pass; numpy needs
+    five (differences, comparison, boundaries, lengths, repeat) and their temporaries."""
+    ring = np.empty(theta.shape[0], dtype=np.int32)
+    current, ring_start, longest = 0, 0, 0
+    for i in range(theta.shape[0]):
+        if i > 0 and theta[i - 1] - theta[i] > threshold:
+            longest = max(longest, i - ring_start)
+            current += 1
+            ring_start = i
+        ring[i] = current
+    return ring, max(longest, theta.shape[0] - ring_start)
+
+
 def ring_indices(
     points: np.ndarray,
     max_rings: int = 64,
     threshold_deg: float = DEFAULT_THRESHOLD_DEG,
 ) -> RingReport:
-    """Alg. 1 (RIG), vectorised: a ring index for every point of a scan in sensor order.
+    """Alg. 1 (RIG), compiled: a ring index for every point of a scan in sensor order.
 
     The paper's fix-up: when the last ring boundaries fall within the final points of the
     scan and would push the count past ``max_rings`` (scan 002698 of sequence 13, whose last
@@ -90,11 +106,7 @@ def ring_indices(
     if len(points) == 0:
         raise DataError("ring_indices: the scan has no points")
     theta = azimuth_deg(points)
-    # Ring boundaries -> ring lengths -> ring index by repeat: cheaper than a cumsum over
-    # the points and a bincount to count them again.
-    starts = np.flatnonzero((theta[:-1] - theta[1:]) > threshold_deg) + 1
-    counts = np.diff(np.concatenate(([0], starts, [len(points)])))
-    ring = np.repeat(np.arange(counts.size, dtype=np.int32), counts)
+    ring, max_ring_points = _rings_from_drops(theta, np.float32(threshold_deg))
 
     fixed_up = 0
     if ring[-1] >= max_rings:
@@ -105,11 +117,11 @@ def ring_indices(
         if tail <= max(1, len(points) // (100 * max_rings)):
             ring[first_excess:] = max_rings - 1
             fixed_up = tail
-            counts = np.bincount(ring)
+            max_ring_points = int(np.bincount(ring).max())
     return RingReport(
         ring_index=ring,
         num_rings=int(ring[-1]) + 1,
-        max_ring_points=int(counts.max()),
+        max_ring_points=int(max_ring_points),
         fixed_up_points=fixed_up,
         azimuth=theta,
     )

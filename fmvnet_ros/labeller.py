@@ -22,6 +22,7 @@ from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_core.rings import ring_indices
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
@@ -241,7 +242,8 @@ class ScanLabeller:
         loading from numba's cache) the per-point loops nor ONNX Runtime's first run.
 
         The scan: one ring per sensor ring, one point per image column, on a cylinder, in the
-        configured field names. Returns the seconds it took.
+        configured field names; where ring-less clouds go through RIG (``missing_ring: rig``),
+        RIG runs on it too. Returns the seconds it took.
         """
         start = time.perf_counter()
         settings = self.settings
@@ -258,6 +260,8 @@ class ScanLabeller:
         fields, point_step, data = pc.array_to_cloud(cloud)
         result = self.label(data, tuple(fields), cloud.size, 1, point_step, cloud.size * point_step, False)
         write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
+        if settings.missing_ring == "rig":  # ring-less clouds go through RIG's loop too
+            ring_indices(np.stack([cloud["x"], cloud["y"], cloud["z"]], axis=1), max_rings=rings)
         return time.perf_counter() - start
 
     def _check_intensity(self, scan: InputScan) -> None:
