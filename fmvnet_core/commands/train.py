@@ -43,6 +43,10 @@ def run(args: argparse.Namespace) -> int:
         (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
     try:
         trainer.fit()
+        if torch.distributed.is_initialized():
+            # Every rank done before any tears the group down: without it, gloo now and then
+            # aborted rank 0 at exit ("terminate called without an active exception").
+            torch.distributed.barrier()
     finally:
         if torch.distributed.is_initialized():
             torch.distributed.destroy_process_group()
