@@ -76,22 +76,20 @@ def _check_size(height: int, width: int, who: str) -> None:
 
 
 @kernel
-def _take_if_nearer(pixel_point: np.ndarray, nearest: np.ndarray, pixel: int, point: int, point_range: float) -> None:
-    """The LUT's rule for one point: it takes its pixel if the pixel is empty or it is strictly
-    nearer, so in one pass in point order the lowest index wins ties, whatever order the
-    sensor stored its points in."""
-    if pixel_point[pixel] == EMPTY or point_range < nearest[pixel]:
-        pixel_point[pixel] = point
-        nearest[pixel] = point_range
-
-
-@kernel
 def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY."""
+    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY.
+
+    One pass in point order; a point takes its pixel if the pixel is empty or it is strictly
+    nearer than the pixel's point, so the lowest index wins ties, whatever order the sensor
+    stored its points in. (The rule is written out again in ``_unfold``: a shared helper made
+    both 6x slower.)
+    """
     pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
-    nearest = np.empty(height * width, dtype=np.float32)
     for i in range(v.shape[0]):
-        _take_if_nearer(pixel_point, nearest, v[i] * width + u[i], i, point_range[i])
+        pixel = v[i] * width + u[i]
+        owner = pixel_point[pixel]
+        if owner == EMPTY or point_range[i] < point_range[owner]:
+            pixel_point[pixel] = i
     return pixel_point.reshape(height, width)
 
 
@@ -101,20 +99,25 @@ def _unfold(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point).
 
-    The same results as ``point_ranges`` + eq:u_v_coords + ``_owners``, without their three
-    scan-sized passes and temporaries (at 64x2048 this saves about a fifth of a millisecond).
+    The same results as ``point_ranges`` + eq:u_v_coords + ``_owners``, without their
+    scan-sized passes and temporaries: at 64x2048 every pass costs, as the scan (2 MB) and
+    its images outgrow the core's 2 MB cache.
     """
     num_points = points.shape[0]
     u = np.empty(num_points, dtype=np.int32)
     point_range = np.empty(num_points, dtype=np.float32)
     pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
-    nearest = np.empty(height * width, dtype=np.float32)
     columns_per_degree = np.float32(width / 360.0)
     for i in range(num_points):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        point_range[i] = np.sqrt(x * x + y * y + z * z)
-        u[i] = min(np.int32(theta[i] * columns_per_degree), width - 1)
-        _take_if_nearer(pixel_point, nearest, ring_index[i] * width + u[i], i, point_range[i])
+        distance = np.sqrt(x * x + y * y + z * z)
+        column = min(np.int32(theta[i] * columns_per_degree), width - 1)
+        point_range[i] = distance
+        u[i] = column
+        pixel = ring_index[i] * width + column
+        owner = pixel_point[pixel]
+        if owner == EMPTY or distance < point_range[owner]:  # _owners' rule
+            pixel_point[pixel] = i
     return u, point_range, pixel_point.reshape(height, width)
 
 

@@ -1,5 +1,11 @@
 """Range images built through a :class:`~fmvnet_core.projection.Projection`, KNNI hole filling
-(the paper's Alg. 2) and the normalised 6-channel network input (Sec. normalization)."""
+(the paper's Alg. 2) and the normalised 6-channel network input (Sec. normalization).
+
+KNNI works on the LUT (:func:`knni_sources`: which pixel each empty pixel copies), so that the
+pipeline gathers the network input straight from the points in one pass
+(:func:`network_input`); :class:`RangeImage` (:func:`build_range_image`, :func:`knni`) is the
+raw 5-channel image for viewing, statistics and tests.
+"""
 
 from __future__ import annotations
 
@@ -15,8 +21,7 @@ from .readers import DataError
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
 KNNI_VARIANTS = ("A", "B", "C")
-# The variants as the KNNI kernel sees them (numba compiles module-level ints in as constants).
-_VARIANT_B = KNNI_VARIANTS.index("B")
+# Variant C as the KNNI kernel sees it (numba compiles module-level ints in as constants).
 _VARIANT_C = KNNI_VARIANTS.index("C")
 
 
@@ -39,17 +44,79 @@ class RangeImage:
 
 
 @kernel
-def _gather(points: np.ndarray, point_range: np.ndarray, pixel_point: np.ndarray, values: np.ndarray) -> None:
-    """values[:, p] = (range, x, y, z, intensity) of the point owning pixel p, 0 where empty."""
+def _gather(
+    points: np.ndarray,
+    point_range: np.ndarray,
+    pixel_point: np.ndarray,
+    source: np.ndarray,
+    shift: np.ndarray,
+    scale: np.ndarray,
+    range_image: np.ndarray,
+    channels: np.ndarray,
+) -> None:
+    """Per pixel p, write the point it shows: its owner ``pixel_point[p]`` or, where it has
+    none and ``source`` is not empty, the owner of the pixel KNNI chose (``source[p]``).
+
+    ``range_image[p]`` = that point's range; ``channels[c, p]`` = ``(value_c - shift[c]) *
+    scale[c]`` for its (range, x, y, z, intensity), then ``channels[5, p]`` = 1 where there is a
+    6th channel (the mask); all 0 where p shows no point. ``range_image`` may be ``channels[0]``.
+    """
+    has_source = source.shape[0] > 0
+    with_mask = channels.shape[0] == 6
+    # Scalars, not array reads: the compiler must assume the output arrays may alias the inputs,
+    # so array reads inside the loop would be repeated after every store (2x slower).
+    shift_r, shift_x, shift_y, shift_z, shift_i = shift[0], shift[1], shift[2], shift[3], shift[4]
+    scale_r, scale_x, scale_y, scale_z, scale_i = scale[0], scale[1], scale[2], scale[3], scale[4]
     for pixel in range(pixel_point.shape[0]):
         point = pixel_point[pixel]
+        if point == EMPTY and has_source and source[pixel] != EMPTY:
+            point = pixel_point[source[pixel]]
         if point == EMPTY:
-            for channel in range(5):
-                values[channel, pixel] = 0.0
-        else:
-            values[0, pixel] = point_range[point]
-            for channel in range(4):
-                values[channel + 1, pixel] = points[point, channel]
+            range_image[pixel] = 0.0
+            for channel in range(channels.shape[0]):
+                channels[channel, pixel] = 0.0
+            continue
+        distance = point_range[point]
+        x, y, z, intensity = points[point, 0], points[point, 1], points[point, 2], points[point, 3]
+        range_image[pixel] = distance
+        channels[0, pixel] = (distance - shift_r) * scale_r
+        channels[1, pixel] = (x - shift_x) * scale_x
+        channels[2, pixel] = (y - shift_y) * scale_y
+        channels[3, pixel] = (z - shift_z) * scale_z
+        channels[4, pixel] = (intensity - shift_i) * scale_i
+        if with_mask:
+            channels[5, pixel] = 1.0
+
+
+_NO_SOURCE = np.zeros(0, dtype=np.int32)
+
+
+def _checked_points(points: np.ndarray, projection: Projection, who: str) -> np.ndarray:
+    if points.ndim != 2 or points.shape[0] != projection.num_points or points.shape[1] < 4:
+        raise DataError(
+            f"{who}: points have shape {points.shape}, the projection is of "
+            f"{projection.num_points} points with x, y, z, intensity each"
+        )
+    return np.asarray(points, dtype=np.float32)
+
+
+def pixel_labels(projection: Projection, labels: np.ndarray) -> np.ndarray:
+    """(H, W) uint16: each pixel's owning point's label (per-point train ids; convert raw dataset
+    labels with ``ClassMap.to_train`` first), 0 where the pixel is empty."""
+    num_points = projection.num_points
+    labels = np.asarray(labels)
+    if labels.shape != (num_points,):
+        raise DataError(f"pixel_labels: {labels.shape} labels for {num_points} points")
+    if labels.size and (int(labels.max()) > np.iinfo(np.uint16).max or int(labels.min()) < 0):
+        raise DataError(
+            "pixel_labels: labels outside 0..65535; pass train ids, not raw labels "
+            "with instance bits (ClassMap.to_train)"
+        )
+    # A zero label "point" at the end, which EMPTY (-1) wraps to: empty pixels get 0.
+    point_labels = np.zeros(num_points + 1, dtype=np.uint16)
+    point_labels[:num_points] = labels
+    owner = projection.pixel_point.reshape(-1).astype(np.intp)
+    return np.take(point_labels, owner, mode="wrap").reshape(projection.height, projection.width)
 
 
 def build_range_image(
@@ -57,161 +124,218 @@ def build_range_image(
     projection: Projection,
     labels: np.ndarray | None = None,
 ) -> RangeImage:
-    """Write each pixel's owning point (the LUT's pixel -> point) into a 5-channel image.
-
-    ``labels`` are per-point train ids (convert raw dataset labels with
-    ``ClassMap.to_train`` first); empty pixels get label 0.
-    """
-    num_points = projection.num_points
-    if points.ndim != 2 or points.shape[0] != num_points or points.shape[1] < 4:
-        raise DataError(
-            f"build_range_image: points have shape {points.shape}, the projection is of "
-            f"{num_points} points with x, y, z, intensity each"
-        )
-    height, width = projection.height, projection.width
+    """Write each pixel's owning point (the LUT's pixel -> point) into a 5-channel image;
+    ``labels`` (per-point train ids) become :func:`pixel_labels`."""
+    points = _checked_points(points, projection, "build_range_image")
     owner = projection.pixel_point.reshape(-1)
     values = np.empty((5, owner.size), dtype=np.float32)
-    _gather(np.asarray(points, dtype=np.float32), projection.point_range, owner, values)
+    _gather(points, projection.point_range, owner, _NO_SOURCE, np.zeros(5, np.float32), np.ones(5, np.float32),
+            values[0], values)
+    height, width = projection.height, projection.width
     mask = (owner != EMPTY).reshape(height, width)
-
-    pixel_labels = None
-    if labels is not None:
-        labels = np.asarray(labels)
-        if labels.shape != (num_points,):
-            raise DataError(f"build_range_image: {labels.shape} labels for {num_points} points")
-        if labels.size and (int(labels.max()) > np.iinfo(np.uint16).max or int(labels.min()) < 0):
-            raise DataError(
-                "build_range_image: labels outside 0..65535; pass train ids, not raw labels "
-                "with instance bits (ClassMap.to_train)"
-            )
-        # A zero label "point" at the end, which EMPTY (-1) wraps to: empty pixels get 0.
-        point_labels = np.zeros(num_points + 1, dtype=np.uint16)
-        point_labels[:num_points] = labels
-        pixel_labels = np.take(point_labels, owner.astype(np.intp), mode="wrap").reshape(height, width)
-
     return RangeImage(
         values=values.reshape(5, height, width),
         mask=mask,
         filled=np.zeros((height, width), dtype=bool),
-        labels=pixel_labels,
+        labels=None if labels is None else pixel_labels(projection, labels),
     )
 
 
 @kernel
-def _knni(
-    values: np.ndarray, mask: np.ndarray, labels: np.ndarray, filled: np.ndarray, width: int, half: int, variant: int
-) -> None:
-    """Alg. 2 over flat (5, H*W) values / (H*W,) mask, labels, filled, in place.
+def _row_neighbour(row_start: int, column: int, offset: int, width: int) -> int:
+    # The row wraps around (azimuth is circular); no modulo: it is a division.
+    neighbour_column = column + offset
+    if neighbour_column < 0:
+        neighbour_column += width
+    elif neighbour_column >= width:
+        neighbour_column -= width
+    return row_start + neighbour_column
 
-    Candidates are the pixels that held a value before KNNI (``mask``, left unchanged here),
-    so values written into empty pixels are never read back as neighbours. ``variant`` is the
-    index in KNNI_VARIANTS; ``labels`` may be empty (no labels).
+
+@kernel
+def _knni(
+    point_range: np.ndarray,
+    pixel_point: np.ndarray,
+    labels: np.ndarray,
+    width: int,
+    half: int,
+    variant: int,
+    source: np.ndarray,
+    filled: np.ndarray,
+) -> None:
+    """Alg. 2 over a flat (H*W,) pixel -> point map: for every empty pixel, the neighbour pixel
+    with the nearest-range point (``source``, EMPTY if none; owned pixels are not written) and
+    ``filled``; ``labels`` (may be empty) of filled pixels in place.
+
+    Candidates are owned pixels only, so filled pixels are never read back as neighbours.
+    ``variant`` is the index in KNNI_VARIANTS (B's means are :func:`_neighbour_means`).
     """
     has_labels = labels.shape[0] > 0
-    sums = np.zeros(5, dtype=np.float32)
-    for row_start in range(0, mask.shape[0], width):
+    for row_start in range(0, pixel_point.shape[0], width):
         for column in range(width):
             pixel = row_start + column
-            if mask[pixel]:
+            if pixel_point[pixel] != EMPTY:
+                filled[pixel] = False
                 continue
-            nearest = -1
+            nearest = EMPTY
             nearest_range = np.inf
             count = 0
-            sums[:] = 0.0
             first_label = 0
             labels_differ = False
             for offset in range(-half, half + 1):
                 if offset == 0:
                     continue
-                # The row wraps around (azimuth is circular); no modulo: it is a division.
-                neighbour_column = column + offset
-                if neighbour_column < 0:
-                    neighbour_column += width
-                elif neighbour_column >= width:
-                    neighbour_column -= width
-                neighbour = row_start + neighbour_column
-                if not mask[neighbour]:
+                neighbour = _row_neighbour(row_start, column, offset, width)
+                point = pixel_point[neighbour]
+                if point == EMPTY:
                     continue
                 # Strictly closer: on equal ranges the leftmost neighbour stays (Alg. 2 line 13).
-                if values[0, neighbour] < nearest_range:
+                if point_range[point] < nearest_range:
                     nearest = neighbour
-                    nearest_range = values[0, neighbour]
-                if variant == _VARIANT_B:
-                    for channel in range(5):
-                        sums[channel] += values[channel, neighbour]
-                elif variant == _VARIANT_C and has_labels:
+                    nearest_range = point_range[point]
+                if variant == _VARIANT_C and has_labels:
                     if count > 0 and labels[neighbour] != first_label:
                         labels_differ = True
                     if count == 0:
                         first_label = labels[neighbour]
                 count += 1
-            if nearest < 0:
-                continue
-            for channel in range(5):
-                values[channel, pixel] = sums[channel] / count if variant == _VARIANT_B else values[channel, nearest]
-            if has_labels:
+            source[pixel] = nearest
+            filled[pixel] = nearest != EMPTY
+            if nearest != EMPTY and has_labels:
                 labels[pixel] = 0 if labels_differ else labels[nearest]
-            filled[pixel] = True
 
 
-def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: bool = False) -> RangeImage:
-    """Range-dependent K-nearest neighbour interpolation, Alg. 2 (KNNI-A/B/C, sec:model_on_knni).
+@kernel
+def _neighbour_means(values: np.ndarray, filled: np.ndarray, owned: np.ndarray, width: int, half: int) -> None:
+    """KNNI-B: each filled pixel's values become the mean over its owned row neighbours."""
+    for pixel in range(filled.shape[0]):
+        if not filled[pixel]:
+            continue
+        row_start = pixel - pixel % width
+        column = pixel - row_start
+        count = 0
+        for channel in range(values.shape[0]):
+            values[channel, pixel] = 0.0
+        for offset in range(-half, half + 1):
+            neighbour = _row_neighbour(row_start, column, offset, width)
+            if offset != 0 and owned[neighbour]:
+                count += 1
+                for channel in range(values.shape[0]):
+                    values[channel, pixel] += values[channel, neighbour]
+        for channel in range(values.shape[0]):
+            values[channel, pixel] /= count
 
-    Every empty pixel looks at the ``window - 1`` pixels of its own row at offsets
-    ``-(K//2) .. K//2`` (not 0), the row wrapping around because azimuth is circular. Only
-    pixels that held a value *before* KNNI are candidates. Offsets are visited left to right and
-    a candidate replaces the current choice only if its range is strictly smaller (Alg. 2 line
-    13), so on equal ranges the leftmost neighbour wins (Fig. rdknni: ``r_p3 <= r_p5`` -> p3).
 
-    * ``"A"``: copy all values and the label of the nearest valid neighbour (the paper's KNNI).
-    * ``"B"``: the mean of the valid neighbours' values, the label of the nearest.
-    * ``"C"``: as A, but label 0 (ignored) where the valid neighbours' labels differ.
-
-    ``inplace=True`` writes into ``image``'s arrays instead of copies (the pipeline does: it
-    never looks at the unfilled image again).
-    """
+def _check_knni(window: int, variant: str, width: int) -> None:
     if window < 3 or window % 2 == 0:
         raise ValueError(f"knni: window must be an odd number >= 3, got {window}")
     if variant not in KNNI_VARIANTS:
         raise ValueError(f"knni: unknown variant {variant!r}; expected one of {', '.join(KNNI_VARIANTS)}")
-    if window // 2 > image.width:
-        raise ValueError(f"knni: window {window} is wider than the image ({image.width} columns)")
+    if window // 2 > width:
+        raise ValueError(f"knni: window {window} is wider than the image ({width} columns)")
+
+
+def knni_sources(
+    projection: Projection, window: int = 3, variant: str = "A", labels: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Range-dependent K-nearest neighbour interpolation, Alg. 2, on the LUT: which pixel each
+    empty pixel takes its values from.
+
+    Every empty pixel looks at the ``window - 1`` pixels of its own row at offsets
+    ``-(K//2) .. K//2`` (not 0), the row wrapping around because azimuth is circular. Only
+    pixels that own a point are candidates. Offsets are visited left to right and a candidate
+    replaces the current choice only if its range is strictly smaller (Alg. 2 line 13), so on
+    equal ranges the leftmost neighbour wins (Fig. rdknni: ``r_p3 <= r_p5`` -> p3).
+
+    Returns ``(source, filled)``, both (H, W): at every empty pixel ``source`` is the chosen
+    pixel (flat index ``v * W + u``), or EMPTY where no candidate was found; at owned pixels it
+    is undefined (never written: that pass would cost as much as the search). ``labels``, an
+    (H, W) :func:`pixel_labels` image, are updated in place: a filled pixel takes its source's
+    label, or for variant ``"C"`` label 0 (ignored) where its candidates' labels differ. The
+    values of the variants (sec:model_on_knni): ``"A"`` and ``"C"`` copy the source's values,
+    ``"B"`` averages the candidates' (:func:`neighbour_means`).
+    """
+    height, width = projection.height, projection.width
+    _check_knni(window, variant, width)
+    source = np.empty(height * width, dtype=np.int32)
+    filled = np.empty(height * width, dtype=bool)
+    flat_labels = np.zeros(0, dtype=np.uint16) if labels is None else labels.reshape(-1)
+    _knni(projection.point_range, projection.pixel_point.reshape(-1), flat_labels, width, window // 2,
+          KNNI_VARIANTS.index(variant), source, filled)
+    return source.reshape(height, width), filled.reshape(height, width)
+
+
+def neighbour_means(values: np.ndarray, filled: np.ndarray, owned: np.ndarray, window: int) -> None:
+    """KNNI-B's values, in place: each ``filled`` pixel of the (C, H, W) ``values`` becomes the
+    mean of its ``owned`` row neighbours within ``window`` (those :func:`knni_sources` chose from)."""
+    channels, height, width = values.shape
+    _neighbour_means(values.reshape(channels, -1), filled.reshape(-1), owned.reshape(-1), width, window // 2)
+
+
+def _pixel_projection(image: RangeImage) -> Projection:
+    """A LUT in which every pixel with a value is its own point, so that KNNI runs on a bare image."""
+    height, width = image.height, image.width
+    own = np.flatnonzero(image.mask.reshape(-1))
+    pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
+    pixel_point[own] = np.arange(own.size, dtype=np.int32)
+    v, u = np.divmod(own.astype(np.int32), np.int32(width))
+    return Projection(height, width, v, u, pixel_point.reshape(height, width),
+                      np.ascontiguousarray(image.values[0].reshape(-1)[own]))
+
+
+def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: bool = False) -> RangeImage:
+    """:func:`knni_sources` applied to a range image (KNNI-A/B/C, Alg. 2): filled pixels get
+    their source's values (A, C) or their candidates' mean (B), and labels as said there.
+
+    ``inplace=True`` writes into ``image``'s arrays instead of copies.
+    """
+    _check_knni(window, variant, image.width)
     if inplace:
-        values, mask, filled, labels = image.values, image.mask, image.filled, image.labels
+        values, mask, labels = image.values, image.mask, image.labels
     else:
-        values, mask, filled = image.values.copy(), image.mask.copy(), image.filled.copy()
+        values, mask = image.values.copy(), image.mask.copy()
         labels = image.labels.copy() if image.labels is not None else None
-    flat_labels = labels.reshape(-1) if labels is not None else np.zeros(0, dtype=np.uint16)
-    flat_mask = mask.reshape(-1)
-    flat_filled = filled.reshape(-1)
-    _knni(values.reshape(5, -1), flat_mask, flat_labels, flat_filled, image.width, window // 2,
-          KNNI_VARIANTS.index(variant))
-    flat_mask |= flat_filled
+    source, filled = knni_sources(_pixel_projection(image), window, variant, labels)
+    flat_values = values.reshape(values.shape[0], -1)
+    flat_values[:, filled.reshape(-1)] = flat_values[:, source[filled]]
+    if variant == "B":
+        neighbour_means(values, filled, mask, window)
+    if inplace:
+        image.filled[...] = filled
+        filled = image.filled
+    mask |= filled
     return RangeImage(values=values, mask=mask, filled=filled, labels=labels)
 
 
-@kernel
-def _normalised(
-    values: np.ndarray, mask: np.ndarray, means: np.ndarray, inv_stds: np.ndarray, tensor: np.ndarray
-) -> None:
-    # Channel by channel: each inner loop runs over contiguous rows and compiles to SIMD.
-    for pixel in range(mask.shape[0]):
-        tensor[5, pixel] = mask[pixel]
-    for channel in range(5):
-        mean, inv_std = means[channel], inv_stds[channel]
-        for pixel in range(mask.shape[0]):
-            tensor[channel, pixel] = (values[channel, pixel] - mean) * inv_std * tensor[5, pixel]
+def network_input(
+    points: np.ndarray,
+    projection: Projection,
+    normalization: Normalization,
+    source: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(tensor, range_image)``: the (6, H, W) float32 model input and the (H, W) range image,
+    gathered straight from the points (Sec. normalization; RangeNet++ input convention).
 
-
-def network_input(image: RangeImage, normalization: Normalization) -> np.ndarray:
-    """The (6, H, W) float32 model input: 5 channels ``(value - mean) / std``, 0 where the pixel
-    is empty, then the mask as 0 / 1 (Sec. normalization; RangeNet++ input convention)."""
-    tensor = np.empty((len(INPUT_CHANNELS), image.height, image.width), dtype=np.float32)
-    _normalised(
-        image.values.reshape(5, -1),
-        image.mask.reshape(-1),
+    Each pixel shows its owning point or, where :func:`knni_sources` filled it (``source``
+    given), its source pixel's point. The 5 channels are ``(value - mean) / std`` of
+    that point's (range, x, y, z, intensity), 0 where the pixel shows none; then the mask as
+    0 / 1. No 5-channel image of raw values is made on the way (it would cost as much again).
+    """
+    points = _checked_points(points, projection, "network_input")
+    height, width = projection.height, projection.width
+    if source is not None and source.shape != (height, width):
+        raise ValueError(f"network_input: source has shape {source.shape}, the image is {(height, width)}")
+    flat_source = _NO_SOURCE if source is None else source.reshape(-1)
+    tensor = np.empty((len(INPUT_CHANNELS), height * width), dtype=np.float32)
+    range_image = np.empty(height * width, dtype=np.float32)
+    _gather(
+        points,
+        projection.point_range,
+        projection.pixel_point.reshape(-1),
+        flat_source,
         np.asarray(normalization.means, dtype=np.float32),
         (1.0 / np.asarray(normalization.stds, dtype=np.float64)).astype(np.float32),
-        tensor.reshape(len(INPUT_CHANNELS), -1),
+        range_image,
+        tensor,
     )
-    return tensor
+    return tensor.reshape(len(INPUT_CHANNELS), height, width), range_image.reshape(height, width)

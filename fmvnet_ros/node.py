@@ -225,7 +225,7 @@ class FmvnetNode(Node):
             self._twist,
         )
         assigned = time.perf_counter()
-        self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.image.values[0],
+        self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.range_image,
                       result.label_image)
         done = time.perf_counter()
         # "convert" also covers parsing the serialized message, which happens before label().

@@ -263,7 +263,7 @@ def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model
     label_pixels, _ = engine.run(prepared.tensor)
     stamp = divmod(stamp_ns, 1_000_000_000)
     for topic, encoding, expected in (
-        (RANGE_IMAGE, "32FC1", prepared.image.values[0]),
+        (RANGE_IMAGE, "32FC1", prepared.range_image),
         (LABEL_IMAGE, "rgb8", colors[label_pixels]),
     ):
         image = next(m for m in peer.wait_for(topic, 3, 10) if (m.header.stamp.sec, m.header.stamp.nanosec) == stamp)

@@ -12,7 +12,8 @@ import pytest
 from fmvnet_core.config import ConfigError, Normalization, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_core.range_image import RangeImage, network_input
+from fmvnet_core.projection import EMPTY, Projection
+from fmvnet_core.range_image import KNNI_VARIANTS, build_range_image, knni, knni_sources, network_input
 from fmvnet_core.readers import DataError, read_nuscenes_scan
 
 
@@ -50,18 +51,51 @@ def test_config_errors_name_the_problem():
         dataclasses.replace(base, postprocess="mean")
 
 
-def test_network_input_normalises_valid_pixels_and_zeroes_empty_ones():
-    values = np.zeros((5, 1, 3), np.float32)
-    values[:, 0, 0] = [10, 1, 2, 3, 0.5]
-    values[:, 0, 2] = [20, -1, -2, -3, 1.0]
-    mask = np.array([[True, False, True]])
-    image = RangeImage(values=values, mask=mask, filled=np.zeros_like(mask), labels=None)
+def test_network_input_normalises_each_pixels_point_and_zeroes_empty_ones():
+    # two points on a 1x4 image: point 0 owns column 0, point 1 column 2; 1 and 3 are empty
+    points = np.array([[6, 8, 0, 0.5], [0, -20, 0, 1.0]], np.float32)  # ranges 10 and 20
+    projection = Projection(1, 4, np.zeros(2, np.int32), np.array([0, 2], np.int32),
+                            np.array([[0, EMPTY, 1, EMPTY]], np.int32), np.array([10, 20], np.float32))
     norm = Normalization(means=(10, 0, 2, 1, 0.5), stds=(2, 1, 4, 2, 0.25))
-    tensor = network_input(image, norm)
-    assert tensor.shape == (6, 1, 3) and tensor.dtype == np.float32
-    np.testing.assert_allclose(tensor[:, 0, 0], [0, 1, 0, 1, 0, 1])
-    np.testing.assert_allclose(tensor[:, 0, 1], [0, 0, 0, 0, 0, 0])
-    np.testing.assert_allclose(tensor[:, 0, 2], [5, -1, -1, -2, 2, 1])
+    tensor, range_image = network_input(points, projection, norm)
+    assert tensor.shape == (6, 1, 4) and tensor.dtype == np.float32
+    np.testing.assert_allclose(tensor[:, 0, 0], [0, 6, 1.5, -0.5, 0, 1])
+    np.testing.assert_allclose(tensor[:, 0, 2], [5, 0, -5.5, -0.5, 2, 1])
+    assert not tensor[:, 0, 1].any() and not tensor[:, 0, 3].any()
+    assert range_image.tolist() == [[10, 0, 20, 0]]
+    # KNNI: column 1 takes the nearer of its neighbours (point 0), column 3 wraps to column 0 / 2
+    source, filled = knni_sources(projection)
+    assert filled.tolist() == [[False, True, False, True]] and source[0, 1] == 0 and source[0, 3] == 0
+    filled_tensor, filled_range = network_input(points, projection, norm, source)
+    np.testing.assert_array_equal(filled_tensor[:, 0, 1], tensor[:, 0, 0])
+    np.testing.assert_array_equal(filled_tensor[:, 0, 3], tensor[:, 0, 0])
+    np.testing.assert_array_equal(filled_tensor[:, 0, ::2], tensor[:, 0, ::2])
+    assert filled_range.tolist() == [[10, 10, 20, 10]]
+    with pytest.raises(DataError, match="the projection is of 2 points"):
+        network_input(points[:1], projection, norm)
+
+
+@pytest.mark.parametrize("variant", KNNI_VARIANTS)
+def test_the_pipelines_input_is_the_normalised_knni_range_image(kitti_sequence, variant):
+    # The pipeline gathers its input from the points through KNNI on the LUT; the 5-channel
+    # RangeImage path (build_range_image + knni) must give the same image.
+    scan = SemanticKittiSequence(kitti_sequence, scans="2")[0]
+    labels = dataset_config("semantickitti").classes.to_train(scan.labels)
+    config = dataclasses.replace(PipelineConfig.from_dataset("semantickitti", width=1024), knni_variant=variant)
+    prepared = Pipeline(config).preprocess(scan.points, labels=labels)
+    image = knni(build_range_image(scan.points, prepared.projection, labels), config.knni_window, variant)
+    assert image.filled.sum() > 500  # 926 at 64x1024
+    np.testing.assert_array_equal(prepared.filled, image.filled)
+    np.testing.assert_array_equal(prepared.labels, image.labels)
+    np.testing.assert_array_equal(prepared.tensor[5], image.mask)
+    means = np.array(config.normalization.means, np.float32)[:, None, None]
+    stds = np.array(config.normalization.stds, np.float32)[:, None, None]
+    expected = (image.values - means) / stds * image.mask
+    np.testing.assert_allclose(prepared.tensor[:5], expected, rtol=1e-5, atol=1e-5)
+    if variant == "B":  # averaged after normalising: equal up to rounding
+        np.testing.assert_allclose(prepared.range_image, image.values[0], rtol=1e-6)
+    else:
+        np.testing.assert_array_equal(prepared.range_image, image.values[0])
 
 
 @pytest.mark.parametrize("projection", ["su++", "sp"])
@@ -82,10 +116,12 @@ def test_real_scan_preprocess_and_postprocess_with_true_labels(kitti_sequence, p
     assert set(prepared.timings_ms) == {"rings", "project", "knni", "tensor"}
     assert min(prepared.timings_ms.values()) >= 0 and sum(prepared.timings_ms.values()) <= wall_ms
     assert (prepared.timings_ms["rings"] > 0) == (projection == "su++")
-    assert prepared.image.filled.any() and (prepared.tensor[5] == prepared.image.mask).all()
+    assert prepared.filled.any()
+    owned = prepared.projection.pixel_point != -1
+    assert (prepared.tensor[5] == (owned | prepared.filled)).all() and not (owned & prepared.filled).any()
     # feeding the true label image back: kept points get exactly their labels
     confidence_image = np.random.default_rng(0).random((64, 1024)).astype(np.float32)
-    point_labels, confidence = pipeline.postprocess(prepared, prepared.image.labels, confidence_image)
+    point_labels, confidence = pipeline.postprocess(prepared, prepared.labels, confidence_image)
     kept = prepared.projection.kept
     assert point_labels.dtype == np.uint16 and confidence.dtype == np.float32
     if postprocess != "knn":  # the vote may outvote a kept point's own pixel
@@ -95,7 +131,7 @@ def test_real_scan_preprocess_and_postprocess_with_true_labels(kitti_sequence, p
     )
     assert (point_labels == labels).mean() > 0.95
     assert "postprocess" in prepared.timings_ms
-    assert pipeline.postprocess(prepared, prepared.image.labels)[1] is None
+    assert pipeline.postprocess(prepared, prepared.labels)[1] is None
 
 
 def test_postprocess_rejects_images_of_the_wrong_size(kitti_sequence):

@@ -7,11 +7,12 @@ The stages are what :class:`~fmvnet_core.pipeline.Pipeline` measures of itself w
 (the figures the node reports); the totals are wall time around each ``Pipeline.preprocess``
 call, so they hold the stages plus the little between them, and ``nla`` is wall time around
 :func:`~fmvnet_core.postprocess.nla_pixels`. Three pre-processings
-(the paper's tab:time_consumed): ``sp`` (spherical projection + range image + tensor),
-``su++`` (RIG + scan unfolding + range image + tensor) and ``su++_knni`` (the same with KNNI-A:
+(the paper's tab:time_consumed): ``sp`` (spherical projection + network input),
+``su++`` (RIG + scan unfolding + network input) and ``su++_knni`` (the same with KNNI-A:
 what a ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048). Stages of
-``su++_knni``: ``rings`` (RIG, Alg. 1), ``su_image`` (SU++ LUT + range image), ``knni``,
-``tensor`` (normalised 6-channel input); ``sp_image`` is the LUT + range image of ``sp``, and
+``su++_knni``: ``rings`` (RIG, Alg. 1), ``su_lut`` (the SU++ LUT), ``knni`` (Alg. 2 on the LUT),
+``tensor`` (the normalised 6-channel input and the range image, gathered from the points);
+``sp_lut`` is the LUT of ``sp``, and
 ``nla`` the 7x7 NLA back-projection (target <= 5 ms). Each figure is the median over all
 scans and repetitions. Pin it to one core (``taskset -c 1 python -m ...``).
 
@@ -42,8 +43,8 @@ from ..readers import DataError
 #: The three pre-processings of tab:time_consumed, as (projection, KNNI variant).
 PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
 #: Stages of the su++_knni pipeline (its own timing names), as the benchmark calls them.
-SU_STAGES = {"rings": "rings", "su_image": "project", "knni": "knni", "tensor": "tensor"}
-STAGES = (*SU_STAGES, "sp_image", "nla")
+SU_STAGES = {"rings": "rings", "su_lut": "project", "knni": "knni", "tensor": "tensor"}
+STAGES = (*SU_STAGES, "sp_lut", "nla")
 TARGETS_MS = {("su++_knni", 2048): 3.0, ("nla", 2048): 5.0}
 
 
@@ -78,11 +79,11 @@ def stage_times(points: np.ndarray, config: PipelineConfig, repeats: int) -> dic
                 for stage, own_name in SU_STAGES.items():
                     times[stage].append(prepared.timings_ms[own_name])
             elif name == "sp":
-                times["sp_image"].append(prepared.timings_ms["project"])
+                times["sp_lut"].append(prepared.timings_ms["project"])
     filled = last["su++_knni"]  # NLA back-projects the KNNI-filled image, as the node does
     projection = filled.projection
     times["nla"] = time_call(
-        lambda: nla_pixels(filled.image.values[0], projection, config.nla_window), repeats
+        lambda: nla_pixels(filled.range_image, projection, config.nla_window), repeats
     )
     return times
 

@@ -147,7 +147,7 @@ class RangeImageDataset(Dataset):
         # Without rings (SU++, points as read: not augmented) the pipeline runs RIG itself and
         # projects with RIG's azimuths.
         prepared = self.pipeline.preprocess(points.points, points.ring_index, points.labels)
-        return prepared.tensor, prepared.image.labels
+        return prepared.tensor, prepared.labels
 
     def _cached_image(self, item: int) -> tuple[np.ndarray, np.ndarray]:
         if self.cache_dir is None:

@@ -3,10 +3,10 @@
 Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat``:
 
 * **pre-processing** (the paper's ``tab:time_consumed``, side by side): ``sp`` (spherical
-  projection + range image + tensor), ``su++`` (RIG + scan unfolding + range image + tensor) and
+  projection + network input), ``su++`` (RIG + scan unfolding + network input) and
   ``su++_knni`` (the same with KNNI-A), with the stages of
-  :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_image``, ``knni``, ``tensor``,
-  ``sp_image``: the pipelines' own timings) and ``nla`` (7x7 back-projection), at ``--height`` x
+  :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_lut``, ``knni``, ``tensor``,
+  ``sp_lut``: the pipelines' own timings) and ``nla`` (7x7 back-projection), at ``--height`` x
   ``--width``; the three totals and ``nla`` are wall time around the calls;
 * **node path** (with a model): the ROS node's own per-scan work on each PointCloud2, as
   ``fmvnet replay`` runs it without ROS: ``convert`` (decode the buffer), ``project``,
