@@ -96,8 +96,9 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
 @kernel
 def _unfold(
     points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, height: int, width: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point, -1), or
+    at the first point whose ring index is not a row of the image, (..., that point's index).
 
     The same results as ``point_ranges`` + eq:u_v_coords + ``_owners``, without their
     scan-sized passes and temporaries: at 64x2048 every pass costs, as the scan (2 MB) and
@@ -114,11 +115,13 @@ def _unfold(
         column = min(np.int32(theta[i] * columns_per_degree), width - 1)
         point_range[i] = distance
         u[i] = column
+        if ring_index[i] < 0 or ring_index[i] >= height:
+            return u, point_range, pixel_point.reshape(height, width), i
         pixel = ring_index[i] * width + column
         owner = pixel_point[pixel]
         if owner == EMPTY or distance < point_range[owner]:  # _owners' rule
             pixel_point[pixel] = i
-    return u, point_range, pixel_point.reshape(height, width)
+    return u, point_range, pixel_point.reshape(height, width), -1
 
 
 def _check_point_count(num_points: int) -> None:
@@ -183,14 +186,6 @@ def scan_unfolding(
         )
     if not np.issubdtype(ring_index.dtype, np.integer):
         raise DataError(f"{who}: ring_index must be integers, got dtype {ring_index.dtype}")
-    lowest, highest = int(ring_index.min()), int(ring_index.max())
-    if lowest < 0:
-        raise DataError(f"{who}: negative ring index {lowest}")
-    if highest >= height:
-        raise DataError(
-            f"{who}: ring index {highest} does not fit a range image of height {height} "
-            f"(the scan has at least {highest + 1} rings)"
-        )
     if azimuth is None:
         theta = azimuth_deg(points)
     elif azimuth.shape != (points.shape[0],):
@@ -199,7 +194,15 @@ def scan_unfolding(
         theta = azimuth
     _check_point_count(points.shape[0])
     v = ring_index.astype(np.int32, copy=False)
-    u, point_range, pixel_point = _unfold(
+    u, point_range, pixel_point, outside = _unfold(
         np.asarray(points, dtype=np.float32), v, np.asarray(theta, dtype=np.float32), height, width
     )
+    if outside >= 0:  # the kernel checks the rings as it goes: numpy's min and max cost two passes
+        lowest, highest = int(ring_index.min()), int(ring_index.max())
+        if lowest < 0:
+            raise DataError(f"{who}: negative ring index {lowest}")
+        raise DataError(
+            f"{who}: ring index {highest} does not fit a range image of height {height} "
+            f"(the scan has at least {highest + 1} rings)"
+        )
     return Projection(height, width, v, u, pixel_point, point_range)
