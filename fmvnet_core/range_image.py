@@ -55,37 +55,39 @@ def _gather(
     channels: np.ndarray,
 ) -> None:
     """Per pixel p, write the point it shows: its owner ``pixel_point[p]`` or, where it has
-    none and ``source`` is not empty, the owner of the pixel KNNI chose (``source[p]``).
+    none, the owner of the pixel KNNI chose (``source[p]``, if ``source`` is not empty).
 
-    ``range_image[p]`` = that point's range; ``channels[c, p]`` = ``(value_c - shift[c]) *
-    scale[c]`` for its (range, x, y, z, intensity), then ``channels[5, p]`` = 1 where there is a
-    6th channel (the mask); all 0 where p shows no point. ``range_image`` may be ``channels[0]``.
+    ``range_image[p]`` = that point's range; ``channels`` (6, H*W), the INPUT_CHANNELS:
+    ``(value - shift[c]) * scale[c]`` of its (range, x, y, z, intensity), then 1 (the mask);
+    all 0 where p shows no point.
     """
     has_source = source.shape[0] > 0
-    with_mask = channels.shape[0] == 6
-    # Scalars, not array reads: the compiler must assume the output arrays may alias the inputs,
-    # so array reads inside the loop would be repeated after every store (2x slower).
+    # One 1-D view per channel and the factors as scalars: 2-D indexing, and array reads that
+    # the compiler must repeat after every store in case the arrays alias, cost 20 % more.
+    range_out, x_out, y_out, z_out, intensity_out, mask_out = (
+        channels[0], channels[1], channels[2], channels[3], channels[4], channels[5]
+    )
     shift_r, shift_x, shift_y, shift_z, shift_i = shift[0], shift[1], shift[2], shift[3], shift[4]
     scale_r, scale_x, scale_y, scale_z, scale_i = scale[0], scale[1], scale[2], scale[3], scale[4]
     for pixel in range(pixel_point.shape[0]):
         point = pixel_point[pixel]
-        if point == EMPTY and has_source and source[pixel] != EMPTY:
-            point = pixel_point[source[pixel]]
+        if point == EMPTY and has_source:
+            point = source[pixel]
+            if point != EMPTY:
+                point = pixel_point[point]
         if point == EMPTY:
             range_image[pixel] = 0.0
-            for channel in range(channels.shape[0]):
-                channels[channel, pixel] = 0.0
+            range_out[pixel] = x_out[pixel] = y_out[pixel] = z_out[pixel] = 0.0
+            intensity_out[pixel] = mask_out[pixel] = 0.0
             continue
         distance = point_range[point]
-        x, y, z, intensity = points[point, 0], points[point, 1], points[point, 2], points[point, 3]
         range_image[pixel] = distance
-        channels[0, pixel] = (distance - shift_r) * scale_r
-        channels[1, pixel] = (x - shift_x) * scale_x
-        channels[2, pixel] = (y - shift_y) * scale_y
-        channels[3, pixel] = (z - shift_z) * scale_z
-        channels[4, pixel] = (intensity - shift_i) * scale_i
-        if with_mask:
-            channels[5, pixel] = 1.0
+        range_out[pixel] = (distance - shift_r) * scale_r
+        x_out[pixel] = (points[point, 0] - shift_x) * scale_x
+        y_out[pixel] = (points[point, 1] - shift_y) * scale_y
+        z_out[pixel] = (points[point, 2] - shift_z) * scale_z
+        intensity_out[pixel] = (points[point, 3] - shift_i) * scale_i
+        mask_out[pixel] = 1.0
 
 
 _NO_SOURCE = np.zeros(0, dtype=np.int32)
@@ -127,15 +129,14 @@ def build_range_image(
     """Write each pixel's owning point (the LUT's pixel -> point) into a 5-channel image;
     ``labels`` (per-point train ids) become :func:`pixel_labels`."""
     points = _checked_points(points, projection, "build_range_image")
-    owner = projection.pixel_point.reshape(-1)
-    values = np.empty((5, owner.size), dtype=np.float32)
-    _gather(points, projection.point_range, owner, _NO_SOURCE, np.zeros(5, np.float32), np.ones(5, np.float32),
-            values[0], values)
     height, width = projection.height, projection.width
-    mask = (owner != EMPTY).reshape(height, width)
+    # The raw values are the network's channels unshifted and unscaled; the 6th is the mask.
+    channels = np.empty((len(INPUT_CHANNELS), height * width), dtype=np.float32)
+    _gather(points, projection.point_range, projection.pixel_point.reshape(-1), _NO_SOURCE,
+            np.zeros(5, np.float32), np.ones(5, np.float32), channels[0], channels)
     return RangeImage(
-        values=values.reshape(5, height, width),
-        mask=mask,
+        values=channels[:5].reshape(5, height, width),
+        mask=channels[5].reshape(height, width) != 0,
         filled=np.zeros((height, width), dtype=bool),
         labels=None if labels is None else pixel_labels(projection, labels),
     )
