@@ -92,10 +92,7 @@ def test_the_pipelines_input_is_the_normalised_knni_range_image(kitti_sequence, 
     stds = np.array(config.normalization.stds, np.float32)[:, None, None]
     expected = (image.values - means) / stds * image.mask
     np.testing.assert_allclose(prepared.tensor[:5], expected, rtol=1e-5, atol=1e-5)
-    if variant == "B":  # averaged after normalising: equal up to rounding
-        np.testing.assert_allclose(prepared.range_image, image.values[0], rtol=1e-6)
-    else:
-        np.testing.assert_array_equal(prepared.range_image, image.values[0])
+    np.testing.assert_array_equal(prepared.range_image, image.values[0])  # B too: raw ranges averaged
 
 
 @pytest.mark.parametrize("projection", ["su++", "sp"])
