@@ -1,13 +1,18 @@
-"""``fmvnet bench`` on the six real scans: pre-processing side by side, the node path, JSON and PNG."""
+"""``fmvnet bench`` on the six real scans: pre-processing side by side, the node path, JSON and PNG;
+the interleaved comparison of two checkouts."""
 
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
 
 from bag_helpers import TEST_WIDTH, random_model
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES
 from fmvnet_ros.cli import main as fmvnet
 from helpers import png_size
+from ros_helpers import REPO
 
 STATS = ("n", "min", "median", "p90", "p99", "max")
 NODE_STAGES = ("convert", "project", "knni", "inference", "nla", "publish", "total")
@@ -62,3 +67,30 @@ def test_bench_reads_bags_too(kitti_sequence, tmp_path, capsys):
     assert fmvnet(["bench", "--bag", str(bag), "--repeat", "1", "--no-inference"]) == 0
     report = capsys.readouterr().out
     assert "2 scans x 1" in report and "su++_knni" in report and "inference NOT timed" in report
+
+
+def _compare(kitti_sequence, other) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "fmvnet_core.benchmarks.compare", "--kitti", str(kitti_sequence),
+               "--other", str(other), "--scans", "0-0", "--width", "512", "--repeats", "2"]
+    return subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def test_compare_times_two_checkouts_interleaved_and_says_whether_their_inputs_agree(kitti_sequence, tmp_path):
+    same = _compare(kitti_sequence, REPO)
+    assert same.returncode == 0, same.stderr
+    assert "interleaved" in same.stdout and "network input: identical on every scan" in same.stdout
+    ratio = float(same.stdout.split("this / other")[1].split()[0])
+    assert 0.2 < ratio < 5
+    # another "checkout" whose KITTI normalisation differs: its network input must differ
+    other = tmp_path / "other"
+    shutil.copytree(REPO / "fmvnet_core", other / "fmvnet_core", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(REPO / "config", other / "config")
+    kitti = other / "config" / "datasets" / "semantickitti.yaml"
+    text = kitti.read_text()
+    assert "means: [12.12," in text
+    kitti.write_text(text.replace("means: [12.12,", "means: [13.12,"))
+    changed = _compare(kitti_sequence, other)
+    assert changed.returncode == 0, changed.stderr
+    assert "network input: DIFFERS between the two" in changed.stdout
+    missing = _compare(kitti_sequence, tmp_path)
+    assert missing.returncode == 1 and "no fmvnet_core/pipeline.py" in missing.stderr
