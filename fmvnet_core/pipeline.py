@@ -17,8 +17,8 @@ import numpy as np
 
 from .config import ConfigError, Normalization, dataset_config
 from .postprocess import knn_vote, lut_pixels, nla_pixels
-from .projection import EMPTY, Projection, scan_unfolding, spherical_projection
-from .range_image import KNNI_VARIANTS, knni_sources, neighbour_means, network_input, pixel_labels
+from .projection import Projection, scan_unfolding, spherical_projection
+from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from .readers import DataError
 from .rings import ring_indices
 
@@ -165,17 +165,13 @@ class Pipeline:
         projection = self._project(points, ring_index, azimuth)
         label_image = None if labels is None else pixel_labels(projection, labels)
         projected = time.perf_counter()
-        source = None
-        filled = np.zeros((config.height, config.width), dtype=bool)
+        fill = None
         if config.knni_variant != "none":
-            source, filled = knni_sources(projection, config.knni_window, config.knni_variant, label_image)
+            fill = knni_fill(projection, config.knni_window, config.knni_variant, label_image)
         knni_done = time.perf_counter()
-        tensor, range_image = network_input(points, projection, config.normalization, source)
-        if config.knni_variant == "B":  # mean of normalised values = normalised mean (up to rounding)
-            owned = projection.pixel_point != EMPTY
-            neighbour_means(tensor, filled, owned, config.knni_window)
-            neighbour_means(range_image[None], filled, owned, config.knni_window)
+        tensor, range_image = network_input(points, projection, config.normalization, fill)
         done = time.perf_counter()
+        filled = fill.filled if fill is not None else np.zeros((config.height, config.width), dtype=bool)
         timings = {
             "rings": (rings_done - start) * 1e3,
             "project": (projected - rings_done) * 1e3,

@@ -1,7 +1,7 @@
 """Range images built through a :class:`~fmvnet_core.projection.Projection`, KNNI hole filling
 (the paper's Alg. 2) and the normalised 6-channel network input (Sec. normalization).
 
-KNNI works on the LUT (:func:`knni_sources`: which pixel each empty pixel copies), so that the
+KNNI works on the LUT (:func:`knni_fill`: which pixel each empty pixel copies), so that the
 pipeline gathers the network input straight from the points in one pass
 (:func:`network_input`); :class:`RangeImage` (:func:`build_range_image`, :func:`knni`) is the
 raw 5-channel image for viewing, statistics and tests.
@@ -236,9 +236,29 @@ def _check_knni(window: int, variant: str, width: int) -> None:
         raise ValueError(f"knni: window {window} is wider than the image ({width} columns)")
 
 
-def knni_sources(
+@dataclass(frozen=True)
+class KnniFill:
+    """Alg. 2's outcome on one LUT (:func:`knni_fill`): which pixel each empty pixel copies."""
+
+    source: np.ndarray  # (H, W) int32 flat pixel an empty pixel copies, EMPTY: none; undefined where owned
+    filled: np.ndarray  # (H, W) bool: the pixel was empty and has a source
+    pixel_point: np.ndarray  # (H, W) the LUT's pixel -> point it was found on (owners: the candidates)
+    window: int
+    variant: str
+
+    def average(self, values: np.ndarray) -> None:
+        """Variant B only, in place: each filled pixel of the (C, H, W) ``values`` becomes the
+        mean of its owned row neighbours in the window; A and C keep the source's values."""
+        if self.variant != "B":
+            return
+        channels, _, width = values.shape
+        owned = self.pixel_point.reshape(-1) != EMPTY
+        _neighbour_means(values.reshape(channels, -1), self.filled.reshape(-1), owned, width, self.window // 2)
+
+
+def knni_fill(
     projection: Projection, window: int = 3, variant: str = "A", labels: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+) -> KnniFill:
     """Range-dependent K-nearest neighbour interpolation, Alg. 2, on the LUT: which pixel each
     empty pixel takes its values from.
 
@@ -248,13 +268,13 @@ def knni_sources(
     replaces the current choice only if its range is strictly smaller (Alg. 2 line 13), so on
     equal ranges the leftmost neighbour wins (Fig. rdknni: ``r_p3 <= r_p5`` -> p3).
 
-    Returns ``(source, filled)``, both (H, W): at every empty pixel ``source`` is the chosen
-    pixel (flat index ``v * W + u``), or EMPTY where no candidate was found; at owned pixels it
-    is undefined (never written: that pass would cost as much as the search). ``labels``, an
-    (H, W) :func:`pixel_labels` image, are updated in place: a filled pixel takes its source's
-    label, or for variant ``"C"`` label 0 (ignored) where its candidates' labels differ. The
-    values of the variants (sec:model_on_knni): ``"A"`` and ``"C"`` copy the source's values,
-    ``"B"`` averages the candidates' (:func:`neighbour_means`).
+    At every empty pixel ``source`` is the chosen pixel (flat index ``v * W + u``), or EMPTY
+    where no candidate was found; at owned pixels it is undefined (never written: that pass
+    would cost as much as the search). ``labels``, an (H, W) :func:`pixel_labels` image, are
+    updated in place: a filled pixel takes its source's label, or for variant ``"C"`` label 0
+    (ignored) where its candidates' labels differ. The values of the variants
+    (sec:model_on_knni): ``"A"`` and ``"C"`` copy the source's values, ``"B"`` averages the
+    candidates' (:meth:`KnniFill.average`).
     """
     height, width = projection.height, projection.width
     _check_knni(window, variant, width)
@@ -263,14 +283,7 @@ def knni_sources(
     flat_labels = np.zeros(0, dtype=np.uint16) if labels is None else labels.reshape(-1)
     _knni(projection.point_range, projection.pixel_point.reshape(-1), flat_labels, width, window // 2,
           KNNI_VARIANTS.index(variant), source, filled)
-    return source.reshape(height, width), filled.reshape(height, width)
-
-
-def neighbour_means(values: np.ndarray, filled: np.ndarray, owned: np.ndarray, window: int) -> None:
-    """KNNI-B's values, in place: each ``filled`` pixel of the (C, H, W) ``values`` becomes the
-    mean of its ``owned`` row neighbours within ``window`` (those :func:`knni_sources` chose from)."""
-    channels, height, width = values.shape
-    _neighbour_means(values.reshape(channels, -1), filled.reshape(-1), owned.reshape(-1), width, window // 2)
+    return KnniFill(source.reshape(height, width), filled.reshape(height, width), projection.pixel_point, window, variant)
 
 
 def _pixel_projection(image: RangeImage) -> Projection:
@@ -284,49 +297,39 @@ def _pixel_projection(image: RangeImage) -> Projection:
                       np.ascontiguousarray(image.values[0].reshape(-1)[own]))
 
 
-def knni(image: RangeImage, window: int = 3, variant: str = "A", *, inplace: bool = False) -> RangeImage:
-    """:func:`knni_sources` applied to a range image (KNNI-A/B/C, Alg. 2): filled pixels get
-    their source's values (A, C) or their candidates' mean (B), and labels as said there.
-
-    ``inplace=True`` writes into ``image``'s arrays instead of copies.
-    """
-    _check_knni(window, variant, image.width)
-    if inplace:
-        values, mask, labels = image.values, image.mask, image.labels
-    else:
-        values, mask = image.values.copy(), image.mask.copy()
-        labels = image.labels.copy() if image.labels is not None else None
-    source, filled = knni_sources(_pixel_projection(image), window, variant, labels)
+def knni(image: RangeImage, window: int = 3, variant: str = "A") -> RangeImage:
+    """:func:`knni_fill` applied to a range image (KNNI-A/B/C, Alg. 2), into a new image:
+    filled pixels get their source's values (A, C) or their candidates' mean (B), and labels
+    as said there."""
+    values, mask = image.values.copy(), image.mask.copy()
+    labels = image.labels.copy() if image.labels is not None else None
+    fill = knni_fill(_pixel_projection(image), window, variant, labels)
     flat_values = values.reshape(values.shape[0], -1)
-    flat_values[:, filled.reshape(-1)] = flat_values[:, source[filled]]
-    if variant == "B":
-        neighbour_means(values, filled, mask, window)
-    if inplace:
-        image.filled[...] = filled
-        filled = image.filled
-    mask |= filled
-    return RangeImage(values=values, mask=mask, filled=filled, labels=labels)
+    flat_values[:, fill.filled.reshape(-1)] = flat_values[:, fill.source[fill.filled]]
+    fill.average(values)
+    mask |= fill.filled
+    return RangeImage(values=values, mask=mask, filled=fill.filled, labels=labels)
 
 
 def network_input(
     points: np.ndarray,
     projection: Projection,
     normalization: Normalization,
-    source: np.ndarray | None = None,
+    fill: KnniFill | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(tensor, range_image)``: the (6, H, W) float32 model input and the (H, W) range image,
     gathered straight from the points (Sec. normalization; RangeNet++ input convention).
 
-    Each pixel shows its owning point or, where :func:`knni_sources` filled it (``source``
-    given), its source pixel's point. The 5 channels are ``(value - mean) / std`` of
+    Each pixel shows its owning point or, where :func:`knni_fill` filled it (``fill`` given),
+    its source pixel's point (variant B: the mean of its candidates, :meth:`KnniFill.average`). The 5 channels are ``(value - mean) / std`` of
     that point's (range, x, y, z, intensity), 0 where the pixel shows none; then the mask as
     0 / 1. No 5-channel image of raw values is made on the way (it would cost as much again).
     """
     points = _checked_points(points, projection, "network_input")
     height, width = projection.height, projection.width
-    if source is not None and source.shape != (height, width):
-        raise ValueError(f"network_input: source has shape {source.shape}, the image is {(height, width)}")
-    flat_source = _NO_SOURCE if source is None else source.reshape(-1)
+    if fill is not None and fill.source.shape != (height, width):
+        raise ValueError(f"network_input: the KNNI fill is {fill.source.shape}, the image {(height, width)}")
+    flat_source = _NO_SOURCE if fill is None else fill.source.reshape(-1)
     tensor = np.empty((len(INPUT_CHANNELS), height * width), dtype=np.float32)
     range_image = np.empty(height * width, dtype=np.float32)
     _gather(
@@ -339,4 +342,8 @@ def network_input(
         range_image,
         tensor,
     )
-    return tensor.reshape(len(INPUT_CHANNELS), height, width), range_image.reshape(height, width)
+    tensor, range_image = tensor.reshape(len(INPUT_CHANNELS), height, width), range_image.reshape(height, width)
+    if fill is not None:  # B: the mean of normalised values is (up to rounding) the normalised mean
+        fill.average(tensor)
+        fill.average(range_image[None])
+    return tensor, range_image

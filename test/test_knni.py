@@ -98,12 +98,6 @@ def test_build_range_image_rejects_raw_labels_with_instance_bits(kitti_sequence)
         build_range_image(scan.points, projection, scan.labels)
 
 
-def test_inplace_writes_into_the_given_arrays():
-    image = _row_image([4, 0, 6])
-    out = knni(image, 3, "A", inplace=True)
-    assert out.values is image.values and image.values[0, 0, 1] == 4 and image.mask.all()
-
-
 def test_real_scan_knni_fills_empty_pixels_from_row_neighbours(kitti_sequence):
     scan = SemanticKittiSequence(kitti_sequence, scans="0")[0]
     labels = dataset_config("semantickitti").classes.to_train(scan.labels)

@@ -13,7 +13,7 @@ from fmvnet_core.config import ConfigError, Normalization, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.projection import EMPTY, Projection
-from fmvnet_core.range_image import KNNI_VARIANTS, build_range_image, knni, knni_sources, network_input
+from fmvnet_core.range_image import KNNI_VARIANTS, build_range_image, knni, knni_fill, network_input
 from fmvnet_core.readers import DataError, read_nuscenes_scan
 
 
@@ -64,9 +64,9 @@ def test_network_input_normalises_each_pixels_point_and_zeroes_empty_ones():
     assert not tensor[:, 0, 1].any() and not tensor[:, 0, 3].any()
     assert range_image.tolist() == [[10, 0, 20, 0]]
     # KNNI: column 1 takes the nearer of its neighbours (point 0), column 3 wraps to column 0 / 2
-    source, filled = knni_sources(projection)
-    assert filled.tolist() == [[False, True, False, True]] and source[0, 1] == 0 and source[0, 3] == 0
-    filled_tensor, filled_range = network_input(points, projection, norm, source)
+    fill = knni_fill(projection)
+    assert fill.filled.tolist() == [[False, True, False, True]] and fill.source[0, 1] == 0 and fill.source[0, 3] == 0
+    filled_tensor, filled_range = network_input(points, projection, norm, fill)
     np.testing.assert_array_equal(filled_tensor[:, 0, 1], tensor[:, 0, 0])
     np.testing.assert_array_equal(filled_tensor[:, 0, 3], tensor[:, 0, 0])
     np.testing.assert_array_equal(filled_tensor[:, 0, ::2], tensor[:, 0, ::2])
