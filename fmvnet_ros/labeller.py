@@ -16,13 +16,13 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
-from fmvnet_core.rings import ring_indices
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
@@ -167,7 +167,7 @@ class ScanLabeller:
                                 fov_down_deg=self.sensor.fov_down_deg)
         )
         self.pipeline = self.sp_pipeline if config.projection == "sp" else Pipeline(config)
-        skewing_on = bool(params["skew.odometry_topic"])
+        skewing_on = self._skewing_on = bool(params["skew.odometry_topic"])
         self.settings = InputSettings(
             ring_field=str(params["ring_field"]),
             intensity_field=str(params["intensity_field"]),
@@ -215,21 +215,16 @@ class ScanLabeller:
         ``twist`` = (angular, linear velocity in the LiDAR frame) skews deskewed input back
         (sec:skew_the_deskewing_scans) before projection.
         """
-        start = time.perf_counter()
-        scan = read_scan(data, fields, width, height, point_step, row_step, is_bigendian, self.settings)
-        self._check_intensity(scan)
-        points = scan.points if twist is None else self._skewed(scan, twist)
-        converted = time.perf_counter()
-        pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
-        # RIG's azimuths are those of the points as received, not of skewed ones.
-        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None)
+        scan, pipeline, prepared, convert_ms = self._prepare(
+            data, fields, width, height, point_step, row_step, is_bigendian, twist
+        )
         inferred_start = time.perf_counter()
         label_image, confidence_image = self.engine.run(prepared.tensor)
         inferred = time.perf_counter()
         labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
         assigned = time.perf_counter()
         timings = {
-            "convert": (converted - start) * 1e3,
+            "convert": convert_ms,
             "project": sum(prepared.timings_ms[s] for s in ("rings", "project", "tensor")),
             "knni": prepared.timings_ms["knni"],
             "inference": (inferred - inferred_start) * 1e3,
@@ -237,18 +232,41 @@ class ScanLabeller:
         }
         return LabelledScan(scan, prepared, label_image, labels, confidence, timings)
 
+    def _prepare(
+        self,
+        data,
+        fields: tuple[pc.Field, ...],
+        width: int,
+        height: int,
+        point_step: int,
+        row_step: int,
+        is_bigendian: bool,
+        twist: tuple[np.ndarray, np.ndarray] | None,
+    ) -> tuple[InputScan, Pipeline, Prepared, float]:
+        """:meth:`label` up to the network input: (scan, its pipeline, prepared, convert ms)."""
+        start = time.perf_counter()
+        scan = read_scan(data, fields, width, height, point_step, row_step, is_bigendian, self.settings)
+        self._check_intensity(scan)
+        points = scan.points if twist is None else self._skewed(scan, twist)
+        convert_ms = (time.perf_counter() - start) * 1e3
+        pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
+        # RIG's azimuths are those of the points as received, not of skewed ones.
+        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None)
+        return scan, pipeline, prepared, convert_ms
+
     def warm_up(self) -> float:
         """Label one synthetic scan, so that the first real one pays for neither compiling (or
         loading from numba's cache) the per-point loops nor ONNX Runtime's first run.
 
         The scan: one ring per sensor ring, one point per image column, on a cylinder, in the
-        configured field names; where ring-less clouds go through RIG (``missing_ring: rig``),
-        RIG runs on it too. Returns the seconds it took.
+        configured field names; skewed by a small twist when skewing is on. Unless ring-less
+        clouds are rejected, the same scan without its ring field is then made ready for the
+        model too, down the path such clouds take (RIG or SP). Returns the seconds it took.
         """
         start = time.perf_counter()
         settings = self.settings
         rings = self.sensor.num_rings
-        columns = max(1, min(self.pipeline.config.width, settings.max_points // rings))
+        columns = max(1, min(self.pipeline.config.width, settings.max_points // rings, settings.max_ring_points))
         azimuth = np.tile(np.linspace(0.0, 2.0 * np.pi, columns, endpoint=False), rings)
         elevation = np.repeat(np.radians(np.linspace(self.sensor.fov_up_deg, self.sensor.fov_down_deg, rings)), columns)
         names = ("x", "y", "z", settings.intensity_field)
@@ -257,11 +275,14 @@ class ScanLabeller:
         cloud["y"] = WARM_UP_RANGE_M * np.cos(elevation) * np.sin(azimuth)
         cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
+        twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
         fields, point_step, data = pc.array_to_cloud(cloud)
-        result = self.label(data, tuple(fields), cloud.size, 1, point_step, cloud.size * point_step, False)
+        result = self.label(data, tuple(fields), cloud.size, 1, point_step, cloud.size * point_step, False, twist)
         write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
-        if settings.missing_ring == "rig":  # ring-less clouds go through RIG's loop too
-            ring_indices(np.stack([cloud["x"], cloud["y"], cloud["z"]], axis=1), max_rings=rings)
+        if settings.missing_ring != "reject":
+            ringless = repack_fields(cloud[list(names)])
+            fields, point_step, data = pc.array_to_cloud(ringless)
+            self._prepare(data, tuple(fields), ringless.size, 1, point_step, ringless.size * point_step, False, twist)
         return time.perf_counter() - start
 
     def _check_intensity(self, scan: InputScan) -> None:

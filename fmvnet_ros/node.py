@@ -290,9 +290,11 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of the ``fmvnet_node`` executable; returns 0 on SIGINT/SIGTERM, 1 on bad start-up."""
     rclpy.init(args=args)
     node = None
+    # Before the node's warm-up, so that its scan-sized blocks stay in the heap for real scans.
+    allocator = retain_freed_memory()
     try:
         node = FmvnetNode()
-        node.get_logger().info(retain_freed_memory())
+        node.get_logger().info(allocator)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
