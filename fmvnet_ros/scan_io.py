@@ -318,8 +318,9 @@ def write_labelled(
     record = np.dtype((np.void, scan.point_step))
     raw = np.ndarray((num_points,), dtype=record, buffer=buffer, strides=(layout.point_step,))
     raw[...] = scan.cloud.view(record)
-    _write_predictions(_every_point(scan, labels), _every_point(scan, confidence), packed_colors,
-                       out["rgb"].view(np.uint32), out["confidence"], out["label"])
+    valid = np.zeros(0, dtype=bool) if scan.valid is None else scan.valid
+    _write_predictions(labels, confidence, valid, packed_colors, out["rgb"].view(np.uint32), out["confidence"],
+                       out["label"])
     return layout, buffer
 
 
@@ -327,25 +328,26 @@ def write_labelled(
 def _write_predictions(
     labels: np.ndarray,
     confidence: np.ndarray,
+    valid: np.ndarray,
     packed_colors: np.ndarray,
     rgb: np.ndarray,
     out_confidence: np.ndarray,
     out_label: np.ndarray,
 ) -> None:
-    """The three new fields of every point in one pass over the interleaved output."""
-    for i in range(labels.shape[0]):
-        rgb[i] = packed_colors[labels[i]]
-        out_confidence[i] = confidence[i]
-        out_label[i] = labels[i]
-
-
-def _every_point(scan: InputScan, values: np.ndarray) -> np.ndarray:
-    """Per-pipeline-point values spread over all N points of the cloud, 0 at missing returns."""
-    if scan.valid is None:
-        return values
-    out = np.zeros(scan.valid.shape, dtype=values.dtype)
-    out[scan.valid] = values
-    return out
+    """The three new fields of every point in one pass over the interleaved output: ``labels``
+    and ``confidence`` are of the pipeline's points, the valid ones (``valid``, or every point
+    if it is empty); missing returns get label 0 and confidence 0."""
+    every_point = valid.shape[0] == 0
+    point = 0
+    for i in range(rgb.shape[0]):
+        if every_point or valid[i]:
+            label, score = labels[point], confidence[point]
+            point += 1
+        else:
+            label, score = 0, 0.0
+        rgb[i] = packed_colors[label]
+        out_confidence[i] = score
+        out_label[i] = label
 
 
 def filtered_mask(
