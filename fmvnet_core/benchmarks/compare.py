@@ -48,12 +48,9 @@ def load_other_pipeline(checkout: Path) -> ModuleType:
 
 
 def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list, repeats: int) -> dict[str, list[float]]:
-    """ms of every call on every input, ``repeats`` times, the calls alternating input by input
-    (after one untimed round), their order reversed every round: the call that runs second on
-    an input finds it in the cache, which is worth 10-15 % here."""
-    for item in inputs:
-        for call in calls.values():
-            call(item)
+    """ms of every call on every input, ``repeats`` times, the calls alternating input by input,
+    their order reversed every round: the call that runs second on an input finds it in the
+    cache, which is worth 10-15 % here. Warm the calls up first."""
     times: dict[str, list[float]] = {name: [] for name in calls}
     order = list(calls.items())
     for _ in range(repeats):
@@ -84,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     retain_freed_memory()
     this = Pipeline(PipelineConfig.from_dataset(sequence.dataset, width=args.width))
     that = other.Pipeline(other.PipelineConfig.from_dataset(sequence.dataset, width=args.width))
-    same = all(np.array_equal(this.preprocess(p).tensor, that.preprocess(p).tensor) for p in scans)
+    # Also the warm-up: every kernel of both is compiled (or loaded) before the timing.
+    same = all([np.array_equal(this.preprocess(p).tensor, that.preprocess(p).tensor) for p in scans])
     times = interleaved_ms({"this": this.preprocess, "other": that.preprocess}, scans, args.repeats)
     mine, theirs = (float(np.median(times[name])) for name in ("this", "other"))
     height = this.config.height

@@ -68,7 +68,7 @@ def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_off
     for index in range(len(sequence)):
         scan = sequence[index]
         number = sequence.scan_number(index)
-        source = f"{sequence.path}/velodyne/{scan.scan_id}.bin"
+        source = str(sequence.scan_path(index))
         points = scan.points
         if skew:
             points = skew_sequence_scan(points, poses, times, number, sensor.scan_period_s)

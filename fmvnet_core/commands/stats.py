@@ -53,10 +53,10 @@ def parse_widths(text: str) -> list[int]:
     return widths
 
 
-def compute(sequence: ScanSequence, widths: list[int], dataset: str | None = None) -> dict[str, Any]:
-    """The numbers of tab:su++_sp for ``sequence`` (classes and sensor of ``dataset``, default the
-    sequence's); SK settings need poses and times."""
-    config = dataset_config(dataset or sequence.dataset)
+def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
+    """The numbers of tab:su++_sp for ``sequence`` (classes and sensor of its dataset); SK
+    settings need poses and times."""
+    config = dataset_config(sequence.dataset)
     sensor = config.sensor
     classes = config.classes
     poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)

@@ -483,9 +483,8 @@ class Trainer:
         self.epoch_sums = {}
         if self.val_sequences and eval_every and (self.epoch % eval_every == 0 or self.epoch == self.epochs):
             matrix = self.evaluate(self.val_sequences)
-            metrics["val_miou"] = matrix.miou()
-            iou = matrix.iou()
-            metrics["val_iou"] = {self.classes.names[c]: float(iou[c]) for c in matrix.scored_classes}
+            scores = matrix.scores(self.classes.names)
+            metrics["val_miou"], metrics["val_iou"] = scores["miou"], scores["iou"]
             self.log(matrix.table(self.classes.names))
         self.history.append(metrics)
         self.log(
