@@ -1,4 +1,4 @@
-"""SemanticPOSS and nuScenes adapters behind the ScanSequence interface."""
+"""Dataset adapters behind the ScanSequence interface: SemanticPOSS, nuScenes, the simulator."""
 
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ from fmvnet_core.datasets.semanticposs import SemanticPossSequence, read_poss_ri
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.readers import DataError
 from fmvnet_core.training.data import RangeImageDataset
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _poss_sequence(root: Path, rings_cols: list[tuple[int, int]]) -> Path:
@@ -130,3 +132,74 @@ def test_scan_range_errors_name_the_option(tmp_path, nuscenes_scan):
         open_folder("nuscenes", nuscenes_scan.parent, "5-9", option="data.train[0].scans")
     with pytest.raises(DataError, match=r"^--scans 'a-b': expected A-B"):
         NuScenesSequence(nuscenes_scan.parent, scans="a-b")
+
+
+# -- the simulator as a dataset -------------------------------------------------------------
+def test_simulated_scans_are_deterministic_labelled_and_skewed(tmp_path):
+    from fmvnet_core.config import dataset_config
+    from fmvnet_core.datasets.simulated import SimulatedSequence
+    from fmvnet_core.simulator import MATERIALS
+
+    seq = SimulatedSequence([1000, 1001], scans_per_seed=1)
+    assert seq.dataset == "semantickitti" and seq.scan_ids == ["s1000_0", "s1001_0"] and seq.source_files(0) == []
+    first, again, other = seq[0], SimulatedSequence([1000])[0], seq[1]
+    assert np.array_equal(first.points, again.points) and np.array_equal(first.labels, again.labels)
+    assert first.points.shape != other.points.shape or not np.array_equal(first.points, other.points)
+    # Every point carries a SemanticKITTI raw id of one of the simulator's materials.
+    classes = dataset_config("semantickitti").classes
+    train = classes.to_train(first.labels)
+    assert train.min() > 0
+    assert {classes.names[i] for i in np.unique(train)} <= set(MATERIALS)
+    assert {"road", "building", "car", "vegetation"} <= {classes.names[i] for i in np.unique(train)}
+    assert first.ring_index is not None and first.ring_index.max() == 63
+    # points are the deskewed twin; raw_points the true raw sweep (the sensor moves 0.8 m a sweep).
+    raw = seq.raw_points(0)
+    assert raw.shape == first.points.shape and np.array_equal(raw[:, 3], first.points[:, 3])
+    assert 0.1 < np.abs(raw[:, :3] - first.points[:, :3]).max() < 1.0
+
+    # Through the training input path: *_sk takes the raw sweep as is, *_dsk the stored twin.
+    config = PipelineConfig.from_dataset("semantickitti", width=512)
+    sk = RangeImageDataset([seq], "su_sk_knni", config, cache_dir=tmp_path)
+    assert np.array_equal(sk._scan_points(0).points, raw)
+    dsk = RangeImageDataset([seq], "su_dsk", config)
+    assert np.array_equal(dsk._scan_points(0).points, first.points)
+    tensor, labels = sk.sample(0)
+    assert tensor.shape == (6, 64, 512) and set(np.unique(labels)) <= set(np.unique(train)) | {0}
+    # The cache is keyed on what the scan is made from (seed, scan, simulator code), not files.
+    keys = [sk.cache_key(i) for i in range(2)]
+    assert "files" not in keys[0] and keys[0]["source"]["seed"] == 1000 and keys[1]["source"]["seed"] == 1001
+    assert len(keys[0]["source"]["simulator"]) == 16
+    assert np.array_equal(sk.sample(0)[0], tensor)  # served from the cache, same image
+
+
+def test_simulated_training_entries_avoid_the_demo_seed():
+    import argparse
+
+    import yaml
+
+    from fmvnet_core.datasets.simulated import DEMO_SEED, SimulatedSequence, parse_seed_range
+    from fmvnet_core.training.trainer import open_sequences
+
+    with pytest.raises(DataError, match="demo"):
+        SimulatedSequence([DEMO_SEED, 1000])
+    with pytest.raises(DataError, match="seeds"):
+        parse_seed_range("10-2")
+    mixed = open_sequences("semantickitti", REPO / ".." / "shared" / "data" / "semantickitti",
+                           [{"simulated": {"seeds": "1000-1003", "scans": 2}, "repeat": 2}])
+    assert len(mixed) == 2 and mixed[0] is mixed[1] and len(mixed[0]) == 8
+    with pytest.raises(ValueError, match="SemanticKITTI"):
+        open_sequences("semanticposs", "/nonexistent", [{"simulated": {"seeds": "1000"}}])
+    # The demo's default seed is DEMO_SEED, and no shipped training config trains on it.
+    from fmvnet_ros.commands.demo import add_arguments
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).seed == DEMO_SEED
+    seen = 0
+    for path in sorted((REPO / "config" / "train").glob("*.yaml")):
+        for entry in yaml.safe_load(path.read_text())["data"].get("train", []):
+            if isinstance(entry, dict) and "simulated" in entry:
+                seeds = parse_seed_range(entry["simulated"]["seeds"])
+                assert DEMO_SEED not in seeds and min(seeds) >= 1000, path.name
+                seen += 1
+    assert seen >= 1

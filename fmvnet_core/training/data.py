@@ -21,7 +21,8 @@ through :class:`fmvnet_core.pipeline.Pipeline` (which runs RIG itself on points 
 then crop a random window of columns when training at a lower width. Samples without
 augmentation can be cached as ``.npz``; the cache key hashes the setting, the pipeline config,
 the crop-free sample identity and the size and mtime of every file the adapter reads the scan
-from (``source_files``), and is stored in the file and checked again on load, so a cache never
+from (``source_files``; for computed scans, the adapter's ``cache_identity``: the simulator's
+seed, scan and code version), and is stored in the file and checked again on load, so a cache never
 serves images made under other settings or from changed data.
 """
 
@@ -134,14 +135,17 @@ class RangeImageDataset(Dataset):
     def cache_key(self, item: int) -> dict:
         seq_index, index = self.items[item]
         sequence = self.sequences[seq_index]
-        return {
+        key = {
             "format": CACHE_FORMAT,
             "setting": self.setting.name,
             "pipeline": self.pipeline_config.to_dict(),
             "dataset": self.dataset,
             "scan": sequence.scan_ids[index],
-            "files": _file_stats(sequence.source_files(index)),
         }
+        # Computed scans (the simulator) have no files; they name what they are made from.
+        identity = getattr(sequence, "cache_identity", None)
+        key.update({"source": identity(index)} if identity is not None else {"files": _file_stats(sequence.source_files(index))})
+        return key
 
     def _image(self, points: LabelledPoints) -> tuple[np.ndarray, np.ndarray]:
         # Without rings (SU++, points as read: not augmented) the pipeline runs RIG itself and

@@ -43,10 +43,18 @@ def setting_pipeline_config(base: PipelineConfig, setting: Setting) -> PipelineC
 
 
 def scan_points(sequence: ScanSequence, index: int, setting: Setting) -> tuple[Scan, np.ndarray]:
-    """The scan and its points as the setting wants them (skewed for ``*_sk``)."""
+    """The scan and its points as the setting wants them (skewed for ``*_sk``).
+
+    Adapters that store deskewed scans (SemanticKITTI) are skewed with :mod:`fmvnet_core.skew`
+    from their poses and times; an adapter that has the true raw sweep offers
+    ``raw_points(index)`` (same point order as ``scan.points``), which ``*_sk`` then uses as is.
+    """
     scan = sequence[index]
     if not setting.skewed:
         return scan, scan.points
+    raw = getattr(sequence, "raw_points", None)
+    if raw is not None:  # the adapter has the true raw sweep (the simulator): no skew model needed
+        return scan, raw(index)
     poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)
     if poses is None or times is None:
         raise DataError(

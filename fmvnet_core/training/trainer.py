@@ -41,6 +41,7 @@ from .. import __version__
 from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
+from ..datasets.simulated import SimulatedSequence, parse_seed_range
 from ..metrics import ConfusionMatrix
 from ..models import create_model
 from ..pipeline import PipelineConfig
@@ -117,23 +118,43 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 
 
 def open_sequences(dataset: str, root: str | Path, entries: list, where: str = "data.train") -> list[ScanSequence]:
-    """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}`` or ``{split: name}``.
+    """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}``, ``{split: name}``
+    or ``{simulated: {seeds: "A-B", scans: K}}``; any entry may add ``repeat: R``.
 
     SemanticKITTI / SemanticPOSS read ``<root>/sequences/NN``; a split name expands to the
     sequences of ``config/datasets/<dataset>.yaml``. nuScenes takes ``{split: name, version: ...}``.
-    ``where`` names the config list, for error messages.
+    ``simulated`` (SemanticKITTI only) is :class:`~fmvnet_core.datasets.simulated.SimulatedSequence`:
+    K sweeps of each seed's simulated street (optional ``speed_mps``, ``yaw_rate``); the demo's
+    seed is refused. ``repeat: R`` lists the entry's sequences R times (each copy augmented
+    apart), to weigh a few real scans against many simulated ones. ``where`` names the config
+    list, for error messages.
     """
     root = Path(root)
     out: list[ScanSequence] = []
     for position, entry in enumerate(entries):
         entry = {"sequence": entry} if isinstance(entry, str) else dict(entry)
         option = f"{where}[{position}].scans"
-        if dataset == "nuscenes":
+        repeat = int(entry.pop("repeat", 1))
+        if repeat < 1:
+            raise ValueError(f"{where}[{position}].repeat must be >= 1, got {repeat}")
+        if "simulated" in entry:
+            if dataset != "semantickitti":
+                raise ValueError(f"{where}[{position}]: simulated scans carry SemanticKITTI labels, not {dataset}")
+            sim = dict(entry["simulated"])
+            unknown = set(sim) - {"seeds", "scans", "speed_mps", "yaw_rate"}
+            if unknown or "seeds" not in sim:
+                raise ValueError(f"{where}[{position}].simulated: needs seeds; unknown keys {sorted(unknown)}")
+            sequences: list[ScanSequence] = [SimulatedSequence(
+                parse_seed_range(sim["seeds"], f"{where}[{position}].simulated.seeds"), int(sim.get("scans", 1)),
+                float(sim.get("speed_mps", 8.0)), float(sim.get("yaw_rate", 0.0)), option=f"{where}[{position}].simulated",
+            )]
+        elif dataset == "nuscenes":
             version = entry.get("version", "v1.0-trainval")
-            out.append(open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split")))
-            continue
-        names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
-        out += [open_folder(dataset, root / "sequences" / name, entry.get("scans"), option=option) for name in names]
+            sequences = [open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split"))]
+        else:
+            names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
+            sequences = [open_folder(dataset, root / "sequences" / name, entry.get("scans"), option=option) for name in names]
+        out += sequences * repeat
     return out
 
 
@@ -335,7 +356,8 @@ class Trainer:
 
     def training_data(self) -> str:
         scans = ", ".join(
-            f"{getattr(s, 'path', s.dataset)} [{s.scan_ids[0]}..{s.scan_ids[-1]}]" for s in self.train_set.sequences
+            f"{getattr(s, 'description', None) or getattr(s, 'path', s.dataset)} [{s.scan_ids[0]}..{s.scan_ids[-1]}]"
+            for s in self.train_set.sequences
         )
         return (
             f"{self.dataset_name}: {len(self.train_set)} scans ({scans}); setting {self.setting.name}; "
