@@ -25,7 +25,13 @@ setup(
     # rclpy and the message packages come from the ROS distribution on a robot (colcon) and
     # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
     # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.compiled).
-    install_requires=["numpy", "numba", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags"],
+    # onnxruntime >= 1.23 loads plugin execution providers; the OpenVINO one (wheels for x86-64
+    # Linux and Windows only) runs Fast FMVNet several times faster than ONNX Runtime's own CPU
+    # kernels (bf16 on CPUs that have it), so it comes by default where it exists.
+    install_requires=[
+        "numpy", "numba", "onnxruntime>=1.23", "pyyaml", "mcap", "mcap-ros2-support", "rosbags",
+        "onnxruntime-ep-openvino; platform_machine == 'x86_64' and sys_platform == 'linux'",
+    ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],

@@ -11,12 +11,13 @@ The graph has one input ``range_image`` (B, 6, H, W) float32 and three outputs: 
 
 from __future__ import annotations
 
+import importlib
 import json
 import logging
 import os
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import onnxruntime as ort
@@ -30,22 +31,6 @@ METADATA_KEY = "fmvnet"
 METADATA_FORMAT = 1
 INPUT_NAME = "range_image"
 OUTPUT_NAMES = ("label", "confidence", "logits")
-
-# Preference order; the first one this onnxruntime build offers wins, CPU always last.
-PROVIDER_PREFERENCE = (
-    "TensorrtExecutionProvider",
-    "CUDAExecutionProvider",
-    "OpenVINOExecutionProvider",
-    "CPUExecutionProvider",
-)
-_PROVIDER_ALIASES = {
-    "tensorrt": "TensorrtExecutionProvider",
-    "trt": "TensorrtExecutionProvider",
-    "cuda": "CUDAExecutionProvider",
-    "openvino": "OpenVINOExecutionProvider",
-    "cpu": "CPUExecutionProvider",
-}
-
 
 class ModelError(RuntimeError):
     """A model file is missing, is not ONNX, lacks fmvnet metadata, or cannot run the input."""
@@ -128,20 +113,26 @@ class ModelMetadata:
         return np.asarray(self.colors, dtype=np.uint8).reshape(self.num_classes, 3)
 
 
+
 def read_metadata(path: str | os.PathLike) -> ModelMetadata:
     """The metadata of an ONNX model file, without building an inference engine."""
-    return _open_session(Path(path), ort.SessionOptions(), ["CPUExecutionProvider"])[1]
+    path = Path(path)
+    return _checked_metadata(path, _load(path, lambda source: ort.InferenceSession(
+        source, providers=["CPUExecutionProvider"])))
 
 
-def _open_session(
-    path: Path, options: ort.SessionOptions, providers: list[Any]
-) -> tuple[ort.InferenceSession, ModelMetadata]:
+def _load(path: Path, make: Callable[[str], ort.InferenceSession]) -> ort.InferenceSession:
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
     try:
-        session = ort.InferenceSession(str(path), sess_options=options, providers=providers)
+        return make(str(path))
+    except ProviderUnavailable:
+        raise
     except Exception as err:  # onnxruntime raises its own exception types (InvalidProtobuf, Fail...)
         raise ModelError(f"{path}: not a loadable ONNX model: {err}") from err
+
+
+def _checked_metadata(path: Path, session: ort.InferenceSession) -> ModelMetadata:
     props = session.get_modelmeta().custom_metadata_map
     if METADATA_KEY not in props:
         raise ModelError(
@@ -158,73 +149,247 @@ def _open_session(
             f"{path}: graph must have input {INPUT_NAME!r} and outputs {OUTPUT_NAMES[:2]}, has inputs "
             f"{[i.name for i in session.get_inputs()]} and outputs {sorted(names)}"
         )
-    return session, metadata
+    return metadata
 
 
-def resolve_providers(requested: list[str] | tuple[str, ...] | None) -> list[str]:
-    """The requested providers (full or short names) this build offers, in order, CPU last.
+# -- execution providers and precisions --------------------------------------------------------
+#: Precisions a provider can run an fp32 model file in (``precision`` of the node and commands).
+RUNTIME_PRECISIONS = ("fp32", "bf16", "fp16")
+PRECISION_CHOICES = ("auto", *RUNTIME_PRECISIONS)
+#: ``precision: auto`` takes a reduced precision only where its labels agreed with fp32 on at
+#: least this share of the valid pixels of real scans (recorded by ``fmvnet export``).
+MIN_RUNTIME_AGREEMENT = 0.99
 
-    Each unavailable one is logged as a warning naming what is available instead.
+
+class ProviderUnavailable(ModelError):
+    """An execution provider is not installed, not in this onnxruntime build, or cannot run here."""
+
+
+@dataclass(frozen=True)
+class Provider:
+    """An execution provider as the engine uses it.
+
+    ``precisions`` are those it runs an fp32 file in, in the order ``precision: auto`` tries
+    them: reduced precisions before fp32 where they are faster, after it where they are not
+    (OpenVINO's fp16 on a CPU is emulated and slower than fp32, so auto never picks it there).
+    ``plugin`` is the Python package of a plugin execution-provider library (ONNX Runtime's
+    EP-library API: ``register_execution_provider_library`` + ``add_provider_for_devices``).
     """
-    available = ort.get_available_providers()
-    wanted = [_PROVIDER_ALIASES.get(p.lower(), p) for p in (requested or PROVIDER_PREFERENCE)]
-    chosen = []
-    for provider in wanted:
-        if provider in available:
-            if provider not in chosen:
-                chosen.append(provider)
-        elif requested:  # only complain about what the caller asked for explicitly
-            log.warning(
-                "execution provider %s is not available in this onnxruntime build (available: %s); falling back",
-                provider,
-                ", ".join(available),
-            )
-    if "CPUExecutionProvider" not in chosen:
-        chosen.append("CPUExecutionProvider")
+
+    name: str
+    short: str
+    precisions: tuple[str, ...]
+    install: str
+    plugin: str | None = None
+
+
+PROVIDERS: tuple[Provider, ...] = (
+    Provider("TensorrtExecutionProvider", "tensorrt", ("fp16", "fp32"), "onnxruntime-gpu with TensorRT"),
+    Provider("CUDAExecutionProvider", "cuda", ("fp32",), "onnxruntime-gpu"),
+    Provider("OpenVINOExecutionProvider", "openvino", ("bf16", "fp32", "fp16"), "onnxruntime-ep-openvino",
+             plugin="onnxruntime_ep_openvino"),
+    Provider("CPUExecutionProvider", "cpu", ("fp32",), "onnxruntime"),
+)
+_BY_NAME = {key: p for p in PROVIDERS for key in (p.name.lower(), p.short)}
+_OPENVINO_HINT = {"fp32": "f32", "bf16": "bf16", "fp16": "f16"}
+
+
+def provider(name: str) -> Provider:
+    """The provider of a full (``CUDAExecutionProvider``) or short (``cuda``) name, any case."""
+    found = _BY_NAME.get(name.lower()) or _BY_NAME.get(name.lower().removesuffix("executionprovider"))
+    if found is None:
+        raise ValueError(
+            f"unknown execution provider {name!r}; known: "
+            + ", ".join(f"{p.short} ({p.name})" for p in PROVIDERS)
+        )
+    return found
+
+
+def resolve_providers(requested: list[str] | tuple[str, ...] | None) -> list[Provider]:
+    """The providers to try, in order: ``None`` or ``["auto"]`` -> TensorRT, CUDA, OpenVINO, CPU;
+    else the named ones (an unknown name is a ValueError), CPU appended as the last resort."""
+    if not requested or [r.lower() for r in requested] == ["auto"]:
+        return list(PROVIDERS)
+    chosen: list[Provider] = []
+    for name in requested:
+        found = provider(name)
+        if found not in chosen:
+            chosen.append(found)
+    if PROVIDERS[-1] not in chosen:
+        chosen.append(PROVIDERS[-1])
     return chosen
 
 
+def _plugin_devices(spec: Provider) -> list[Any]:
+    """The CPU devices of a plugin provider, registering its library on first use in the process."""
+    devices = [d for d in ort.get_ep_devices() if d.ep_name == spec.name]
+    if not devices:
+        try:
+            library = importlib.import_module(str(spec.plugin)).get_library_path()
+        except ImportError as err:
+            raise ProviderUnavailable(f"not installed (pip install {spec.install})") from err
+        try:
+            ort.register_execution_provider_library(spec.name, library)
+        except Exception as err:  # an onnxruntime too old for the plugin, or a broken library
+            raise ProviderUnavailable(f"its plugin library {library} did not load: {err}") from err
+        devices = [d for d in ort.get_ep_devices() if d.ep_name == spec.name]
+    cpu = [d for d in devices if d.device.type == ort.OrtHardwareDeviceType.CPU]
+    if not cpu:
+        raise ProviderUnavailable("its plugin lists no CPU device")
+    return cpu[:1]
+
+
+def precision_problem(spec: Provider, precision: str) -> str | None:
+    """Why ``spec`` cannot run ``precision`` on this machine, or None when it can."""
+    if precision not in spec.precisions:
+        return f"runs fp32 files in {', '.join(spec.precisions)} only, not {precision}"
+    if spec.short == "openvino" and precision == "bf16":
+        try:
+            capabilities = str(_plugin_devices(spec)[0].ep_metadata.get("OPTIMIZATION_CAPABILITIES", ""))
+        except ProviderUnavailable:
+            return None  # the classic onnxruntime-openvino build: no device list to ask
+        if "BF16" not in capabilities.split():
+            return "this CPU has no bf16 support (OpenVINO capabilities: " + capabilities + ")"
+    return None
+
+
+def recorded_agreement(metadata: ModelMetadata, provider_name: str, precision: str) -> float | None:
+    """Label agreement with fp32 that ``fmvnet export`` measured for a provider and precision."""
+    for entry in metadata.verification.get("runtime", ()):
+        if entry.get("provider") == provider_name and entry.get("precision") == precision:
+            return float(entry["argmax_agreement"])
+    return None
+
+
+def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) -> tuple[str, list[str]]:
+    """The precision to run ``metadata``'s model on ``spec`` in, and why faster ones were passed over.
+
+    A file exported in fp16 or int8 runs as exported. For an fp32 file, an explicit precision
+    must be one the provider offers; ``auto`` takes the first of the provider's precisions that
+    is fp32 or whose recorded agreement with fp32 reaches :data:`MIN_RUNTIME_AGREEMENT`.
+    """
+    if requested not in PRECISION_CHOICES:
+        raise ValueError(f"precision must be one of {', '.join(PRECISION_CHOICES)}, got {requested!r}")
+    if metadata.precision != "fp32":
+        if requested not in ("auto", metadata.precision):
+            raise ModelError(f"the model file is {metadata.precision} already; precision {requested} applies "
+                             "to fp32 files only (use precision: auto)")
+        return metadata.precision, []
+    if requested != "auto":
+        problem = precision_problem(spec, requested)
+        if problem:
+            raise ProviderUnavailable(problem)
+        return requested, []
+    passed_over = []
+    for precision in spec.precisions:
+        if precision == "fp32":
+            return precision, passed_over
+        problem = precision_problem(spec, precision)
+        agreement = recorded_agreement(metadata, spec.name, precision)
+        if problem is None and agreement is None:
+            problem = "not verified on real scans at export (re-export with this provider installed)"
+        elif problem is None and agreement < MIN_RUNTIME_AGREEMENT:
+            problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
+        if problem is None:
+            return precision, passed_over
+        passed_over.append(f"{precision}: {problem}")
+    raise AssertionError(f"{spec.name} lists no fp32")  # every provider runs fp32
+
+
+def create_session(
+    model: str | bytes, spec: Provider, precision: str, threads: int | None = None
+) -> ort.InferenceSession:
+    """An ONNX Runtime session of ``model`` (a path or the serialised graph) on ``spec``, CPU
+    taking whatever it does not run; ``precision`` as :func:`choose_precision` chose it."""
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # Idle intra-op threads otherwise spin after every run and take the CPU from the
+    # pre- and post-processing that follows.
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    entry_options = _provider_options(spec, precision, threads)
+    if spec.plugin and spec.name not in _classic_providers():
+        options.add_provider_for_devices(_plugin_devices(spec), entry_options)
+        return ort.InferenceSession(model, sess_options=options)
+    if spec.name not in ort.get_available_providers():
+        raise ProviderUnavailable(f"not in this onnxruntime build (install {spec.install})")
+    entries: list[Any] = [(spec.name, entry_options)]
+    if spec is not PROVIDERS[-1]:
+        entries.append("CPUExecutionProvider")
+    return ort.InferenceSession(model, sess_options=options, providers=entries)
+
+
+def _classic_providers() -> set[str]:
+    """Providers built into this onnxruntime (a plugin's registered name is listed too: not counted)."""
+    registered = {d.ep_name for d in ort.get_ep_devices()}
+    return {p for p in ort.get_available_providers() if p not in registered or p == "CPUExecutionProvider"}
+
+
+def _provider_options(spec: Provider, precision: str, threads: int | None) -> dict[str, str]:
+    if spec.short == "openvino":
+        config: dict[str, str] = {"PERFORMANCE_HINT": "LATENCY"}
+        if precision in _OPENVINO_HINT:  # an fp16 / int8 file keeps OpenVINO's own choice
+            config["INFERENCE_PRECISION_HINT"] = _OPENVINO_HINT[precision]
+        if threads is not None:
+            config["INFERENCE_NUM_THREADS"] = str(threads)
+        entry = {"load_config": json.dumps({"CPU": config})}
+        if spec.name in _classic_providers():  # the plugin takes its device from the device list
+            entry["device_type"] = "CPU"
+        return entry
+    if spec.short == "tensorrt":
+        cache = Path(os.environ.get("FMVNET_TRT_CACHE", Path.home() / ".cache" / "fmvnet" / "tensorrt"))
+        return {"trt_engine_cache_enable": "True", "trt_engine_cache_path": str(cache),
+                "trt_fp16_enable": str(precision == "fp16")}
+    return {}
+
+
 class InferenceEngine:
-    """Runs an exported model on one range-image tensor at a time."""
+    """Runs an exported model on one range-image tensor at a time.
+
+    ``providers`` None (or ``["auto"]``) tries TensorRT, CUDA, OpenVINO and CPU in turn and keeps
+    the first that loads and runs the model; the others' reasons are in ``skipped`` and logged.
+    """
 
     def __init__(
         self,
         path: str | os.PathLike,
         providers: list[str] | tuple[str, ...] | None = None,
         threads: int | None = None,
+        precision: str = "auto",
     ) -> None:
         self.path = Path(path)
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        # Idle intra-op threads otherwise spin after every run and take the CPU from the
-        # pre- and post-processing that follows (measured in the node: NLA 77 -> 177 ms).
-        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        if threads is not None:
-            if threads < 1:
-                raise ValueError(f"threads must be >= 1, got {threads}")
-            options.intra_op_num_threads = threads
-            options.inter_op_num_threads = 1
-        chosen = resolve_providers(providers)
-        self._session, self.metadata = _open_session(self.path, options, [self._provider_entry(p) for p in chosen])
-        self.providers = list(self._session.get_providers())
-        if self.providers[0] != chosen[0]:
-            log.warning(
-                "execution provider %s failed to initialise for %s; running on %s",
-                chosen[0],
-                self.path.name,
-                self.providers[0],
-            )
-        log.info("model %s (%s, %s) on %s", self.path.name, self.metadata.architecture, self.metadata.precision,
-                 ", ".join(self.providers))
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        if precision not in PRECISION_CHOICES:
+            raise ValueError(f"precision must be one of {', '.join(PRECISION_CHOICES)}, got {precision!r}")
+        self.metadata = read_metadata(self.path)
         height, width = int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"])
-        self.run(np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32))  # warm-up
-
-    def _provider_entry(self, provider: str) -> str | tuple[str, dict[str, Any]]:
-        if provider == "TensorrtExecutionProvider":
-            cache = Path(os.environ.get("FMVNET_TRT_CACHE", Path.home() / ".cache" / "fmvnet" / "tensorrt"))
-            # no trt_fp16_enable: TensorRT keeps the precision the file was exported and verified in
-            return provider, {"trt_engine_cache_enable": True, "trt_engine_cache_path": str(cache)}
-        return provider
+        warmup = np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32)
+        self.skipped: list[str] = []
+        for spec in resolve_providers(providers):
+            try:
+                self.precision, passed_over = choose_precision(spec, precision, self.metadata)
+                self._session = _load(self.path, lambda source: create_session(source, spec, self.precision, threads))
+                self.run(warmup)
+            except ModelError as err:  # ProviderUnavailable included
+                self.skipped.append(f"{spec.name}: {err}")
+                continue
+            self.provider = spec.name
+            break
+        else:
+            raise ModelError(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
+        self.providers = list(self._session.get_providers())
+        self.passed_over = passed_over
+        explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
+        for reason in self.skipped:
+            log.log(logging.WARNING if explicit else logging.INFO, "execution provider skipped: %s", reason)
+        log.info("model %s (%s, %s file) on %s in %s%s", self.path.name, self.metadata.architecture,
+                 self.metadata.precision, self.provider, self.precision,
+                 f" (passed over {'; '.join(passed_over)})" if passed_over else "")
 
     @property
     def pipeline_config(self) -> PipelineConfig:
@@ -242,5 +407,8 @@ class InferenceEngine:
                     f"{tensor.shape[1]}x{tensor.shape[2]}"
                 )
         batch = np.ascontiguousarray(tensor, dtype=np.float32)[None]
-        label, confidence = self._session.run(list(OUTPUT_NAMES[:2]), {INPUT_NAME: batch})
+        try:
+            label, confidence = self._session.run(list(OUTPUT_NAMES[:2]), {INPUT_NAME: batch})
+        except Exception as err:  # onnxruntime's own types: a graph whose shape disagrees with its metadata
+            raise ModelError(f"{self.path.name} failed to run a {tensor.shape[1]}x{tensor.shape[2]} input: {err}") from err
         return label[0].astype(np.uint16), confidence[0]

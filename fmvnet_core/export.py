@@ -47,7 +47,18 @@ from torch import nn
 from fmvnet_core import __version__
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
+from fmvnet_core.engine import (
+    INPUT_NAME,
+    METADATA_KEY,
+    MIN_RUNTIME_AGREEMENT,
+    OUTPUT_NAMES,
+    PROVIDERS,
+    ModelError,
+    ModelMetadata,
+    create_session,
+    precision_problem,
+)
+from fmvnet_core.range_image import INPUT_CHANNELS
 from fmvnet_core.models import FMVNet, create_model
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
 
@@ -97,13 +108,23 @@ class Verification:
     max_abs_logit: float
     argmax_agreement: float
     passed: bool
+    # Reduced runtime precisions (``precision: auto`` of the engine) on the providers found here:
+    # {"provider", "precision", "argmax_agreement" (over valid pixels, vs torch fp32), "passed"}.
+    runtime: tuple[dict[str, Any], ...] = ()
 
     def summary(self) -> str:
-        return (
+        lines = [
             f"{self.precision}: {len(self.scans)} scans ({', '.join(self.scans)}), max |dlogit| "
             f"{self.max_abs_dlogit:.3g} (largest |logit| {self.max_abs_logit:.3g}), argmax agreement "
             f"{100 * self.argmax_agreement:.3f} % -> {'pass' if self.passed else 'FAIL'}"
-        )
+        ]
+        lines += [
+            f"runtime {r['precision']} on {r['provider']}: labels agree with fp32 on "
+            f"{100 * r['argmax_agreement']:.3f} % of valid pixels -> "
+            f"{'usable by precision: auto' if r['passed'] else 'not used by precision: auto'}"
+            for r in self.runtime
+        ]
+        return "\n".join(lines)
 
 
 def load_checkpoint(path: str | os.PathLike) -> tuple[FMVNet, dict[str, Any]]:
@@ -201,6 +222,35 @@ def verify(
     return Verification(precision, tuple(scan_ids), max_d, max_logit, agreement, bool(passed))
 
 
+def verify_runtime_precisions(
+    onnx_bytes: bytes, reference: list[np.ndarray], tensors: list[np.ndarray]
+) -> tuple[dict[str, Any], ...]:
+    """Label agreement with torch fp32, over the valid pixels of the given real scans, of every
+    reduced precision ``precision: auto`` could pick on each provider available here."""
+    mask = INPUT_CHANNELS.index("mask")
+    results = []
+    for spec in PROVIDERS:
+        for precision in spec.precisions[: spec.precisions.index("fp32")]:
+            try:
+                problem = precision_problem(spec, precision)
+                if problem:
+                    raise ModelError(problem)
+                session = create_session(onnx_bytes, spec, precision)
+                labels = [session.run(["label"], {INPUT_NAME: t[None]})[0][0] for t in tensors]
+            except Exception as err:  # not installed here, or onnxruntime's own errors: not verified
+                log.info("runtime %s on %s not verified: %s", precision, spec.name, err)
+                continue
+            agree = total = 0
+            for label, tensor, ref in zip(labels, tensors, reference):
+                valid = tensor[mask] > 0
+                agree += int((label[valid] == ref.argmax(axis=0)[valid]).sum())
+                total += int(valid.sum())
+            agreement = agree / max(total, 1)
+            results.append({"provider": spec.name, "precision": precision, "argmax_agreement": agreement,
+                            "passed": agreement >= MIN_RUNTIME_AGREEMENT})
+    return tuple(results)
+
+
 class _CalibrationReader:
     """onnxruntime ``CalibrationDataReader`` over network inputs of real scans."""
 
@@ -293,10 +343,13 @@ def export_model(
         onnx.checker.check_model(graph, full_check=True)
         reference = _torch_logits(model, verify_tensors)
         result = verify(graph.SerializeToString(), reference, verify_tensors, verify_ids, metadata.precision)
-        log.info("export verification %s", result.summary())
         if not result.passed:
             raise ExportError(f"ONNX model disagrees with torch: {result.summary()} (thresholds "
                               f"{THRESHOLDS[metadata.precision]})")
+        if metadata.precision == "fp32":
+            runtime = verify_runtime_precisions(graph.SerializeToString(), reference, verify_tensors)
+            result = replace(result, runtime=runtime)
+        log.info("export verification %s", result.summary())
         metadata = replace(metadata, verification=asdict(result))
         del graph.metadata_props[:]
         graph.metadata_props.add(key=METADATA_KEY, value=metadata.to_json())

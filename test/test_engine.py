@@ -24,6 +24,8 @@ from fmvnet_core.engine import (
     ModelError,
     ModelMetadata,
     read_metadata,
+    choose_precision,
+    provider,
     resolve_providers,
 )
 from fmvnet_core.pipeline import PipelineConfig
@@ -105,9 +107,10 @@ def model_path(tmp_path, weights):
     return path
 
 
-def test_run_gives_argmax_labels_and_max_softmax(model_path, weights):
+@pytest.mark.parametrize("providers", [["cpu"], None])
+def test_run_gives_argmax_labels_and_max_softmax(model_path, weights, providers):
     weight, bias = weights
-    engine = InferenceEngine(model_path, threads=1)
+    engine = InferenceEngine(model_path, providers, threads=1)
     tensor = np.random.default_rng(0).normal(size=(6, HEIGHT, WIDTH)).astype(np.float32)
     label, confidence = engine.run(tensor)
     expected_label, expected_confidence = reference(weight, bias, tensor)
@@ -116,7 +119,53 @@ def test_run_gives_argmax_labels_and_max_softmax(model_path, weights):
     np.testing.assert_array_equal(label, expected_label)
     np.testing.assert_allclose(confidence, expected_confidence, rtol=1e-5)
     assert engine.metadata == metadata()
-    assert engine.providers == ["CPUExecutionProvider"]
+    assert engine.precision == "fp32"  # nothing recorded for this graph: auto keeps fp32
+    if providers == ["cpu"]:
+        assert engine.providers == ["CPUExecutionProvider"]
+
+
+def test_auto_takes_openvino_where_its_plugin_is_installed(model_path, caplog):
+    pytest.importorskip("onnxruntime_ep_openvino", reason="the OpenVINO plugin is installed on x86-64 Linux only")
+    with caplog.at_level(logging.INFO, logger="fmvnet_core.engine"):
+        engine = InferenceEngine(model_path)
+    assert engine.provider == "OpenVINOExecutionProvider"
+    assert engine.providers[0] == "OpenVINOExecutionProvider"
+    assert engine.skipped == [
+        "TensorrtExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu with TensorRT)",
+        "CUDAExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu)",
+    ]
+    assert engine.passed_over == ["bf16: not verified on real scans at export (re-export with this provider installed)"]
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("on OpenVINOExecutionProvider in fp32" in m for m in messages)
+    assert sum("execution provider skipped" in m for m in messages) == 2
+
+
+def test_auto_precision_follows_the_agreement_recorded_at_export():
+    openvino = provider("openvino")
+    def recorded(agreement: float) -> ModelMetadata:
+        return metadata(verification={"runtime": [
+            {"provider": openvino.name, "precision": "bf16", "argmax_agreement": agreement, "passed": True}]})
+    assert choose_precision(openvino, "auto", recorded(0.995))[0] in ("bf16", "fp32")  # fp32 where no bf16 CPU
+    low, why = choose_precision(openvino, "auto", recorded(0.98))
+    assert low == "fp32" and why == ["bf16: labels agreed with fp32 on 98.00 % < 99 %"]
+    assert choose_precision(provider("cpu"), "auto", recorded(0.995)) == ("fp32", [])
+    assert choose_precision(openvino, "fp16", recorded(0.5)) == ("fp16", [])  # explicit: the user's choice
+    assert choose_precision(openvino, "auto", metadata(precision="int8")) == ("int8", [])
+    with pytest.raises(ModelError, match="the model file is int8 already; precision bf16 applies to fp32 files"):
+        choose_precision(openvino, "bf16", metadata(precision="int8"))
+    with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16, fp16, got 'fp8'"):
+        choose_precision(openvino, "fp8", metadata())
+
+
+def test_a_precision_no_provider_offers_is_refused_naming_each(model_path):
+    with pytest.raises(ModelError, match="no execution provider could run it: CPUExecutionProvider: runs fp32 "
+                                         "files in fp32 only, not bf16"):
+        InferenceEngine(model_path, providers=["cpu"], precision="bf16")
+
+
+def test_an_unknown_provider_name_is_an_error(model_path):
+    with pytest.raises(ValueError, match=r"unknown execution provider 'FooExecutionProvider'; known: tensorrt"):
+        InferenceEngine(model_path, providers=["FooExecutionProvider"])
 
 
 def test_pipeline_config_comes_from_the_metadata(model_path):
@@ -173,14 +222,17 @@ def test_unavailable_provider_falls_back_to_cpu_with_a_log_line(model_path, capl
         engine = InferenceEngine(model_path, providers=["TensorrtExecutionProvider", "cuda"])
     assert engine.providers == ["CPUExecutionProvider"]
     messages = [r.getMessage() for r in caplog.records]
-    assert any("TensorrtExecutionProvider is not available" in m and "falling back" in m for m in messages)
-    assert any("CUDAExecutionProvider is not available" in m for m in messages)
+    assert "execution provider skipped: TensorrtExecutionProvider: not in this onnxruntime build (install " \
+           "onnxruntime-gpu with TensorRT)" in messages
+    assert "execution provider skipped: CUDAExecutionProvider: not in this onnxruntime build (install " \
+           "onnxruntime-gpu)" in messages
 
 
 def test_default_preference_takes_what_is_available_quietly(caplog):
     with caplog.at_level(logging.WARNING, logger="fmvnet_core.engine"):
         chosen = resolve_providers(None)
-    assert chosen[-1] == "CPUExecutionProvider"
+    assert [p.short for p in chosen] == ["tensorrt", "cuda", "openvino", "cpu"]
+    assert [p.name for p in resolve_providers(["CUDA", "cuda"])] == ["CUDAExecutionProvider", "CPUExecutionProvider"]
     assert not caplog.records
 
 

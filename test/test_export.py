@@ -14,7 +14,16 @@ import pytest
 import torch
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import INPUT_NAME, InferenceEngine, ModelError, read_metadata
+from fmvnet_core.engine import (
+    INPUT_NAME,
+    MIN_RUNTIME_AGREEMENT,
+    InferenceEngine,
+    ModelError,
+    create_session,
+    precision_problem,
+    provider,
+    read_metadata,
+)
 from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet, create_model
 from fmvnet_core.pipeline import PipelineConfig
@@ -98,9 +107,36 @@ def test_checkpoint_export_carries_everything_the_node_needs(exported, checkpoin
 
 
 @pytest.mark.slow
+def test_runtime_bf16_is_verified_on_the_real_scans_and_auto_follows_it(exported, checkpoint, kitti_sequence):
+    pytest.importorskip("onnxruntime_ep_openvino", reason="the OpenVINO plugin is installed on x86-64 Linux only")
+    openvino = provider("openvino")
+    if precision_problem(openvino, "bf16"):
+        pytest.skip(f"OpenVINO has no bf16 here: {precision_problem(openvino, 'bf16')}")
+    [entry] = [r for r in read_metadata(exported).verification["runtime"] if r["provider"] == openvino.name]
+    assert entry["precision"] == "bf16"
+    # Recompute: OpenVINO bf16 labels against torch fp32 argmax on the valid pixels of scans 0-2.
+    model = load_checkpoint(checkpoint)[0]
+    session = create_session(str(exported), openvino, "bf16")
+    _, tensors = scan_tensors(kitti_sequence, pipeline_at(512), "0-2")
+    agree = total = 0
+    for tensor in tensors:
+        label = session.run(["label"], {INPUT_NAME: tensor[None]})[0][0]
+        with torch.no_grad():
+            expected = model(torch.from_numpy(tensor)[None])[0].argmax(0).numpy()
+        valid = tensor[5] > 0
+        agree += int((label[valid] == expected[valid]).sum())
+        total += int(valid.sum())
+    assert entry["argmax_agreement"] == pytest.approx(agree / total, abs=1e-6)
+    assert entry["passed"] == (agree / total >= MIN_RUNTIME_AGREEMENT)
+    engine = InferenceEngine(exported)
+    assert engine.provider == openvino.name
+    assert engine.precision == ("bf16" if entry["passed"] else "fp32")
+
+
+@pytest.mark.slow
 def test_engine_matches_torch_on_other_real_scans(exported, checkpoint, kitti_sequence):
     model, _ = load_checkpoint(checkpoint)
-    engine = InferenceEngine(exported, threads=2)
+    engine = InferenceEngine(exported, threads=2, precision="fp32")  # torch's precision, torch's bounds
     _, tensors = scan_tensors(kitti_sequence, engine.pipeline_config, "3-4")
     for tensor in tensors:
         label, confidence = engine.run(tensor)
@@ -120,7 +156,7 @@ def test_dynamic_export_runs_any_width(tmp_path, kitti_sequence):
     ids, tensors = scan_tensors(kitti_sequence, pipeline, "0")
     out = tmp_path / "dynamic.onnx"
     assert export_model(model, meta, out, tensors, ids).passed
-    engine = InferenceEngine(out)
+    engine = InferenceEngine(out, precision="fp32")
     _, wide = scan_tensors(kitti_sequence, pipeline_at(512), "1")
     label, _ = engine.run(wide[0])
     with torch.no_grad():
