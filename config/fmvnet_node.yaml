@@ -9,10 +9,17 @@ fmvnet_node:
     # image pipeline). A relative path is looked up in the working directory, then in
     # share/fmvnet_ros/ of the install, then in the source tree.
     model_path: "models/fast_fmvnet_semantickitti.onnx"
-    # ONNX Runtime execution providers in order of preference, e.g. [CUDAExecutionProvider,
-    # CPUExecutionProvider]; [auto] lets the engine choose.
+    # ONNX Runtime execution providers in order of preference, full or short names (tensorrt,
+    # cuda, openvino, cpu), CPU always last; [auto] tries TensorRT, CUDA, OpenVINO, CPU and keeps
+    # the first that runs the model. An unknown name stops the node.
     providers: ["auto"]
-    # ONNX Runtime intra-op threads; 0 = ONNX Runtime's default. Range: 0 .. 256.
+    # Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16
+    # (TensorRT; OpenVINO emulates it on CPUs); auto takes the provider's fastest precision whose
+    # labels agreed with fp32 on >= 99 % of real-scan pixels at export, else fp32. One of: auto,
+    # fp32, bf16, fp16.
+    precision: "auto"
+    # Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default. Range: 0 ..
+    # 256.
     threads: 0
     # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os128, pandora40); empty
     # = the sensor of the model's training data.

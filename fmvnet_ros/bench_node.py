@@ -1,7 +1,7 @@
 """Per-stage latency of the running ``fmvnet_node`` on real KITTI scans, read from its debug topics.
 
     python -m fmvnet_ros.bench_node --model MODEL.onnx --kitti SEQUENCE_DIR [--scans 0-5]
-        [--repeats 2] [--no-ring] [--threads N]
+        [--repeats 2] [--no-ring] [--threads N] [--precision auto] [--rate HZ]
 
 Starts the installed ``fmvnet_node`` in its own process as ``fmvnet replay --live`` does
 (:func:`fmvnet_ros.commands.replay.live_node`: the node's parameter file, reliable QoS both
@@ -9,6 +9,10 @@ ways), publishes each scan as a PointCloud2 in the ``fmvnet kitti2bag`` layout (
 intensity, time float32 and, unless ``--no-ring``, a uint16 ``ring`` from RIG), waits for the
 labelled cloud, and collects ``~/debug/processing_time/<stage>_ms``. Prints the median of every
 stage over all scans and repetitions, and the node's own overhead: total minus inference.
+With ``--rate HZ`` it publishes at that rate instead of one scan at a time, as a LiDAR does,
+and also prints how many scans the node received, processed and dropped (its ``/diagnostics``
+totals): whether it keeps up. The execution provider and precision are the node's own, as it
+reports them in ``/diagnostics``.
 A random-init model is fine for timing: ``fmvnet export --random-init fast_fmvnet --width 2048``.
 """
 
@@ -24,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
+from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_ros.commands.bench import kitti_clouds
 from fmvnet_ros.commands.replay import STAGE_TOPIC, STAGE_WAIT_S, live_node
 from fmvnet_ros.messages import array_message
@@ -58,46 +63,93 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scans", default="0-5", metavar="A-B")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--no-ring", action="store_true", help="publish without a ring field (node runs RIG)")
-    parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime threads of the node (0 = default)")
+    parser.add_argument("--threads", type=int, default=0, help="inference threads of the node (0 = default)")
+    parser.add_argument("--precision", choices=PRECISION_CHOICES, default="auto", help="the node's precision")
+    parser.add_argument("--rate", type=float, default=0.0,
+                        help="publish at this rate (Hz) instead of waiting for each result (0, the default)")
     args = parser.parse_args(argv)
+    if args.rate < 0:
+        parser.error(f"--rate must be >= 0, got {args.rate}")
 
     clouds = _clouds(args.kitti, args.scans, not args.no_ring)
     domain = 100 + os.getpid() % 100
-    overrides = {"threads": args.threads, "debug.publish_timings": True}
+    overrides = {"threads": args.threads, "precision": args.precision, "debug.publish_timings": True}
     sent = 0
+    diagnostics: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="fmvnet-bench-node-") as tmp:
         node_log = Path(tmp) / "fmvnet_node.log"
         try:
             with live_node(args.model.resolve(), None, overrides, domain, node_log, "fmvnet_bench_node",
                            keep_outputs=False) as (recorder, _):
                 _wait_for_stage_topics(recorder, 10.0)
+                _record_diagnostics(recorder, diagnostics)
+                start = time.perf_counter()
                 for _ in range(args.repeats):
                     for cloud in clouds:
+                        if args.rate:
+                            time.sleep(max(0.0, start + sent / args.rate - time.perf_counter()))
                         stamp = time.time_ns()
                         recorder.publisher.publish(array_message(cloud, stamp, "velodyne"))
                         sent += 1
+                        if args.rate:
+                            continue
                         if not recorder.wait_for(stamp, RESULT_TIMEOUT_S):
                             print(f"no labelled cloud for scan {sent}; node log:\n{node_log.read_text()}", file=sys.stderr)
                             return 1
                         recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
+                if args.rate:  # the last scan's result
+                    recorder.wait_for(stamp, 5.0)
+                    recorder.wait_for_stages(STAGE_WAIT_S)
+                _wait_for_totals(recorder, diagnostics, sent)  # a /diagnostics report that counts every scan
                 with recorder.lock:
                     stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in STAGES}
+                    labelled = len(recorder.outputs)
         except (RuntimeError, FileNotFoundError) as err:
             print(f"bench_node: {err}", file=sys.stderr)
             return 1
 
     times = {stage: np.array(values[:sent]) for stage, values in stage_ms.items()}
-    missing = [stage for stage, values in times.items() if len(values) < sent]
+    missing = [stage for stage, values in times.items() if len(values) < labelled]
     if missing:
         print(f"bench_node: no timing on some scans for {', '.join(missing)}", file=sys.stderr)
     scored = min(len(times["total"]), len(times["inference"]))
     overhead = times["total"][:scored] - times["inference"][:scored]
-    print(f"fmvnet_node stage medians over {sent} scans ({len(clouds)} real scans x {args.repeats}), "
-          f"model {args.model.name}, input {'without' if args.no_ring else 'with'} ring field:")
+    pace = f"published at {args.rate:g} Hz" if args.rate else "one at a time"
+    print(f"fmvnet_node stage medians over {labelled} labelled of {sent} scans ({len(clouds)} real scans x "
+          f"{args.repeats}, {pace}), model {args.model.name} on {diagnostics.get('execution provider', '?')} in "
+          f"{diagnostics.get('inference precision', '?')}, input {'without' if args.no_ring else 'with'} ring field:")
     for stage in STAGES:
         print(f"  {stage:>10s} {np.median(times[stage]):9.2f} ms")
     print(f"  {'overhead':>10s} {np.median(overhead):9.2f} ms  (total - inference, median per scan)")
+    if args.rate:
+        received = int(diagnostics.get("total received", 0))
+        processed = int(diagnostics.get("total processed", 0))
+        print(f"node totals: sent {sent}, received {received}, processed {processed}, dropped "
+              f"{diagnostics.get('total dropped', 0)} (newer scan first); processed / received "
+              f"{processed / max(received, 1):.3f}; labelled clouds back {labelled}")
     return 0
+
+
+def _record_diagnostics(recorder, into: dict[str, str]) -> None:
+    """Keep the latest values of the node's /diagnostics status in ``into``."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    def record(msg) -> None:
+        for status in msg.status:
+            if status.name.startswith("fmvnet_node"):
+                with recorder.lock:
+                    into.update({kv.key: kv.value for kv in status.values})
+                    recorder.lock.notify_all()
+
+    recorder.node.create_subscription(DiagnosticArray, "/diagnostics", record, 10)
+
+
+def _wait_for_totals(recorder, diagnostics: dict[str, str], sent: int, timeout: float = 5.0) -> None:
+    """Until the node's /diagnostics totals account for every scan sent (or ``timeout``)."""
+    deadline = time.perf_counter() + timeout
+    with recorder.lock:
+        while int(diagnostics.get("total received", 0)) < sent and time.perf_counter() < deadline:
+            recorder.lock.wait(0.1)
 
 
 if __name__ == "__main__":

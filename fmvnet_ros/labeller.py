@@ -21,7 +21,7 @@ from numpy.lib.recfunctions import repack_fields
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
-from fmvnet_core.engine import InferenceEngine, ModelError
+from fmvnet_core.engine import InferenceEngine, ModelError, ProviderUnavailable
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
 
@@ -138,20 +138,28 @@ class ScanLabeller:
         self.params = params
         self._log = log
         model_path = resolve_model_path(str(params["model_path"]))
-        providers = None if list(params["providers"]) == ["auto"] else list(params["providers"])
         try:
-            self.engine = InferenceEngine(model_path, providers, int(params["threads"]) or None)
-        except (ModelError, ValueError) as err:
+            self.engine = InferenceEngine(model_path, list(params["providers"]), int(params["threads"]) or None,
+                                          str(params["precision"]))
+        except ValueError as err:
+            raise StartupError(f"parameter providers: {err}") from err
+        except ProviderUnavailable as err:
+            raise StartupError(f"parameters providers/precision: {err}") from err
+        except ModelError as err:
             raise StartupError(f"parameter model_path: {err}") from err
         meta = self.engine.metadata
         config = self.engine.pipeline_config
         log.info(
             f"model {model_path} ({meta.architecture}, {meta.precision}, "
             f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
-            f"on {', '.join(self.engine.providers)}; {meta.num_classes} classes from {meta.dataset}; "
+            f"on {self.engine.provider} in {self.engine.precision}; {meta.num_classes} classes from {meta.dataset}; "
             f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
             f"{config.postprocess} {config.nla_window}x{config.nla_window}"
         )
+        for reason in self.engine.skipped:
+            log.info(f"execution provider skipped: {reason}")
+        if self.engine.passed_over:
+            log.info(f"precision auto passed over {'; '.join(self.engine.passed_over)}")
         if not meta.trained:
             log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
         self.model_path = model_path

@@ -279,7 +279,9 @@ class FmvnetNode(Node):
             name=f"{self.get_name()}: segmentation",
             message=report.message,
             hardware_id=self._labeller.model_path.name,
-            values=[KeyValue(key=k, value=v) for k, v in report.values.items()],
+            values=[KeyValue(key=k, value=v) for k, v in report.values.items()]
+            + [KeyValue(key="execution provider", value=self._labeller.engine.provider),
+               KeyValue(key="inference precision", value=self._labeller.engine.precision)],
         )
         diagnostics = DiagnosticArray(status=[status])
         diagnostics.header.stamp = self.get_clock().now().to_msg()

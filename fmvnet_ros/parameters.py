@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 
 SHIPPED_MODEL = "models/fast_fmvnet_semantickitti.onnx"
@@ -34,10 +35,19 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "providers",
         ["auto"],
-        "ONNX Runtime execution providers in order of preference, e.g. "
-        "[CUDAExecutionProvider, CPUExecutionProvider]; [auto] lets the engine choose.",
+        "ONNX Runtime execution providers in order of preference, full or short names (tensorrt, "
+        "cuda, openvino, cpu), CPU always last; [auto] tries TensorRT, CUDA, OpenVINO, CPU and "
+        "keeps the first that runs the model. An unknown name stops the node.",
     ),
-    ParameterSpec("threads", 0, "ONNX Runtime intra-op threads; 0 = ONNX Runtime's default.", (0, 256)),
+    ParameterSpec(
+        "precision",
+        "auto",
+        "Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16 "
+        "(TensorRT; OpenVINO emulates it on CPUs); auto takes the provider's fastest precision "
+        "whose labels agreed with fp32 on >= 99 % of real-scan pixels at export, else fp32.",
+        choices=PRECISION_CHOICES,
+    ),
+    ParameterSpec("threads", 0, "Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default.", (0, 256)),
     ParameterSpec(
         "sensor_profile",
         "",

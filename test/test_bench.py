@@ -51,6 +51,7 @@ def test_bench_json_with_a_model(kitti_sequence, tmp_path_factory, tmp_path, cap
     assert result["inference_timed"] is True
     assert result["model_size"] == result["preprocess_size"] == f"64x{TEST_WIDTH}"
     assert result["providers"] == ["CPUExecutionProvider"]
+    assert (result["provider"], result["precision"]) == ("CPUExecutionProvider", "fp32")
     assert tuple(result["node"]) == NODE_STAGES
     for figures in result["node"].values():
         _check_stats(figures, 2)

@@ -24,6 +24,7 @@ from ..bags import BagError, read_clouds, resolve_cloud_topic
 from ..config import dataset_config
 from ..metrics import ConfusionMatrix
 from ..readers import DataError
+from ..engine import PRECISION_CHOICES
 from .eval_model import run_model
 
 
@@ -35,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth-topic", help="bag topic with the ground-truth label field (default: found)")
     parser.add_argument("--prediction-topic", help="bag topic with the predicted label field (default: found)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON")
+    parser.add_argument("--providers", nargs="+", default=None,
+                        help="with an ONNX model: execution providers in order (default auto: TensorRT, CUDA, OpenVINO, CPU)")
+    parser.add_argument("--precision", choices=PRECISION_CHOICES, default="auto",
+                        help="with an ONNX model: inference precision (default auto, as the node)")
     parser.add_argument("--setting", help="with a model: input setting, e.g. su_sk_knni (default: from the model and the data)")
 
 

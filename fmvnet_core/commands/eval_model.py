@@ -33,12 +33,16 @@ def default_setting(config: PipelineConfig, sequence: ScanSequence) -> str:
     return name + ("_knni" if config.knni_variant != "none" else "")
 
 
-def load_model(path: Path) -> tuple[Predictor, PipelineConfig, str, str]:
-    """(predictor, pipeline config, dataset name, description) of a checkpoint or ONNX file."""
+def load_model(
+    path: Path, providers: list[str] | None = None, precision: str = "auto"
+) -> tuple[Predictor, PipelineConfig, str, str]:
+    """(predictor, pipeline config, dataset name, description) of a checkpoint or ONNX file;
+    ``providers`` and ``precision`` are the ONNX engine's (a checkpoint runs in torch fp32)."""
     if path.suffix == ".onnx":
-        engine = InferenceEngine(path)
+        engine = InferenceEngine(path, providers, precision=precision)
         meta = engine.metadata
-        return engine.run, engine.pipeline_config, meta.dataset, f"{path.name}: {meta.architecture} ({meta.precision}), {', '.join(engine.providers)}"
+        return engine.run, engine.pipeline_config, meta.dataset, (
+            f"{path.name}: {meta.architecture} ({meta.precision} file) on {engine.provider} in {engine.precision}")
     # torch only for checkpoints; the ONNX path above runs without it.
     import torch
 
@@ -55,7 +59,7 @@ def run_model(args: argparse.Namespace) -> int:
         print("fmvnet eval: a model needs a dataset folder: fmvnet eval MODEL DATA [--scans A-B]", file=sys.stderr)
         return 2
     try:
-        predict, config, dataset, description = load_model(args.source)
+        predict, config, dataset, description = load_model(args.source, args.providers, args.precision)
         sequence = open_folder(dataset, args.data, args.scans)
         setting = getattr(args, "setting", None) or default_setting(config, sequence)
         parsed = parse_setting(setting)
@@ -74,7 +78,7 @@ def run_model(args: argparse.Namespace) -> int:
         return 1
     if args.json:
         print(json.dumps({
-            "model": str(args.source), "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,
+            "model": str(args.source), "model_run": description, "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,
             **matrix.scores(names),
         }, indent=2))
     else:

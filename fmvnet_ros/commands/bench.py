@@ -43,7 +43,7 @@ from fmvnet_core.allocator import retain_freed_memory
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import ModelError
+from fmvnet_core.engine import PRECISION_CHOICES, ModelError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
 from fmvnet_core.readers import DataError
@@ -65,7 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", help="ONNX model to time inference with (default: the shipped one, if present)")
     parser.add_argument("--no-inference", action="store_true", help="time pre- and post-processing only, even with a model")
     parser.add_argument("--providers", nargs="+", help="ONNX Runtime providers in order, e.g. cuda cpu")
-    parser.add_argument("--threads", type=int, default=0, help="ONNX Runtime intra-op threads (0 = its default)")
+    parser.add_argument("--precision", choices=PRECISION_CHOICES, default="auto",
+                        help="inference precision (default auto, as the node)")
+    parser.add_argument("--threads", type=int, default=0, help="inference threads (0 = the runtime's default)")
     parser.add_argument("--repeat", type=int, default=3, help="times each scan is processed (default 3)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE", help="node parameter override")
     parser.add_argument("--default-allocator", action="store_true",
@@ -141,6 +143,7 @@ def run_bench(args: argparse.Namespace) -> dict:
         if args.providers:
             overrides["providers"] = list(args.providers)
         overrides["threads"] = args.threads
+        overrides["precision"] = args.precision
         labeller = OfflineLabeller(model, node_parameters(None, overrides))
         config = labeller.pipeline.config
     else:
@@ -179,6 +182,8 @@ def run_bench(args: argparse.Namespace) -> dict:
         result["model"] = str(model)
         result["model_size"] = f"{model_config.height}x{model_config.width}"
         result["providers"] = labeller.engine.providers
+        result["provider"] = labeller.engine.provider
+        result["precision"] = labeller.engine.precision
         result["node"] = {stage: stats(v) for stage, v in node.items()}
     else:
         result["inference_not_timed_because"] = why
@@ -200,7 +205,8 @@ def format_report(result: dict) -> str:
                    result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])
     if result["inference_timed"]:
-        lines += table(f"node path at {result['model_size']} on {', '.join(result['providers'])} ({result['model']})",
+        lines += table(f"node path at {result['model_size']} on {result['provider']} in {result['precision']} "
+                       f"({result['model']})",
                        result["node"])
     else:
         lines.append(f"inference NOT timed: {result['inference_not_timed_because']}")
