@@ -1,48 +1,59 @@
-"""Inference latency of Fast FMVNet: ONNX Runtime (each available provider, fp32/fp16/int8) vs torch.
+"""Inference latency of Fast FMVNet: execution providers x precisions x widths, interleaved.
 
-``python -m fmvnet_core.benchmarks.inference --scans /path/to/sequences/00``
+    python -m fmvnet_core.benchmarks.inference --scans /path/to/sequences/00 [--widths 512,2048]
+        [--files fp32,int8] [--precisions fp32,bf16,fp16] [--model FILE.onnx] [--repeats 10] [--json]
 
-The model is randomly initialised (latency does not depend on the weights) and exported with
-``fmvnet_core.export`` -- so every timed ONNX file has passed the export self-check on the real
-scans given. Inputs are those real scans' network tensors; each figure is the median (and 90th
-percentile) of ``--repeats`` runs after warm-up, one (6, 64, W) image per run.
+Every provider this onnxruntime can run (TensorRT, CUDA, OpenVINO, CPU) is tried in every
+precision it offers; the model files are random-init Fast FMVNets exported (and so verified on
+the real scans given) by ``fmvnet_core.export`` in each of ``--files``, or one ``--model``.
+Inputs are the network tensors of real scans. All configurations of one width are timed
+interleaved, one call each in turn and the order reversed every round, because this kind of
+machine drifts from minute to minute; each figure is the median (and 90th percentile) over
+``--repeats`` rounds after warm-up. ``agreement`` is the share of valid pixels whose label equals
+that of ONNX Runtime's CPU provider in fp32 on the same file (the reference row).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
+import json
+import logging
 import platform
 import statistics
 import tempfile
+import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
-import torch
 
 from fmvnet_core.commands.stats import parse_widths
 from fmvnet_core.config import dataset_config
-from fmvnet_core.benchmarks.preprocess import time_call
-from fmvnet_core.engine import InferenceEngine, resolve_providers
-from fmvnet_core.export import build_metadata, export_model, scan_tensors
-from fmvnet_core.models import create_model
+from fmvnet_core.engine import PROVIDERS, InferenceEngine, ModelError, read_metadata
 from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.range_image import INPUT_CHANNELS
 from fmvnet_core.readers import DataError
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
+FILE_PRECISIONS = ("fp32", "fp16", "int8")
+MASK = INPUT_CHANNELS.index("mask")
 
 
-def _timed(step, tensors: list[np.ndarray], repeats: int) -> tuple[float, float]:
-    """(median, p90) ms of ``step`` over the tensors in turn, after two warm-up calls beyond the
-    engine's own."""
-    inputs = itertools.cycle(tensors)
-    times = time_call(lambda: step(next(inputs)), repeats, warmup=2)
-    return statistics.median(times), float(np.percentile(times, 90))
+@dataclass(frozen=True)
+class Row:
+    image: str  # "64x512"
+    file: str  # the model file's precision
+    provider: str
+    precision: str  # what the engine runs it in
+    median_ms: float
+    p90_ms: float
+    speedup: float  # over ONNX Runtime CPU fp32 on the fp32 file, same width, same rounds
+    agreement: float  # of labels with the CPU fp32 engine on the same file, valid pixels
 
 
-def _cpu_name() -> str:
+def cpu_name() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -52,56 +63,161 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
+def engines_for(path: Path, precisions: tuple[str, ...], threads: int | None) -> tuple[list[InferenceEngine], list[str]]:
+    """One engine per (provider, precision) that runs ``path`` here, and why the others do not."""
+    file_precision = read_metadata(path).precision
+    engines, skipped = [], []
+    for spec in PROVIDERS:
+        wanted = [p for p in spec.precisions if p in precisions] if file_precision == "fp32" else [file_precision]
+        for precision in wanted:
+            try:
+                engine = InferenceEngine(path, [spec.name], threads, "auto" if file_precision != "fp32" else precision)
+            except ModelError as err:
+                skipped.append(f"{spec.short} {precision}: {err}")
+                continue
+            if engine.provider != spec.name:  # fell back to the CPU: that row is timed on its own
+                skipped.append(f"{spec.short} {precision}: {'; '.join(engine.skipped)}")
+                continue
+            engines.append(engine)
+    return engines, skipped
+
+
+def time_interleaved(engines: list[InferenceEngine], tensors: list[np.ndarray], repeats: int) -> list[list[float]]:
+    """ms of each engine per round: every engine runs the round's tensor in turn, the order
+    reversed each round (two untimed rounds first)."""
+    times: list[list[float]] = [[] for _ in engines]
+    for round_index in range(repeats + 2):
+        order = list(range(len(engines)))
+        if round_index % 2:
+            order.reverse()
+        tensor = tensors[round_index % len(tensors)]
+        for i in order:
+            start = time.perf_counter()
+            engines[i].run(tensor)
+            if round_index >= 2:
+                times[i].append((time.perf_counter() - start) * 1e3)
+    return times
+
+
+def agreement(engine: InferenceEngine, reference: InferenceEngine, tensors: list[np.ndarray]) -> float:
+    agree = total = 0
+    for tensor in tensors:
+        valid = tensor[MASK] > 0
+        agree += int((engine.run(tensor)[0][valid] == reference.run(tensor)[0][valid]).sum())
+        total += int(valid.sum())
+    return agree / max(total, 1)
+
+
+def random_models(folder: Path, width: int, files: list[str], scans: Path) -> tuple[list[Path], list[np.ndarray]]:
+    """Random-init Fast FMVNet files at ``width`` in each precision of ``files`` (exported and
+    verified on scans 0-2, int8 calibrated on 3-5), and the tensors of scans 0-2."""
+    import torch  # only to make the models; the timed path is ONNX Runtime's
+
+    from fmvnet_core.export import build_metadata, export_model, scan_tensors
+    from fmvnet_core.models import create_model
+
+    torch.manual_seed(0)
+    model = create_model(ARCH, dataset_config(DATASET).classes.num_classes, aux_heads=False).eval()
+    pipeline = PipelineConfig.from_dataset(DATASET, width=width)
+    ids, tensors = scan_tensors(scans, pipeline, "0-2")
+    _, calibration = scan_tensors(scans, pipeline, "3-5") if "int8" in files else ([], [])
+    paths = []
+    for precision in files:
+        path = folder / f"{ARCH}_64x{width}_{precision}.onnx"
+        meta = build_metadata(ARCH, "fmvnet", DATASET, pipeline, trained=False,
+                              training_data="untrained: random initialisation, benchmark only",
+                              precision=precision, dynamic_shape=False)
+        export_model(model, meta, path, tensors, ids, calibration or None)
+        paths.append(path)
+    return paths, tensors
+
+
+def model_tensors(path: Path, scans: Path) -> list[np.ndarray]:
+    from fmvnet_core.pipeline import Pipeline
+    from fmvnet_core.datasets.registry import open_folder
+
+    meta = read_metadata(path)
+    pipeline = Pipeline(PipelineConfig.from_dict(meta.pipeline))
+    sequence = open_folder(meta.dataset, scans, "0-2")
+    return [pipeline.preprocess(sequence[i].points, sequence[i].ring_index).tensor for i in range(len(sequence))]
+
+
+def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tuple[str, ...], repeats: int,
+                    threads: int | None) -> tuple[list[Row], list[str]]:
+    engines, skipped, files = [], [], []
+    for path in paths:
+        found, why = engines_for(path, precisions, threads)
+        engines += found
+        files += [read_metadata(path).precision] * len(found)
+        skipped += [f"{path.name}: {w}" for w in why]
+    references = {f: e for f, e in zip(files, engines) if e.provider == "CPUExecutionProvider" and e.precision == f}
+    baseline = next(i for i, e in enumerate(engines) if e.provider == "CPUExecutionProvider" and files[i] == "fp32")
+    times = time_interleaved(engines, tensors, repeats)
+    base = statistics.median(times[baseline])
+    image = f"{tensors[0].shape[1]}x{tensors[0].shape[2]}"
+    rows = []
+    for engine, file, ms in zip(engines, files, times):
+        median = statistics.median(ms)
+        rows.append(Row(image, file, engine.provider.replace("ExecutionProvider", ""), engine.precision, median,
+                        float(np.percentile(ms, 90)), base / median, agreement(engine, references[file], tensors)))
+    return rows, skipped
+
+
+def format_table(rows: list[Row]) -> str:
+    lines = [f"{'image':>8} {'file':<5} {'provider':<10} {'runs in':<7} {'median ms':>10} {'p90 ms':>8} "
+             f"{'x CPU fp32':>10} {'agreement':>10}"]
+    for r in rows:
+        lines.append(f"{r.image:>8} {r.file:<5} {r.provider:<10} {r.precision:<7} {r.median_ms:10.1f} {r.p90_ms:8.1f} "
+                     f"{r.speedup:10.2f} {100 * r.agreement:9.2f}%")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scans", type=Path, required=True, help="SemanticKITTI-layout sequence folder")
-    parser.add_argument("--widths", nargs="+", default=["512,1024,2048"],
-                        help="image widths, comma- or space-separated (default 512,1024,2048)")
-    parser.add_argument("--precisions", nargs="+", default=["fp32", "fp16", "int8"])
-    parser.add_argument("--repeats", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=None, help="intra-op threads (default: all cores)")
+    parser.add_argument("--scans", type=Path, required=True, help="SemanticKITTI-layout sequence folder (scans 0-5)")
+    parser.add_argument("--widths", default="512,2048", help="image widths of the random-init models (default 512,2048)")
+    parser.add_argument("--files", default="fp32", help="precisions of the random-init model files: fp32, fp16, int8")
+    parser.add_argument("--precisions", default="fp32,bf16,fp16", help="runtime precisions to try on fp32 files")
+    parser.add_argument("--model", type=Path, help="time this model file instead of random-init ones")
+    parser.add_argument("--repeats", type=int, default=10, help="timed rounds (default 10)")
+    parser.add_argument("--threads", type=int, default=None, help="inference threads (default: the runtime's)")
+    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     args = parser.parse_args(argv)
     try:
-        args.widths = parse_widths(",".join(args.widths))
+        widths = parse_widths(args.widths)
     except DataError as err:
         parser.error(str(err))
-
-    providers = resolve_providers(None)  # every available one, in the engine's order of preference
-    num_classes = dataset_config(DATASET).classes.num_classes
-    torch.manual_seed(0)
-    model = create_model(ARCH, num_classes, aux_heads=False).eval()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    print(f"machine: {_cpu_name()}, {torch.get_num_threads()} torch threads; onnxruntime {ort.__version__}, "
-          f"torch {torch.__version__}; {ARCH} random init, batch 1, median of {args.repeats} runs")
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="fmvnet-bench-") as tmp:
-        for width in args.widths:
-            pipeline = PipelineConfig.from_dataset(DATASET, width=width)
-            ids, tensors = scan_tensors(args.scans, pipeline, "0-2")
-            _, calibration = scan_tensors(args.scans, pipeline, "3-5")
-            with torch.inference_mode():
-                rows.append((width, "torch eager", "fp32", *_timed(lambda t: model(torch.from_numpy(t)[None]),
-                                                                   tensors, args.repeats), ""))
-            for precision in args.precisions:
-                path = Path(tmp) / f"{ARCH}_{width}_{precision}.onnx"
-                meta = build_metadata(ARCH, "fmvnet", DATASET, pipeline, trained=False,
-                                      training_data="untrained: random initialisation, benchmark only",
-                                      precision=precision, dynamic_shape=False)
-                check = export_model(model, meta, path, tensors, ids, calibration)
-                note = f"agree {100 * check.argmax_agreement:.2f}%, max|dl| {check.max_abs_dlogit:.2g}"
-                for provider in providers:
-                    engine = InferenceEngine(path, providers=[provider], threads=args.threads)
-                    rows.append((width, engine.providers[0].replace("ExecutionProvider", ""), precision,
-                                 *_timed(engine.run, tensors, args.repeats), note))
-                    print(f"  done 64x{width} {precision} {engine.providers[0]}", flush=True)
-    print(f"\n{'image':>8} {'runtime':<12} {'prec':<5} {'median ms':>10} {'p90 ms':>8} {'FPS':>7}  verification")
-    for width, runtime, precision, median, p90, note in rows:
-        image = f"64x{width}"
-        print(f"{image:>8} {runtime:<12} {precision:<5} {median:10.1f} {p90:8.1f} {1e3 / median:7.1f}  {note}")
-    for width in args.widths:
-        best = min((r for r in rows if r[0] == width), key=lambda r: r[3])
-        print(f"best at 64x{width}: {best[1]} {best[2]} ({best[3]:.1f} ms)")
+    files = [f for f in args.files.split(",") if f]
+    precisions = tuple(p for p in args.precisions.split(",") if p)
+    if bad := sorted(set(files) - set(FILE_PRECISIONS)):
+        parser.error(f"--files: unknown precision {', '.join(bad)} (have {', '.join(FILE_PRECISIONS)})")
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    logging.getLogger("fmvnet_core.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
+    header = (f"machine: {cpu_name()}; onnxruntime {ort.__version__}; {args.model or ARCH + ' random init'}, "
+              f"batch 1, median of {args.repeats} interleaved rounds, threads {args.threads or 'default'}")
+    rows, skipped = [], []
+    try:
+        with tempfile.TemporaryDirectory(prefix="fmvnet-bench-") as tmp:
+            if args.model is not None:
+                found, why = benchmark_width([args.model], model_tensors(args.model, args.scans), precisions,
+                                             args.repeats, args.threads)
+                rows, skipped = found, why
+            for width in widths if args.model is None else ():
+                paths, tensors = random_models(Path(tmp), width, files, args.scans)
+                found, why = benchmark_width(paths, tensors, precisions, args.repeats, args.threads)
+                rows += found
+                skipped += why
+    except (DataError, ModelError) as err:
+        print(f"benchmarks.inference: {err}")
+        return 1
+    if args.json:
+        print(json.dumps({"header": header, "rows": [asdict(r) for r in rows], "skipped": skipped}, indent=2))
+        return 0
+    print(header)
+    print(format_table(rows))
+    for reason in skipped:
+        print(f"not timed: {reason}")
     return 0
 
 

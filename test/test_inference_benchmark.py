@@ -1,0 +1,44 @@
+"""``python -m fmvnet_core.benchmarks.inference``: every provider x precision on real scans, interleaved."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bag_helpers import random_model
+from fmvnet_core.benchmarks.inference import main as benchmark
+from fmvnet_core.engine import precision_problem, provider
+
+
+@pytest.mark.slow
+def test_model_rows_cover_each_runnable_provider_and_precision(kitti_sequence, tmp_path_factory, capsys):
+    model = random_model(tmp_path_factory, kitti_sequence)
+    assert benchmark(["--scans", str(kitti_sequence), "--model", str(model), "--repeats", "2", "--threads", "1",
+                      "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    rows = {(r["provider"], r["precision"]): r for r in result["rows"]}
+    reference = rows[("CPU", "fp32")]
+    assert reference["speedup"] == 1.0 and reference["agreement"] == 1.0
+    for row in rows.values():
+        assert 0 < row["median_ms"] <= row["p90_ms"] and 0.9 < row["agreement"] <= 1.0
+    skipped = " ".join(result["skipped"])
+    assert "tensorrt fp16" in skipped and "cuda fp32" in skipped  # no GPU build here: said, not timed
+    try:
+        import onnxruntime_ep_openvino  # noqa: F401
+    except ImportError:
+        assert set(rows) == {("CPU", "fp32")}
+        return
+    expected = {("OpenVINO", "fp32"), ("OpenVINO", "fp16"), ("CPU", "fp32")}
+    if precision_problem(provider("openvino"), "bf16") is None:
+        expected.add(("OpenVINO", "bf16"))
+    assert set(rows) == expected
+
+
+def test_bad_arguments_are_usage_errors(kitti_sequence):
+    with pytest.raises(SystemExit) as exit_info:
+        benchmark(["--scans", str(kitti_sequence), "--files", "fp8"])
+    assert exit_info.value.code == 2
+    with pytest.raises(SystemExit) as exit_info:
+        benchmark(["--scans", str(kitti_sequence), "--repeats", "0"])
+    assert exit_info.value.code == 2
