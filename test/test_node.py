@@ -332,7 +332,7 @@ def _malformed_cases(points: np.ndarray, ring: np.ndarray):
 
 
 @pytest.mark.ros
-def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kitti_node, kitti_scans):
+def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kitti_node, kitti_model, kitti_scans):
     node, peer = kitti_node
     points, ring = kitti_scans[2]
     for expected, msg in _malformed_cases(points, ring):
@@ -351,6 +351,11 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
     assert counted, peer.diagnostic(NODE_NAME, "malformed: big_endian")
     assert peer.diagnostic(NODE_NAME, "malformed: size") == "1"
     assert node.stderr_text().count("[big_endian]") == 1
+    # The node runs where and how an engine with the same (default) settings does, and says so.
+    engine = _engine(kitti_model)[0]
+    assert peer.diagnostic(NODE_NAME, "execution provider") == engine.provider
+    assert peer.diagnostic(NODE_NAME, "inference precision") == engine.precision
+    assert f"on {engine.provider} in {engine.precision}" in node.stderr_text()
 
 
 @pytest.fixture(scope="module")
@@ -403,6 +408,10 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         ({"filtered_classes": "[cars]"}, "parameter filtered_classes: unknown class(es) cars"),
         ({"filtered_crop_box": "[1.0,0.0,0.0,0.0,0.0,0.0]"}, "parameter filtered_crop_box: minimum"),
         ({"ring_field": "intensity"}, "parameters ring_field 'intensity' and intensity_field 'intensity' must name"),
+        ({"providers": "[FooExecutionProvider]"}, "parameter providers: unknown execution provider 'FooExecutionProvider'"),
+        ({"providers": "[cpu]", "precision": "bf16"},
+         "could run it: CPUExecutionProvider: runs fp32 files in fp32 only, not bf16"),
+        ({"precision": "fp8"}, "parameter precision: 'fp8' is not one of auto, fp32, bf16, fp16"),
     ],
 )
 def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, parameters, message):
