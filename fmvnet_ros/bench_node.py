@@ -4,7 +4,7 @@
         [--repeats 2] [--no-ring] [--threads N]
 
 Starts the installed ``fmvnet_node`` in its own process as ``fmvnet replay --live`` does
-(:func:`fmvnet_ros.commands.replay.live_node`: the node's parameter file, reliable QoS both
+(:func:`fmvnet_ros.live.live_node`: the node's parameter file, reliable QoS both
 ways), publishes each scan as a PointCloud2 in the ``fmvnet kitti2bag`` layout (x, y, z,
 intensity, time float32 and, unless ``--no-ring``, a uint16 ``ring`` from RIG), waits for the
 labelled cloud, and collects ``~/debug/processing_time/<stage>_ms``. Prints the median of every
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
-from fmvnet_ros.commands.bench import kitti_clouds
-from fmvnet_ros.commands.replay import STAGE_TOPIC, STAGE_WAIT_S, live_node
+from fmvnet_core.bag_scans import kitti_clouds
+from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.node import STAGES
 

@@ -11,7 +11,7 @@ import pytest
 from bag_helpers import random_model
 from fmvnet_core.bags import bag_topics, read_clouds
 from fmvnet_core.engine import read_metadata
-from fmvnet_ros.commands.replay import OUTPUT_TOPIC, SHIPPED_MODEL
+from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL
 from helpers import png_size
 from ros_helpers import REPO, domain_id
 
@@ -54,11 +54,11 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
 
 def test_demo_without_the_shipped_model_says_so(tmp_path, monkeypatch, capsys):
     from fmvnet_ros.cli import main as fmvnet
-    from fmvnet_ros.commands import replay
+    from fmvnet_ros import offline
 
     # An install whose shipped model is missing: point the default at a file nobody has.
     absent = "models/not_shipped.onnx"
-    monkeypatch.setattr(replay, "SHIPPED_MODEL", absent)
+    monkeypatch.setattr(offline, "SHIPPED_MODEL", absent)
     monkeypatch.chdir(tmp_path)
     assert fmvnet(["demo", "--out", str(tmp_path / "demo")]) == 1
     err = capsys.readouterr().err

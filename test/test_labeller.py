@@ -16,7 +16,7 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline
-from fmvnet_ros.commands.replay import node_parameters
+from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.labeller import ScanLabeller
 from ros_helpers import export_random_model
 
@@ -25,11 +25,11 @@ SCRIPT = """
 import json, logging, sys
 from fmvnet_core import pointcloud as pc, postprocess, projection, range_image, rings
 from fmvnet_core.bags import scan_cloud
-from fmvnet_core.commands.kitti2bag import kitti_scans
+from fmvnet_core.bag_scans import kitti_scans
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_ros import scan_io
-from fmvnet_ros.commands.replay import node_parameters
+from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.labeller import ScanLabeller
 
 model, sequence_dir = sys.argv[1:]

@@ -17,7 +17,7 @@ from fmvnet_core.pipeline import Pipeline
 from fmvnet_core.pointcloud import pack_rgb
 from fmvnet_core.rings import ring_indices
 from fmvnet_ros.cli import main as fmvnet
-from fmvnet_ros.commands.replay import OUTPUT_TOPIC
+from fmvnet_ros.offline import OUTPUT_TOPIC
 from ros_helpers import domain_id
 
 INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")

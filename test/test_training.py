@@ -16,7 +16,7 @@ import pytest
 import torch
 import yaml
 
-from fmvnet_core.commands.eval_model import run_model
+from fmvnet_core.commands.eval import run_model
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import PipelineConfig

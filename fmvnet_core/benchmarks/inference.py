@@ -21,12 +21,12 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from fmvnet_core.commands.stats import parse_widths
 from fmvnet_core.config import dataset_config
 from fmvnet_core.benchmarks.preprocess import time_call
 from fmvnet_core.engine import InferenceEngine, resolve_providers
 from fmvnet_core.export import build_metadata, export_model, scan_tensors
 from fmvnet_core.models import create_model
+from fmvnet_core.options import parse_widths
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.readers import DataError
 

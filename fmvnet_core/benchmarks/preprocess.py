@@ -33,9 +33,9 @@ from typing import Any, Callable
 import numpy as np
 
 from ..allocator import retain_freed_memory
-from ..commands.stats import parse_widths
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
+from ..options import parse_widths
 from ..pipeline import Pipeline, PipelineConfig
 from ..postprocess import nla_pixels
 from ..readers import DataError

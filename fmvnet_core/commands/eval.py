@@ -8,8 +8,15 @@ Dispatch on the first argument:
   (train ids) of the labelled clouds (``fmvnet replay`` / the node's ``~/output/labels``, told
   apart by their ``confidence`` field). ``fmvnet eval TRUTH_BAG PREDICTION_BAG`` takes them
   from two bags.
-* a **checkpoint or ONNX model** with a dataset folder: ``fmvnet eval MODEL DATA [--scans A-B]``
-  (``fmvnet_core.commands.eval_model``).
+* a **checkpoint or ONNX model** with a dataset folder: ``fmvnet eval MODEL DATA [--scans A-B]
+  [--setting S]`` scores it per point (scan -> pipeline -> model -> NLA -> points). The model
+  says how its images are made (checkpoint ``pipeline`` / ONNX metadata); the dataset, and so
+  the class map, is the model's. ``--setting`` picks the input setting; by default SU++/SP and
+  KNNI follow the model and the scans are skewed (``*_sk``) when the folder has poses and times
+  (SemanticKITTI), as the models here are trained, else used as stored. An ONNX model runs
+  through ``fmvnet_core.engine.InferenceEngine`` (no torch); a checkpoint through torch.
+
+The library side is :mod:`fmvnet_core.evaluation`.
 """
 
 from __future__ import annotations
@@ -19,12 +26,15 @@ import json
 import sys
 from pathlib import Path
 
-
-from ..bags import BagError, read_clouds, resolve_cloud_topic
+from ..bags import BagError
 from ..config import dataset_config
+from ..datasets.registry import open_folder
+from ..engine import ModelError
+from ..evaluation import default_setting, evaluate_bags, is_bag, load_model
 from ..metrics import ConfusionMatrix
 from ..readers import DataError
-from .eval_model import run_model
+from ..training.evaluate import evaluate_sequences
+from ..training.setting import parse_setting
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,54 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prediction-topic", help="bag topic with the predicted label field (default: found)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON")
     parser.add_argument("--setting", help="with a model: input setting, e.g. su_sk_knni (default: from the model and the data)")
-
-
-def is_bag(path: Path) -> bool:
-    return path.is_dir() and (path / "metadata.yaml").is_file()
-
-
-def _holds(bag: Path, topic: str, wanted: str) -> bool:
-    """Whether some cloud of ``topic`` has ground truth (``label``, no ``confidence``) or
-    predictions (``label`` and ``confidence``); unlabelled scans may come first."""
-    for cloud in read_clouds(bag, topic):
-        names = cloud.cloud.dtype.names
-        if "confidence" in names:
-            return wanted == "prediction"  # a labelled-output topic: its clouds all look alike
-        if "label" in names:
-            return wanted == "truth"
-    return False
-
-
-def _find_topic(bag: Path, wanted: str, chosen: str | None) -> str:
-    """``chosen``, else the only cloud topic holding ground truth or predictions (see :func:`_holds`)."""
-    kind = "predicted labels (label + confidence fields)" if wanted == "prediction" else "ground-truth labels (a label field, no confidence)"
-    return resolve_cloud_topic(bag, chosen, accept=lambda topic: _holds(bag, topic, wanted),
-                               what=f"PointCloud2 topics with {kind}", option=f"--{wanted}-topic")
-
-
-def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_topic: str | None = None,
-                  prediction_topic: str | None = None) -> tuple[ConfusionMatrix, int]:
-    """Confusion matrix over the scans present in both topics; returns it and the scan count."""
-    classes = dataset_config(dataset).classes
-    truth_topic = _find_topic(truth_bag, "truth", truth_topic)
-    prediction_topic = _find_topic(prediction_bag, "prediction", prediction_topic)
-    predictions = {c.stamp_ns: c.cloud["label"].copy() for c in read_clouds(prediction_bag, prediction_topic)}
-    matrix = ConfusionMatrix(classes.num_classes)
-    scans = 0
-    for truth in read_clouds(truth_bag, truth_topic):
-        if truth.stamp_ns not in predictions or "label" not in truth.cloud.dtype.names:
-            continue  # a scan without a prediction, or without ground truth (KITTI scans 3-5 here)
-        predicted = predictions[truth.stamp_ns]
-        if len(predicted) != len(truth.cloud):
-            raise DataError(
-                f"scan stamped {truth.stamp_ns} ns: {len(truth.cloud)} ground-truth points on {truth_topic} but "
-                f"{len(predicted)} predictions on {prediction_topic}"
-            )
-        matrix.update(classes.to_train(truth.cloud["label"]), predicted)
-        scans += 1
-    if scans == 0:
-        raise DataError(f"no scan of {truth_topic} has a prediction with the same stamp on {prediction_topic}")
-    return matrix, scans
 
 
 def run_bag(args: argparse.Namespace) -> int:
@@ -101,6 +63,40 @@ def run_bag(args: argparse.Namespace) -> int:
         print(json.dumps({"scans": scans, **matrix.scores(names)}, indent=2))
     else:
         print(f"{scans} scans, {int(matrix.counts.sum())} labelled points")
+        print(matrix.table(names))
+    return 0
+
+
+def run_model(args: argparse.Namespace) -> int:
+    if args.data is None:
+        print("fmvnet eval: a model needs a dataset folder: fmvnet eval MODEL DATA [--scans A-B]", file=sys.stderr)
+        return 2
+    try:
+        predict, config, dataset, description = load_model(args.source)
+        sequence = open_folder(dataset, args.data, args.scans)
+        setting = getattr(args, "setting", None) or default_setting(config, sequence)
+        parsed = parse_setting(setting)
+        if parsed.projection != config.projection or parsed.knni != (config.knni_variant != "none"):
+            raise DataError(f"--setting {setting}: the model was made for {config.projection}, KNNI {config.knni_variant}")
+        names = dataset_config(dataset).classes.names
+
+        def on_scan(scan_id: str, matrix: ConfusionMatrix) -> None:
+            if not args.json:
+                print(f"scan {scan_id}: mIoU {100 * matrix.miou():.2f} % (present classes {100 * matrix.miou(True):.2f} %), "
+                      f"accuracy {100 * matrix.accuracy():.2f} %", flush=True)
+
+        matrix = evaluate_sequences([sequence], setting, config, predict, len(names), on_scan=on_scan)
+    except (DataError, ModelError, ValueError) as err:
+        print(f"fmvnet eval: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps({
+            "model": str(args.source), "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,
+            **matrix.scores(names),
+        }, indent=2))
+    else:
+        print(f"{description}; {len(sequence)} scans of {args.data} ({setting}, {config.height}x{config.width}, "
+              f"{config.postprocess}); {int(matrix.counts.sum())} labelled points")
         print(matrix.table(names))
     return 0
 

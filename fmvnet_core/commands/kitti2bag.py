@@ -17,23 +17,17 @@ Stamps are ``times.txt + --time-offset`` (default :data:`fmvnet_core.bags.DEFAUL
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
-from ..bags import DEFAULT_EPOCH_S, STORAGES, BagError, BagScan, stamp_to_ns, write_scan_bag
-from ..config import SensorProfile, dataset_config
+from ..bag_scans import kitti_scans, nuscenes_scan
+from ..bags import DEFAULT_EPOCH_S, STORAGES, BagError, write_scan_bag
+from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..progress import Progress
-from ..readers import DataError, read_nuscenes_scan
-from ..rings import checked_ring_indices
-from ..skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
-
-#: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.
-_NUSCENES_STAMP = re.compile(r"__(\d{16})\.pcd\.bin$")
+from ..readers import DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,52 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world-frame", default="world", help="parent frame of the /tf poses (default world)")
     parser.add_argument("--time-offset", type=float, default=DEFAULT_EPOCH_S, help=f"seconds added to times.txt (default {DEFAULT_EPOCH_S:.0f} = 2011-10-03T00:00:00Z)")
     parser.add_argument("--nuscenes", action="store_true", help="SOURCE is a nuScenes LIDAR_TOP sweep (x, y, z, intensity, ring)")
-
-
-def sweep_time(points: np.ndarray, sensor: SensorProfile) -> np.ndarray:
-    """(N,) float32 seconds from the first firing of the sweep, from the azimuth (eq:relative_timestamp).
-
-    For a skewed scan the azimuths of the stored (deskewed) points are used, as in
-    :func:`fmvnet_core.skew.skew_sequence_scan`. nuScenes sweeps get the same convention; it
-    is not verified against nuScenes' own timing.
-    """
-    return (sweep_fraction(points, KITTI_SWEEP) * sensor.scan_period_s).astype(np.float32)
-
-
-def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_offset: float, skew: bool) -> Iterator[BagScan]:
-    """The selected scans of a sequence as :class:`BagScan` (read lazily, one at a time)."""
-    poses = sequence.poses_lidar
-    times = sequence.times
-    if skew and (poses is None or times is None):
-        raise DataError(f"{sequence.path}: --skew needs poses.txt, calib.txt and times.txt")
-    for index in range(len(sequence)):
-        scan = sequence[index]
-        number = sequence.scan_number(index)
-        source = str(sequence.scan_path(index))
-        points = scan.points
-        if skew:
-            points = skew_sequence_scan(points, poses, times, number, sensor.scan_period_s)
-        # RIG needs the stored (sensor) order
-        ring = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, source).ring_index
-        seconds = scan.stamp if scan.stamp is not None else number * sensor.scan_period_s  # times.txt
-        yield BagScan(
-            stamp_ns=stamp_to_ns(time_offset + seconds),
-            points=points,
-            ring_index=ring,
-            time=sweep_time(scan.points, sensor),
-            labels=scan.labels,
-            pose=poses[number] if poses is not None else None,
-        )
-
-
-def nuscenes_scan(path: Path, sensor: SensorProfile, time_offset: float) -> BagScan:
-    """A nuScenes sweep as one :class:`BagScan`, stamped from its file name when it has one."""
-    points, ring = read_nuscenes_scan(path)
-    if ring.max() >= sensor.num_rings:
-        raise DataError(f"{path}: ring {int(ring.max())} is beyond the {sensor.num_rings} rings of {sensor.name}")
-    match = _NUSCENES_STAMP.search(path.name)
-    stamp_ns = int(match.group(1)) * 1000 if match else stamp_to_ns(time_offset)
-    return BagScan(stamp_ns=stamp_ns, points=points, ring_index=ring, time=sweep_time(points, sensor))
 
 
 def convert(args: argparse.Namespace) -> int:

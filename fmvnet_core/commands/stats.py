@@ -23,6 +23,7 @@ from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix, upper_bound_labels
+from ..options import parse_widths
 from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..readers import DataError
 from ..rings import checked_ring_indices
@@ -40,17 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--widths", default="512,1024,2048", help="comma-separated image widths")
     parser.add_argument("--dataset", default="semantickitti", help="dataset of the folder: its adapter, classes and sensor (config/datasets/<name>.yaml)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-
-
-def parse_widths(text: str) -> list[int]:
-    """``--widths`` text: comma-separated positive image widths, e.g. ``512,1024,2048``."""
-    try:
-        widths = [int(w) for w in text.split(",") if w.strip()]
-    except ValueError as err:
-        raise DataError(f"--widths {text!r}: expected comma-separated integers") from err
-    if not widths or min(widths) < 1:
-        raise DataError(f"--widths {text!r}: expected positive widths")
-    return widths
 
 
 def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:

@@ -37,21 +37,18 @@ from fmvnet_core.bags import (
     cloud_message,
     deserialize,
     read_raw_messages,
-    scan_cloud,
 )
 from fmvnet_core.allocator import retain_freed_memory
+from fmvnet_core.bag_scans import kitti_clouds
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
-from fmvnet_core.config import dataset_config
-from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import ModelError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
 from fmvnet_core.readers import DataError
-from fmvnet_core.commands.kitti2bag import kitti_scans
+from fmvnet_core.timing import stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
-from fmvnet_ros.commands.replay import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model, stats
+from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
 from fmvnet_ros.scan_io import ScanRejected, valid_returns
-
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,17 +69,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="leave glibc's allocator settings as they are (default: keep freed memory, as the node)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
-
-
-def kitti_clouds(path: Path, scans: str | None) -> list[tuple[int, np.ndarray]]:
-    """(stamp ns, structured cloud) of real scans in the ``fmvnet kitti2bag`` layout (x, y, z,
-    intensity, time, ring from RIG), stamped from ``times.txt``."""
-    sequence = SemanticKittiSequence(path, scans)
-    sensor = dataset_config(sequence.dataset).sensor
-    return [
-        (scan.stamp_ns, scan_cloud(scan.points, scan.ring_index, scan.time))
-        for scan in kitti_scans(sequence, sensor, 0.0, skew=False)
-    ]
 
 
 def _kitti_clouds(path: Path, scans: str | None) -> list:

@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from fmvnet_core.bag_scans import kitti_scans
 from fmvnet_core.bags import DEFAULT_EPOCH_S, BagError, BagScan, read_clouds, stamp_to_ns, write_scan_bag
-from fmvnet_core.commands.eval import evaluate_bags
-from fmvnet_core.commands.kitti2bag import kitti_scans
-from fmvnet_core.commands.viz import label_colors, range_colors
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import ModelError, read_metadata
+from fmvnet_core.evaluation import evaluate_bags
+from fmvnet_core.images import label_colors, range_colors
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
 from fmvnet_core.progress import Progress
@@ -38,7 +38,8 @@ from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import build_range_image, knni
 from fmvnet_core.readers import DataError
 from fmvnet_core.simulator import simulate_sequence
-from fmvnet_ros.commands.replay import OUTPUT_TOPIC, parse_overrides, print_summary, replay_live, resolve_model
+from fmvnet_ros.live import replay_live
+from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4

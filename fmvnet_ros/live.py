@@ -1,0 +1,240 @@
+"""``fmvnet_node`` as its own process, fed and recorded by an rclpy peer (``fmvnet replay --live``,
+``fmvnet demo``, ``fmvnet_ros.bench_node``).
+
+:func:`live_node` starts the node (the installed executable beside ``sys.executable``,
+``config/fmvnet_node.yaml`` plus reliable QoS overrides) and a :class:`Recorder` that publishes
+raw clouds and records what the node publishes; :func:`replay_live` publishes a bag's clouds at
+the recorded rate (``rate`` scales it; ``lockstep`` sends each scan once the previous result
+came back, so a slow CPU drops nothing) and reports received / dropped scans and the
+end-to-end latency (receive time minus publish time of each scan, matched by header stamp).
+rclpy is imported only when a node is started.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from fmvnet_core import bags
+from fmvnet_core.progress import Progress
+from fmvnet_ros.labeller import NODE_NAME
+from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
+
+STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"
+#: The node must come up (load the model, warm up, match topics) within this many seconds.
+STARTUP_TIMEOUT_S = 120.0
+#: After the last labelled cloud, how long to wait for the node's last per-stage timings.
+STAGE_WAIT_S = 3.0
+
+
+def node_executable() -> Path:
+    exe = Path(sys.executable).parent / "fmvnet_node"
+    if not exe.is_file():
+        raise FileNotFoundError(f"{exe}: the fmvnet_node executable is not installed beside {sys.executable} (pip install -e .)")
+    return exe
+
+
+def node_command(model: Path, params: Path | None, overrides: dict[str, object] | None = None) -> list[str]:
+    """The node's command line: parameter file, model, reliable QoS both ways (replay must not lose scans)."""
+    command = [str(node_executable()), "--ros-args"]
+    file = params_file(params)
+    if file.is_file():
+        command += ["--params-file", str(file)]
+    for assignment in (
+        f"model_path:={model}",
+        "qos.input.reliability:=reliable",
+        "qos.output.reliability:=reliable",
+        "qos.output.depth:=10",
+        *(f"{name}:={json.dumps(value)}" for name, value in (overrides or {}).items()),
+    ):
+        command += ["-p", assignment]
+    return command
+
+
+class Recorder:
+    """rclpy side of a live replay: publishes raw clouds, records raw outputs (or, without
+    ``keep_outputs``, only when each arrived) and stage timings."""
+
+    def __init__(self, node, reliable_qos, keep_outputs: bool = True):
+        from sensor_msgs.msg import PointCloud2
+        from std_msgs.msg import Float64
+
+        self.node = node
+        self.keep_outputs = keep_outputs
+        self.lock = threading.Condition()
+        self.outputs: dict[int, tuple[float, bytes]] = {}  # header stamp -> (receive time, raw)
+        self.stages: dict[str, list[float]] = {}
+        self.publisher = node.create_publisher(PointCloud2, INPUT_TOPIC, reliable_qos)
+        self.subscription = node.create_subscription(PointCloud2, OUTPUT_TOPIC, self._on_output, reliable_qos, raw=True)
+        self.float_type = Float64
+        from fmvnet_ros.node import STAGES
+
+        self.stage_names = STAGES
+        for stage in STAGES:
+            node.create_subscription(Float64, STAGE_TOPIC + f"{stage}_ms", self._stage_callback(stage), 50)
+
+    def _on_output(self, raw: bytes) -> None:
+        now = time.perf_counter()
+        with self.lock:
+            self.outputs[bags.header_stamp_ns(raw)] = (now, bytes(raw) if self.keep_outputs else b"")
+            self.lock.notify_all()
+
+    def _stage_callback(self, stage: str):
+        def record(msg) -> None:
+            with self.lock:
+                self.stages.setdefault(stage, []).append(float(msg.data))
+                self.lock.notify_all()
+
+        return record
+
+    def ready(self) -> bool:
+        return self.publisher.get_subscription_count() > 0 and self.subscription.get_publisher_count() > 0
+
+    def wait_for_stages(self, timeout: float) -> None:
+        """Wait until every stage topic has one figure per labelled cloud received (or timeout)."""
+        deadline = time.perf_counter() + timeout
+        with self.lock:
+            while any(len(self.stages.get(s, ())) < len(self.outputs) for s in self.stage_names):
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return
+                self.lock.wait(min(left, 0.05))
+
+    def wait_for(self, stamp: int, timeout: float) -> bool:
+        deadline = time.perf_counter() + timeout
+        with self.lock:
+            while stamp not in self.outputs:
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return False
+                self.lock.wait(left)
+        return True
+
+
+@contextmanager
+def live_node(
+    model: Path,
+    params: Path | None,
+    overrides: dict[str, object] | None,
+    domain: int,
+    node_log: Path,
+    peer_name: str = "fmvnet_replay",
+    keep_outputs: bool = True,
+) -> Iterator[tuple[Recorder, subprocess.Popen]]:
+    """``fmvnet_node`` (:func:`node_command`) in its own process on ROS domain ``domain``,
+    writing to ``node_log``, and an rclpy peer node ``peer_name`` with a :class:`Recorder`
+    spun in a thread (``keep_outputs``: whether it keeps the labelled clouds). Yields (recorder, process) once the node's input and output topics are
+    matched (a RuntimeError if the node exits or takes over :data:`STARTUP_TIMEOUT_S`); stops
+    the node (SIGINT) and the peer on the way out."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    command = node_command(model, params, overrides)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node = rclpy.create_node(peer_name, context=context)
+    recorder = Recorder(node, qos, keep_outputs)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    process = None
+    try:
+        with node_log.open("w") as log_file:
+            process = subprocess.Popen(command, env=env, stdout=log_file, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not recorder.ready():
+            if process.poll() is not None:
+                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} at start-up:\n{node_log.read_text()[-3000:]}")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"fmvnet_node did not come up within {STARTUP_TIMEOUT_S:.0f} s (log: {node_log})")
+            time.sleep(0.05)
+        yield recorder, process
+    finally:
+        if process is not None and process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        spinner.join(timeout=5)
+
+
+def replay_live(
+    bag: Path,
+    out: Path,
+    model: Path,
+    topic: str | None = None,
+    rate: float = 1.0,
+    lockstep: bool = False,
+    params: Path | None = None,
+    domain_id: int | None = None,
+    timeout: float = 30.0,
+    storage: str = "mcap",
+    log_dir: Path | None = None,
+    overrides: dict[str, object] | None = None,
+) -> ReplaySummary:
+    if rate <= 0:
+        raise ValueError(f"--rate must be > 0, got {rate}")
+    topic = input_topic(bag, topic)
+    messages = bags.read_raw_messages(bag)
+    clouds = [m for m in messages if m.topic == topic]
+    domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="fmvnet-replay-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    node_log = log_dir / "fmvnet_node.log"
+    summary = ReplaySummary(mode="live", published=0, received=0, out=str(out), node_log=str(node_log))
+
+    published_at: dict[int, float] = {}
+    with live_node(model, params, overrides, domain, node_log) as (recorder, process):
+        progress = Progress(len(clouds), f"replay --live {bag.name}")
+        start_wall = time.perf_counter()
+        first_log = clouds[0].log_time_ns if clouds else 0
+        for index, message in enumerate(clouds):
+            if not lockstep:
+                due = start_wall + (message.log_time_ns - first_log) * 1e-9 / rate
+                time.sleep(max(0.0, due - time.perf_counter()))
+            stamp = bags.header_stamp_ns(message.data)
+            published_at[stamp] = time.perf_counter()
+            recorder.publisher.publish(message.data)
+            summary.published += 1
+            if lockstep and not recorder.wait_for(stamp, timeout) and process.poll() is not None:
+                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
+                                   f"{node_log.read_text()[-3000:]}")
+            with recorder.lock:
+                progress.update(len(recorder.outputs))
+        if clouds:  # the last results may still be on their way
+            last = bags.header_stamp_ns(clouds[-1].data)
+            recorder.wait_for(last, timeout)
+        recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
+        with recorder.lock:
+            outputs = dict(recorder.outputs)
+            summary.stage_ms = {k: list(v) for k, v in recorder.stages.items()}
+
+    log_times = {bags.header_stamp_ns(m.data): m.log_time_ns for m in clouds}
+    labelled = []
+    for stamp, (received, raw) in sorted(outputs.items()):
+        if stamp not in published_at:
+            continue
+        latency = received - published_at[stamp]
+        summary.latency_ms.append(latency * 1e3)
+        labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, log_times[stamp], raw))
+    summary.received = len(labelled)
+    bags.write_raw_bag(out, sorted(messages + labelled, key=lambda m: m.log_time_ns), storage)
+    return summary
