@@ -15,7 +15,8 @@ import numpy as np
 from .bags import BagScan, scan_cloud, stamp_to_ns
 from .config import SensorProfile, dataset_config
 from .datasets.semantickitti import SemanticKittiSequence
-from .readers import DataError, read_nuscenes_scan
+from .errors import DataError
+from .readers import read_nuscenes_scan
 from .rings import checked_ring_indices
 from .skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
 

@@ -20,6 +20,7 @@ from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
+from .errors import FmvnetError
 from .pointcloud import Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
@@ -35,7 +36,7 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 
 
-class BagError(ValueError):
+class BagError(FmvnetError, ValueError):
     """A bag is missing, unreadable or lacks what was asked of it; the message says which."""
 
 

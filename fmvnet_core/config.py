@@ -15,10 +15,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .errors import FmvnetError
+
 CONFIG_ENV = "FMVNET_CONFIG_DIR"
 
 
-class ConfigError(ValueError):
+class ConfigError(FmvnetError, ValueError):
     """A configuration file is missing or says something impossible."""
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
 
@@ -47,7 +48,7 @@ _PROVIDER_ALIASES = {
 }
 
 
-class ModelError(RuntimeError):
+class ModelError(FmvnetError, RuntimeError):
     """A model file is missing, is not ONNX, lacks fmvnet metadata, or cannot run the input."""
 
 

@@ -16,7 +16,7 @@ from .datasets import ScanSequence
 from .engine import InferenceEngine
 from .metrics import ConfusionMatrix
 from .pipeline import PipelineConfig
-from .readers import DataError
+from .errors import DataError
 from .training.evaluate import Predictor
 
 

@@ -47,6 +47,7 @@ from torch import nn
 from fmvnet_core import __version__
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.config import dataset_config
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
 from fmvnet_core.models import FMVNet, create_model
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
@@ -70,7 +71,7 @@ THRESHOLDS: dict[str, Threshold] = {
 }
 
 
-class ExportError(RuntimeError):
+class ExportError(FmvnetError, RuntimeError):
     """The exported graph is invalid or disagrees with torch beyond the precision's threshold."""
 
 

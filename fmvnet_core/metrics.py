@@ -15,7 +15,7 @@ import numpy as np
 
 from .postprocess import lut_pixels
 from .projection import EMPTY, Projection
-from .readers import DataError
+from .errors import DataError
 
 
 def k_ratio(projection: Projection) -> float:

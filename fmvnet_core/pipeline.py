@@ -19,7 +19,7 @@ from .config import ConfigError, Normalization, dataset_config
 from .postprocess import knn_vote, lut_pixels, nla_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
-from .readers import DataError
+from .errors import DataError, odd_window_problem
 from .rings import ring_indices
 
 PROJECTIONS = ("su++", "sp")
@@ -54,10 +54,10 @@ class PipelineConfig:
             problems.append(f"postprocess {self.postprocess!r} is not one of {POSTPROCESSES}")
         if not (isinstance(self.height, int) and isinstance(self.width, int)) or self.height < 1 or self.width < 1:
             problems.append(f"image size {self.height}x{self.width} is not two positive integers")
-        if self.knni_window < 3 or self.knni_window % 2 == 0:
-            problems.append(f"knni_window {self.knni_window} is not an odd number >= 3")
-        if self.nla_window < 1 or self.nla_window % 2 == 0:
-            problems.append(f"nla_window {self.nla_window} is not a positive odd number")
+        for name, window, minimum in (("knni_window", self.knni_window, 3), ("nla_window", self.nla_window, 1)):
+            problem = odd_window_problem(window, minimum)
+            if problem is not None:
+                problems.append(f"{name} {window} is not {problem}")
         if not isinstance(self.normalization, Normalization):  # which checks its own values
             problems.append("normalization is not a fmvnet_core.config.Normalization")
         if problems:

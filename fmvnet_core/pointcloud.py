@@ -17,6 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import FmvnetError
+
 # sensor_msgs/PointField datatype codes.
 INT8 = 1
 UINT8 = 2
@@ -55,7 +57,7 @@ _NUMPY_TO_DATATYPE: dict[tuple[str, int], int] = {
 PACKED_COLOUR_FIELDS = ("rgb", "rgba")
 
 
-class CloudError(ValueError):
+class CloudError(FmvnetError, ValueError):
     """A PointCloud2 layout or buffer is malformed or unsupported; the message says how.
 
     ``kind`` groups the problem for callers that count and log each kind once: ``size`` (buffer

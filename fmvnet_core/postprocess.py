@@ -21,7 +21,7 @@ import numpy as np
 
 from .compiled import kernel
 from .projection import Projection
-from .readers import DataError
+from .errors import DataError, check_odd_window
 
 
 def lut_pixels(projection: Projection) -> np.ndarray:
@@ -35,8 +35,7 @@ def _check(range_image: np.ndarray, projection: Projection, window: int, who: st
             f"{who}: range image {range_image.shape} does not match the projection's "
             f"{projection.height}x{projection.width}"
         )
-    if window < 1 or window % 2 == 0:
-        raise ValueError(f"{who}: window must be a positive odd number, got {window}")
+    check_odd_window(who, window)
 
 
 class _Windows:

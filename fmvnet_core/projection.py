@@ -22,7 +22,8 @@ from functools import cached_property
 import numpy as np
 
 from .compiled import kernel
-from .readers import DataError, check_point_shape
+from .errors import DataError
+from .readers import check_point_shape
 from .rings import azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.

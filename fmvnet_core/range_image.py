@@ -16,7 +16,7 @@ import numpy as np
 from .compiled import kernel
 from .config import Normalization
 from .projection import EMPTY, Projection
-from .readers import DataError
+from .errors import DataError, check_odd_window
 
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
@@ -228,8 +228,7 @@ def _neighbour_means(values: np.ndarray, filled: np.ndarray, owned: np.ndarray, 
 
 
 def _check_knni(window: int, variant: str, width: int) -> None:
-    if window < 3 or window % 2 == 0:
-        raise ValueError(f"knni: window must be an odd number >= 3, got {window}")
+    check_odd_window("knni", window, minimum=3)
     if variant not in KNNI_VARIANTS:
         raise ValueError(f"knni: unknown variant {variant!r}; expected one of {', '.join(KNNI_VARIANTS)}")
     if window // 2 > width:

@@ -10,9 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-class DataError(ValueError):
-    """An input file or array is malformed; the message names it and says how."""
+from .errors import DataError
 
 
 def check_point_shape(points: np.ndarray, source: str) -> None:

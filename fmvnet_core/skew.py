@@ -50,7 +50,7 @@ import numpy as np
 
 from .compiled import kernel
 from .lie import so3_log
-from .readers import DataError
+from .errors import DataError
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.bag_scans import kitti_clouds
+from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.node import STAGES
@@ -82,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
                         recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
                 with recorder.lock:
                     stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in STAGES}
-        except (RuntimeError, FileNotFoundError) as err:
+        except FmvnetError as err:
             print(f"bench_node: {err}", file=sys.stderr)
             return 1
 

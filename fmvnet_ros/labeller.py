@@ -22,6 +22,7 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from fmvnet_core.engine import InferenceEngine, ModelError
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
 
@@ -34,7 +35,7 @@ NODE_NAME = "fmvnet_node"
 STAGES = ("convert", "project", "knni", "inference", "nla")
 
 
-class StartupError(RuntimeError):
+class StartupError(FmvnetError, RuntimeError):
     """The node cannot start; the message says which parameter or file is wrong."""
 
 

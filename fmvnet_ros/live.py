@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Iterator
 
 from fmvnet_core import bags
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.progress import Progress
 from fmvnet_ros.labeller import NODE_NAME
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
@@ -36,10 +37,14 @@ STARTUP_TIMEOUT_S = 120.0
 STAGE_WAIT_S = 3.0
 
 
+class NodeProcessError(FmvnetError, RuntimeError):
+    """``fmvnet_node`` is not installed, did not come up, or exited; the message says which."""
+
+
 def node_executable() -> Path:
     exe = Path(sys.executable).parent / "fmvnet_node"
     if not exe.is_file():
-        raise FileNotFoundError(f"{exe}: the fmvnet_node executable is not installed beside {sys.executable} (pip install -e .)")
+        raise NodeProcessError(f"{exe}: the fmvnet_node executable is not installed beside {sys.executable} (pip install -e .)")
     return exe
 
 
@@ -133,7 +138,7 @@ def live_node(
     """``fmvnet_node`` (:func:`node_command`) in its own process on ROS domain ``domain``,
     writing to ``node_log``, and an rclpy peer node ``peer_name`` with a :class:`Recorder`
     spun in a thread (``keep_outputs``: whether it keeps the labelled clouds). Yields (recorder, process) once the node's input and output topics are
-    matched (a RuntimeError if the node exits or takes over :data:`STARTUP_TIMEOUT_S`); stops
+    matched (a :class:`NodeProcessError` if the node exits or takes over :data:`STARTUP_TIMEOUT_S`); stops
     the node (SIGINT) and the peer on the way out."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -157,9 +162,9 @@ def live_node(
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while not recorder.ready():
             if process.poll() is not None:
-                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} at start-up:\n{node_log.read_text()[-3000:]}")
+                raise NodeProcessError(f"fmvnet_node exited with code {process.returncode} at start-up:\n{node_log.read_text()[-3000:]}")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"fmvnet_node did not come up within {STARTUP_TIMEOUT_S:.0f} s (log: {node_log})")
+                raise NodeProcessError(f"fmvnet_node did not come up within {STARTUP_TIMEOUT_S:.0f} s (log: {node_log})")
             time.sleep(0.05)
         yield recorder, process
     finally:
@@ -191,7 +196,7 @@ def replay_live(
     overrides: dict[str, object] | None = None,
 ) -> ReplaySummary:
     if rate <= 0:
-        raise ValueError(f"--rate must be > 0, got {rate}")
+        raise DataError(f"--rate must be > 0, got {rate}")
     topic = input_topic(bag, topic)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
@@ -215,7 +220,7 @@ def replay_live(
             recorder.publisher.publish(message.data)
             summary.published += 1
             if lockstep and not recorder.wait_for(stamp, timeout) and process.poll() is not None:
-                raise RuntimeError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
+                raise NodeProcessError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
                                    f"{node_log.read_text()[-3000:]}")
             with recorder.lock:
                 progress.update(len(recorder.outputs))

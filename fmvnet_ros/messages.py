@@ -15,9 +15,10 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
 from fmvnet_core import pointcloud as pc
+from fmvnet_core.errors import FmvnetError
 
 
-class CdrError(ValueError):
+class CdrError(FmvnetError, ValueError):
     """A serialized PointCloud2 is truncated or not little-endian CDR."""
 
 

@@ -23,7 +23,7 @@ from fmvnet_core import bags
 from fmvnet_core.config import config_dir
 from fmvnet_core.engine import ModelError
 from fmvnet_core.progress import Progress
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError
 from fmvnet_core.timing import stats
 from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.parameters import PARAMETERS, SHIPPED_MODEL

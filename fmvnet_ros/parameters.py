@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 
 SHIPPED_MODEL = "models/fast_fmvnet_semantickitti.onnx"
@@ -159,7 +160,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 
-class ParameterValueError(ValueError):
+class ParameterValueError(FmvnetError, ValueError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 

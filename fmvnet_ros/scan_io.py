@@ -21,14 +21,14 @@ import numpy as np
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.compiled import kernel
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.rings import checked_ring_indices
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
 OUTPUT_FIELDS = ("rgb", "confidence", "label")
 
 
-class ScanRejected(Exception):
+class ScanRejected(FmvnetError):
     """An input scan cannot be segmented; ``kind`` names the problem class, the message why."""
 
     def __init__(self, kind: str, reason: str) -> None:

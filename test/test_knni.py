@@ -9,7 +9,7 @@ from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.config import dataset_config
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import RangeImage, build_range_image, knni
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError
 from fmvnet_core.rings import ring_indices
 
 

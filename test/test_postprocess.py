@@ -10,7 +10,7 @@ from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.postprocess import knn_vote, lut_pixels, nla_pixels
 from fmvnet_core.projection import Projection, scan_unfolding
 from fmvnet_core.range_image import build_range_image
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError
 from fmvnet_core.rings import ring_indices
 
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from fmvnet_core.config import sensor_profile
+from fmvnet_core.errors import DataError
 from fmvnet_core.readers import (
-    DataError,
     check_points,
     lidar_poses,
     read_calib,

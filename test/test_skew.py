@@ -8,7 +8,7 @@ from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.lie import so3_exp
 from fmvnet_core.metrics import k_ratio
 from fmvnet_core.projection import scan_unfolding
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError
 from fmvnet_core.rings import ring_indices
 from fmvnet_core.skew import (
     KITTI_SWEEP,

@@ -27,7 +27,7 @@ import numpy as np
 from ..allocator import retain_freed_memory
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..pipeline import Pipeline, PipelineConfig
-from ..readers import DataError
+from ..errors import DataError
 
 OTHER_PACKAGE = "fmvnet_core_other"
 

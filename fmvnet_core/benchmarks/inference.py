@@ -28,7 +28,7 @@ from fmvnet_core.export import build_metadata, export_model, scan_tensors
 from fmvnet_core.models import create_model
 from fmvnet_core.options import parse_widths
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"

@@ -38,7 +38,7 @@ from ..datasets.semantickitti import SemanticKittiSequence
 from ..options import parse_widths
 from ..pipeline import Pipeline, PipelineConfig
 from ..postprocess import nla_pixels
-from ..readers import DataError
+from ..errors import DataError
 
 #: The three pre-processings of tab:time_consumed, as (projection, KNNI variant).
 PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}

@@ -26,13 +26,11 @@ import json
 import sys
 from pathlib import Path
 
-from ..bags import BagError
 from ..config import dataset_config
 from ..datasets.registry import open_folder
-from ..engine import ModelError
 from ..evaluation import default_setting, evaluate_bags, is_bag, load_model
 from ..metrics import ConfusionMatrix
-from ..readers import DataError
+from ..errors import DataError, FmvnetError
 from ..training.evaluate import evaluate_sequences
 from ..training.setting import parse_setting
 
@@ -55,7 +53,7 @@ def run_bag(args: argparse.Namespace) -> int:
         return 1
     try:
         matrix, scans = evaluate_bags(args.source, prediction_bag, args.dataset, args.truth_topic, args.prediction_topic)
-    except (BagError, DataError) as err:
+    except FmvnetError as err:
         print(f"fmvnet eval: {err}", file=sys.stderr)
         return 1
     names = dataset_config(args.dataset).classes.names
@@ -86,7 +84,7 @@ def run_model(args: argparse.Namespace) -> int:
                       f"accuracy {100 * matrix.accuracy():.2f} %", flush=True)
 
         matrix = evaluate_sequences([sequence], setting, config, predict, len(names), on_scan=on_scan)
-    except (DataError, ModelError, ValueError) as err:
+    except FmvnetError as err:
         print(f"fmvnet eval: {err}", file=sys.stderr)
         return 1
     if args.json:

@@ -11,10 +11,10 @@ import torch
 
 from fmvnet_core.config import dataset_config, dataset_names
 from fmvnet_core.engine import ModelError
-from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
+from fmvnet_core.export import THRESHOLDS, build_metadata, export_model, load_checkpoint, scan_tensors
 from fmvnet_core.models import STEMS, create_model, model_names
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import FmvnetError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                 raise SystemExit("fmvnet export: --precision int8 needs --calib-scans DIR")
             calibration = scan_tensors(args.calib_scans, pipeline, args.calib_range, dataset)[1]
         result = export_model(model, metadata, out, verify_tensors, verify_ids, calibration)
-    except (ExportError, DataError) as err:
+    except FmvnetError as err:
         print(f"fmvnet export: {err}")
         return 1
     print(f"verification {result.summary()}")

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from ..bag_scans import kitti_scans, nuscenes_scan
-from ..bags import DEFAULT_EPOCH_S, STORAGES, BagError, write_scan_bag
+from ..bags import DEFAULT_EPOCH_S, STORAGES, write_scan_bag
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..progress import Progress
-from ..readers import DataError
+from ..errors import DataError, FmvnetError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +74,7 @@ def convert(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     try:
         count = convert(args)
-    except (DataError, BagError) as err:
+    except FmvnetError as err:
         print(f"fmvnet kitti2bag: {err}", file=sys.stderr)
         return 1
     print(f"wrote {count} clouds to {args.out} ({args.storage})")

@@ -25,7 +25,7 @@ from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix, upper_bound_labels
 from ..options import parse_widths
 from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
-from ..readers import DataError
+from ..errors import FmvnetError
 from ..rings import checked_ring_indices
 from ..skew import skew_sequence_scan
 from ..training.setting import PAPER_SETTINGS, parse_setting
@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         widths = parse_widths(args.widths)
         sequence = open_folder(args.dataset, Path(args.sequence), args.scans)
         result = compute(sequence, widths)
-    except DataError as err:
+    except FmvnetError as err:
         print(f"fmvnet stats: {err}", file=sys.stderr)
         return 1
     if args.json:

@@ -24,7 +24,8 @@ from ..pipeline import PipelineConfig
 from ..png import write_png
 from ..projection import scan_unfolding, spherical_projection
 from ..range_image import RangeImage, build_range_image, knni
-from ..readers import DataError, read_kitti_labels, read_kitti_scan, read_nuscenes_scan
+from ..errors import FmvnetError
+from ..readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
 from ..rings import checked_ring_indices
 
 
@@ -75,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         if args.labels:
             labels = classes.to_train(read_kitti_labels(args.labels, len(points)))
         images = render(points, ring, labels, dataset, args.width)
-    except DataError as err:
+    except FmvnetError as err:
         print(f"fmvnet viz: {err}", file=sys.stderr)
         return 1
     if args.row_scale < 1:

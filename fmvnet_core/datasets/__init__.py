@@ -13,7 +13,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from ..readers import DataError
+from ..errors import DataError
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..readers import DataError, read_nuscenes_scan
+from ..errors import DataError
+from ..readers import read_nuscenes_scan
 from . import Scan, parse_scan_range
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..readers import DataError
+from ..errors import DataError
 from . import ScanSequence
 from .nuscenes import NuScenesSequence
 from .semantickitti import SemanticKittiSequence

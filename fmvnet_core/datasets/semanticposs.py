@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
-from ..readers import DataError
+from ..errors import DataError
 from . import Scan
 from .semantickitti import SemanticKittiSequence
 

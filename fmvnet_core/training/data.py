@@ -39,7 +39,7 @@ from torch.utils.data import Dataset
 from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..pipeline import Pipeline, PipelineConfig
-from ..readers import DataError
+from ..errors import DataError
 from ..rings import ring_indices
 from .augment import AugmentConfig, LabelledPoints, augment
 from .setting import parse_setting, scan_points, setting_pipeline_config

@@ -17,7 +17,7 @@ from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..metrics import ConfusionMatrix
 from ..pipeline import Pipeline, PipelineConfig
-from ..readers import DataError
+from ..errors import DataError
 from .setting import parse_setting, scan_points
 
 Predictor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]

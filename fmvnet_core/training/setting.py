@@ -13,7 +13,7 @@ import numpy as np
 from ..config import dataset_config
 from ..datasets import Scan, ScanSequence
 from ..pipeline import PipelineConfig
-from ..readers import DataError
+from ..errors import DataError
 from ..skew import skew_sequence_scan
 
 PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")
@@ -32,7 +32,7 @@ def parse_setting(name: str) -> Setting:
     parts = name.split("_")
     ok = len(parts) in (2, 3) and parts[0] in ("sp", "su") and parts[1] in ("dsk", "sk")
     if not ok or (len(parts) == 3 and parts[2] != "knni"):
-        raise ValueError(f"unknown input setting {name!r}; the paper's: {', '.join(PAPER_SETTINGS)}")
+        raise DataError(f"unknown input setting {name!r}; the paper's: {', '.join(PAPER_SETTINGS)}")
     return Setting(name, "sp" if parts[0] == "sp" else "su++", parts[1] == "sk", len(parts) == 3)
 
 

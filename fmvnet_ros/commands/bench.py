@@ -32,7 +32,6 @@ import numpy as np
 
 from fmvnet_core.bags import (
     CLOUD_TYPE,
-    BagError,
     cloud_from_message,
     cloud_message,
     deserialize,
@@ -44,7 +43,7 @@ from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_time
 from fmvnet_core.engine import ModelError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.png import write_png
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.timing import stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
@@ -198,7 +197,7 @@ def format_report(result: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     try:
         result = run_bench(args)
-    except (DataError, BagError, ModelError) as err:
+    except FmvnetError as err:
         print(f"fmvnet bench: {err}", file=sys.stderr)
         return 1
     print(json.dumps(result, indent=2) if args.json else format_report(result))

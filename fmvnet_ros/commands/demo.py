@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.bag_scans import kitti_scans
-from fmvnet_core.bags import DEFAULT_EPOCH_S, BagError, BagScan, read_clouds, stamp_to_ns, write_scan_bag
+from fmvnet_core.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import ModelError, read_metadata
+from fmvnet_core.engine import read_metadata
 from fmvnet_core.evaluation import evaluate_bags
 from fmvnet_core.images import label_colors, range_colors
 from fmvnet_core.pipeline import PipelineConfig
@@ -36,7 +36,7 @@ from fmvnet_core.png import write_png
 from fmvnet_core.progress import Progress
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import build_range_image, knni
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.simulator import simulate_sequence
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         has_truth = "label" in next(iter(read_clouds(input_bag))).cloud.dtype.names
         matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
         images = write_images(input_bag, labelled_bag, out, model)
-    except (ModelError, DataError, BagError, RuntimeError, FileNotFoundError) as err:
+    except FmvnetError as err:
         print(f"fmvnet demo: {err}", file=sys.stderr)
         return 1
     names = dataset_config(read_metadata(model).dataset).classes.names

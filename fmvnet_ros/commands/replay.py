@@ -28,8 +28,7 @@ import sys
 from pathlib import Path
 
 from fmvnet_core import bags
-from fmvnet_core.engine import ModelError
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
 from fmvnet_ros.parameters import SHIPPED_MODEL
@@ -63,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             values = node_parameters(args.params_file, overrides)
             summary = replay_offline(args.bag, out, model, values, args.topic, args.storage)
-    except (ModelError, DataError, bags.BagError, RuntimeError, FileNotFoundError) as err:
+    except FmvnetError as err:
         print(f"fmvnet replay: {err}", file=sys.stderr)
         return 1
     print_summary(summary, args.json)

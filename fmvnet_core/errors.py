@@ -1,0 +1,44 @@
+"""The errors fmvnet raises: one base, :class:`FmvnetError`, so that a command catches one class.
+
+Each error also derives from the stdlib class that says what went wrong, so ``except
+ValueError`` still catches bad values:
+
+* :class:`DataError` (``ValueError``): an input file, array, bag or typed-in value is malformed;
+  the message names it and says how. Bad *data* is a ``DataError``.
+* A plain ``ValueError`` (not an :class:`FmvnetError`) is *caller misuse*: a function called
+  with arguments its caller should not have passed (a window of 4, ``k`` out of range). A
+  command turns what a user typed into a :class:`DataError` before it can get that far.
+* The rest, each where it is raised: ``fmvnet_core.config.ConfigError`` (``ValueError``: a
+  configuration file), ``fmvnet_core.bags.BagError`` (``ValueError``: a bag),
+  ``fmvnet_core.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
+  ``fmvnet_core.engine.ModelError`` (``RuntimeError``: a model file),
+  ``fmvnet_core.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
+  ``messages.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
+  ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
+  (``RuntimeError``).
+"""
+
+from __future__ import annotations
+
+
+class FmvnetError(Exception):
+    """Base of every error that fmvnet raises on purpose."""
+
+
+class DataError(FmvnetError, ValueError):
+    """An input file or array is malformed; the message names it and says how."""
+
+
+def odd_window_problem(window: int, minimum: int) -> str | None:
+    """What a neighbourhood window must be (``"a positive odd number"``, ``"an odd number >= 3"``)
+    when ``window`` is not an odd number >= ``minimum``; None when it is."""
+    if window >= minimum and window % 2 == 1:
+        return None
+    return "a positive odd number" if minimum <= 1 else f"an odd number >= {minimum}"
+
+
+def check_odd_window(who: str, window: int, minimum: int = 1) -> None:
+    """Raise ``ValueError`` (caller misuse) when ``window`` is not an odd number >= ``minimum``."""
+    problem = odd_window_problem(window, minimum)
+    if problem is not None:
+        raise ValueError(f"{who}: window must be {problem}, got {window}")
