@@ -29,8 +29,9 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],
-        # colcon: the tests build the package in a fresh colcon workspace, as a robot does.
-        "test": ["pytest", "colcon-common-extensions"],
+        # colcon: the tests build the package in a fresh colcon workspace, as a robot does;
+        # ruff and mypy (with the PyYAML stubs) are the static checks of .ci/run.
+        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML"],
     },
     zip_safe=True,
     entry_points={

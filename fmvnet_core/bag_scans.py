@@ -46,6 +46,7 @@ def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_off
         source = str(sequence.scan_path(index))
         points = scan.points
         if skew:
+            assert poses is not None and times is not None
             points = skew_sequence_scan(points, poses, times, number, sensor.scan_period_s)
         # RIG needs the stored (sensor) order
         ring = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, source).ring_index

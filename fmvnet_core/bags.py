@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Final, Iterator, Sequence
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from .pointcloud import Field, array_to_cloud, cloud_to_array
 #: was recorded. ``fmvnet kitti2bag --time-offset`` overrides it.
 DEFAULT_EPOCH_S = 1317600000.0
 #: rosbag2 metadata version of ROS 2 Jazzy.
-METADATA_VERSION = 8
+METADATA_VERSION: Final = 8
 STORAGES = ("mcap", "sqlite3")
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 TF_TYPE = "tf2_msgs/msg/TFMessage"

@@ -28,7 +28,7 @@ def _holds(bag: Path, topic: str, wanted: str) -> bool:
     """Whether some cloud of ``topic`` has ground truth (``label``, no ``confidence``) or
     predictions (``label`` and ``confidence``); unlabelled scans may come first."""
     for cloud in read_clouds(bag, topic):
-        names = cloud.cloud.dtype.names
+        names = cloud.cloud.dtype.names or ()
         if "confidence" in names:
             return wanted == "prediction"  # a labelled-output topic: its clouds all look alike
         if "label" in names:
@@ -53,7 +53,7 @@ def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_top
     matrix = ConfusionMatrix(classes.num_classes)
     scans = 0
     for truth in read_clouds(truth_bag, truth_topic):
-        if truth.stamp_ns not in predictions or "label" not in truth.cloud.dtype.names:
+        if truth.stamp_ns not in predictions or "label" not in (truth.cloud.dtype.names or ()):
             continue  # a scan without a prediction, or without ground truth (KITTI scans 3-5 here)
         predicted = predictions[truth.stamp_ns]
         if len(predicted) != len(truth.cloud):

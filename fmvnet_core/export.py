@@ -146,7 +146,7 @@ def build_metadata(
         dataset=dataset,
         num_classes=classes.num_classes,
         class_names=tuple(classes.names),
-        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),
+        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),  # type: ignore[misc]  # (C, 3) colours
         raw_ids=tuple(int(r) for r in classes.raw_ids),
         input_means=tuple(float(m) for m in pipeline.normalization.means),
         input_stds=tuple(float(s) for s in pipeline.normalization.stds),

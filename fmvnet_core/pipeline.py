@@ -101,8 +101,8 @@ class PipelineConfig:
         values = dict(data)
         norm = values["normalization"]
         try:
-            values["normalization"] = Normalization(
-                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"])
+            values["normalization"] = Normalization(  # which checks that there is one per channel
+                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"])  # type: ignore[arg-type]
             )
         except (KeyError, TypeError) as err:
             raise ConfigError(f"PipelineConfig.from_dict: normalization {norm!r} is not {{means, stds}}") from err
@@ -136,6 +136,7 @@ class Pipeline:
         config = self.config
         if config.projection == "sp":
             return spherical_projection(points, config.height, config.width, config.fov_up_deg, config.fov_down_deg)
+        assert ring_index is not None, "SU++ projects rings (the caller runs RIG without them)"
         return scan_unfolding(points, ring_index, config.height, config.width, azimuth)
 
     def preprocess(

@@ -137,8 +137,10 @@ def dtype_to_fields(dtype: np.dtype) -> list[Field]:
     if dtype.names is None:
         raise CloudError(f"expected a structured dtype with named fields, got {dtype}", "datatype")
     fields = []
+    named = dtype.fields
+    assert named is not None  # a dtype with names has fields
     for name in dtype.names:
-        field_dtype, offset = dtype.fields[name][:2]
+        field_dtype, offset = named[name][:2]
         base, shape = field_dtype.base, field_dtype.shape
         if base.byteorder == ">" or (base.byteorder == "=" and np.little_endian is False):
             raise CloudError(f"field '{name}' is big-endian; clouds are written little-endian", "datatype")

@@ -341,7 +341,7 @@ def network_input(
         range_image,
         tensor,
     )
-    tensor, range_image = tensor.reshape(len(INPUT_CHANNELS), height, width), range_image.reshape(height, width)
+    tensor, range_image = tensor.reshape(len(INPUT_CHANNELS), height, width), range_image.reshape(height, width)  # type: ignore[assignment]  # flat buffers, filled above
     if fill is not None:  # B: the mean of normalised values is (up to rounding) the normalised mean
         fill.average(tensor)
         fill.average(range_image[None])

@@ -29,6 +29,7 @@ that instant and ``pose`` is the sensor pose then. Points are stored like KITTI:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -142,7 +143,7 @@ class Trajectory:
             return arc, np.zeros_like(arc), heading
         return np.sin(heading) / k, (1.0 - np.cos(heading)) / k, heading
 
-    def pose_at(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pose_at(self, time: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, heading) of the sensor at ``time`` seconds."""
         x, y, _ = self.street_at(self.speed_mps * np.asarray(time, dtype=np.float64))
         return x, y, self.yaw_rate * np.asarray(time, dtype=np.float64)
@@ -307,7 +308,7 @@ def _hit_ellipsoid(origin: np.ndarray, direction: np.ndarray, center: np.ndarray
     return np.where((disc >= 0) & (t > 0), t, np.inf)
 
 
-_HITS = {BOX: _hit_box, CYLINDER: _hit_cylinder, ELLIPSOID: _hit_ellipsoid}
+_HITS: dict[int, Callable[..., np.ndarray]] = {BOX: _hit_box, CYLINDER: _hit_cylinder, ELLIPSOID: _hit_ellipsoid}
 
 
 def _pose(x: float, y: float, heading: float) -> np.ndarray:
@@ -478,7 +479,7 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
     raw_xyz = np.stack([r * np.cos(e) * np.cos(a), r * np.cos(e) * np.sin(a), r * np.sin(e)], axis=-1)
 
     # Deskewed twin: each point through its firing pose into the frame of the reference pose.
-    pose = _pose(px, py, float(trajectory.yaw_rate * stamp))
+    pose = _pose(float(px), float(py), float(trajectory.yaw_rate * stamp))
     world = origin[col] + r[:, None] * direction[:, order][keep]
     deskewed_xyz = (world - pose[:3, 3]) @ pose[:3, :3]
     remission_kept = remission[:, order][keep].astype(np.float32)[:, None]

@@ -224,6 +224,7 @@ class ScanLabeller:
         inferred = time.perf_counter()
         labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
         assigned = time.perf_counter()
+        assert confidence is not None  # the engine gives confidences
         timings = {
             "convert": convert_ms,
             "project": sum(prepared.timings_ms[s] for s in ("rings", "project", "tensor")),

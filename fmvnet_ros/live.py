@@ -211,7 +211,7 @@ def replay_live(
         progress = Progress(len(clouds), f"replay --live {bag.name}")
         start_wall = time.perf_counter()
         first_log = clouds[0].log_time_ns if clouds else 0
-        for index, message in enumerate(clouds):
+        for message in clouds:
             if not lockstep:
                 due = start_wall + (message.log_time_ns - first_log) * 1e-9 / rate
                 time.sleep(max(0.0, due - time.perf_counter()))

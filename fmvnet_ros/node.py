@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 import traceback
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -123,7 +124,7 @@ class FmvnetNode(Node):
 
     # --- start-up ---------------------------------------------------------------------------
 
-    def _declare_parameters(self) -> dict[str, object]:
+    def _declare_parameters(self) -> dict[str, Any]:
         values = {}
         for spec in PARAMETERS:
             try:
@@ -187,6 +188,7 @@ class FmvnetNode(Node):
                 if not self._running:
                     return
                 raw, self._pending = self._pending, None
+            assert raw is not None  # the wait above ends with a pending scan
             start = time.perf_counter()
             try:
                 cloud = parse_cloud(raw)
@@ -268,7 +270,7 @@ class FmvnetNode(Node):
         image = Image(check_fields=True, header=cloud.header, height=values.shape[0], width=values.shape[1],
                       encoding=encoding, is_bigendian=0, step=values.strides[0])
         data = array.array("B")
-        data.frombytes(memoryview(values).cast("B"))  # one copy; a checked message keeps the array
+        data.frombytes(memoryview(values).cast("B"))  # type: ignore[arg-type]  # ndarray is a buffer  # one copy; a checked message keeps the array
         image.data = data
         return image
 

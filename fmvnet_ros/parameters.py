@@ -7,6 +7,7 @@ values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
@@ -164,7 +165,7 @@ class ParameterValueError(FmvnetError, ValueError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 
-def check_value(spec: ParameterSpec, value: object) -> None:
+def check_value(spec: ParameterSpec, value: Any) -> None:
     """Raise :class:`ParameterValueError` when ``value`` is outside the spec's range or choices."""
     if spec.choices is not None and value not in spec.choices:
         raise ParameterValueError(

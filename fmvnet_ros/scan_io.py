@@ -82,8 +82,10 @@ def _xyzi(cloud: np.ndarray, intensity_field: str) -> np.ndarray:
     num_points = cloud.shape[0]
     points = np.empty((num_points, 4), dtype=np.float32)
     names = ("x", "y", "z", intensity_field)
-    dtypes = [cloud.dtype.fields[n][0] for n in names]
-    offsets = [cloud.dtype.fields[n][1] for n in names]
+    fields = cloud.dtype.fields
+    assert fields is not None  # a structured cloud
+    dtypes = [fields[n][0] for n in names]
+    offsets = [fields[n][1] for n in names]
     f32 = np.dtype("<f4")
     block = 0
     if all(d == f32 for d in dtypes[:3]) and offsets[1:3] == [offsets[0] + 4, offsets[0] + 8]:
@@ -170,7 +172,7 @@ def read_scan(
         cloud = pc.cloud_to_array(data, fields, width, height, point_step, row_step, is_bigendian)
     except pc.CloudError as err:
         raise ScanRejected(err.kind, str(err)) from err
-    names = cloud.dtype.names
+    names = cloud.dtype.names or ()
     missing = [axis for axis in "xyz" if axis not in names]
     if missing:
         raise ScanRejected("missing_xyz", f"no field {', '.join(missing)} (fields: {', '.join(names)})")

@@ -41,6 +41,7 @@ def load_other_pipeline(checkout: Path) -> ModuleType:
     spec = importlib.util.spec_from_file_location(
         OTHER_PACKAGE, package / "__init__.py", submodule_search_locations=[str(package)]
     )
+    assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[OTHER_PACKAGE] = module
     spec.loader.exec_module(module)

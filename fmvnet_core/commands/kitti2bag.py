@@ -19,11 +19,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
 from ..bag_scans import kitti_scans, nuscenes_scan
-from ..bags import DEFAULT_EPOCH_S, STORAGES, write_scan_bag
+from ..bags import DEFAULT_EPOCH_S, STORAGES, BagScan, write_scan_bag
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..progress import Progress
@@ -49,7 +50,7 @@ def convert(args: argparse.Namespace) -> int:
         if args.skew or args.scans:
             raise DataError("--skew and --scans apply to KITTI sequences, not to a nuScenes sweep")
         sensor = dataset_config("nuscenes").sensor
-        scans = [nuscenes_scan(args.source, sensor, args.time_offset)]
+        scans: Iterable[BagScan] = [nuscenes_scan(args.source, sensor, args.time_offset)]
         static: list = []
     else:
         sequence = SemanticKittiSequence(args.source, args.scans)
@@ -58,7 +59,7 @@ def convert(args: argparse.Namespace) -> int:
         calib = sequence.calib
         # Tr maps velodyne coordinates to cam0 coordinates, so cam0's pose in the LiDAR frame is Tr^-1.
         static = [(np.linalg.inv(calib["Tr"]), args.frame, "camera")] if calib is not None else []
-    progress = Progress(len(scans) if args.nuscenes else len(sequence), f"kitti2bag {args.out.name}")
+    progress = Progress(1 if args.nuscenes else len(sequence), f"kitti2bag {args.out.name}")
     return write_scan_bag(
         args.out,
         scans,

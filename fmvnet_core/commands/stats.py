@@ -80,11 +80,13 @@ def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
         labelled += labels is not None
         skewed = None
         if can_skew:
+            assert poses is not None and times is not None
             number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
             skewed = skew_sequence_scan(scan.points, poses, times, number, sensor.scan_period_s)
         for setting in settings:
             parsed = parse_setting(setting)
             points = skewed if parsed.skewed else scan.points
+            assert points is not None  # SK settings only when the scan could be skewed
             for width in widths:
                 projection: Projection
                 if parsed.projection == "sp":

@@ -46,7 +46,7 @@ def _pool_matrix(size_in: torch.Tensor | int, size_out: int, like: torch.Tensor)
     Bin i covers [floor(i*n/s), ceil((i+1)*n/s)), exactly as ``F.adaptive_avg_pool2d``; built
     from the traced shape so the ONNX graph stays valid for any (dynamic) input size.
     """
-    index_in = torch.arange(size_in, device=like.device)
+    index_in = torch.arange(size_in, device=like.device)  # type: ignore[arg-type]  # a traced size is a 0-d tensor
     index_out = torch.arange(size_out, device=like.device)
     start = torch.div(index_out * size_in, size_out, rounding_mode="floor")
     end = torch.div((index_out + 1) * size_in + size_out - 1, size_out, rounding_mode="floor")

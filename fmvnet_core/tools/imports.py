@@ -93,7 +93,7 @@ def longest_functions(root: Path = ROOT, count: int = 15) -> list[tuple[int, str
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     name = f"{prefix}{child.name}"
-                    found.append((child.end_lineno - child.lineno + 1, f"{module}:{name}"))
+                    found.append(((child.end_lineno or child.lineno) - child.lineno + 1, f"{module}:{name}"))
                     visit(child, name + ".")
                 elif isinstance(child, ast.ClassDef):
                     visit(child, f"{prefix}{child.name}.")

@@ -43,7 +43,7 @@ def _with_xyz(scan: LabelledPoints, xyz: np.ndarray) -> LabelledPoints:
 
 
 def _rotate_z(xyz: np.ndarray, angle: float) -> np.ndarray:
-    return xyz @ so3_exp([0.0, 0.0, angle]).astype(np.float32).T
+    return xyz @ so3_exp(np.array([0.0, 0.0, angle])).astype(np.float32).T
 
 
 def random_scaling(scan: LabelledPoints, rng: np.random.Generator, low: float = 0.95, high: float = 1.05) -> LabelledPoints:

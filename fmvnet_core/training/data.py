@@ -147,6 +147,7 @@ class RangeImageDataset(Dataset):
         # Without rings (SU++, points as read: not augmented) the pipeline runs RIG itself and
         # projects with RIG's azimuths.
         prepared = self.pipeline.preprocess(points.points, points.ring_index, points.labels)
+        assert prepared.labels is not None  # labels were given
         return prepared.tensor, prepared.labels
 
     def _cached_image(self, item: int) -> tuple[np.ndarray, np.ndarray]:

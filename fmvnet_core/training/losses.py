@@ -120,6 +120,8 @@ class LossWeights:
 class SegmentationLoss(torch.nn.Module):
     """eq:loss_funcs over the main logits and the auxiliary heads' logits (all at input size)."""
 
+    class_weights: torch.Tensor  # a buffer (register_buffer)
+
     def __init__(self, weights: np.ndarray, loss_weights: LossWeights = LossWeights()):
         super().__init__()
         self.register_buffer("class_weights", torch.as_tensor(weights, dtype=torch.float32))

@@ -195,7 +195,7 @@ def save_atomic(obj: dict, path: Path) -> None:
 
 
 def rng_states() -> dict[str, Any]:
-    states = {"torch": torch.get_rng_state()}
+    states: dict[str, Any] = {"torch": torch.get_rng_state()}
     if torch.cuda.is_available():
         states["cuda"] = torch.cuda.get_rng_state_all()
     return states
@@ -238,7 +238,7 @@ class Trainer:
         if self.rank_batch < 2:
             # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
             raise ValueError(f"batch_size {batch} over {self.ctx.world} rank(s) leaves {self.rank_batch} per rank; need >= 2")
-        self.sampler = DistributedSampler(
+        self.sampler: DistributedSampler = DistributedSampler(
             self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
         )
         self.steps_per_epoch = len(self.sampler) // self.rank_batch
@@ -261,7 +261,7 @@ class Trainer:
         # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
         # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
         self.memory_format = torch.channels_last if run["channels_last"] else torch.contiguous_format
-        model.to(self.ctx.device, memory_format=self.memory_format)
+        model.to(self.ctx.device, memory_format=self.memory_format)  # type: ignore[call-overload]  # Module.to takes it; the stubs do not say so
         if self.ctx.distributed and self.ctx.device.type == "cuda":
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         self.model = model
@@ -469,7 +469,7 @@ class Trainer:
             return
         digests: list[str | None] = [None] * self.ctx.world
         dist.all_gather_object(digests, self.parameter_digest())
-        self.log(f"weights digest per rank: {' '.join(d[:16] for d in digests)}")
+        self.log(f"weights digest per rank: {' '.join(str(d)[:16] for d in digests)}")
         if len(set(digests)) != 1:
             raise RuntimeError(f"the {self.ctx.world} ranks ended with different weights: {digests}")
 

@@ -92,7 +92,7 @@ def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) ->
         "predicted_labels": label_colors(build_range_image(points, projection, cloud["label"]), colors),
     }
     truth = next(iter(read_clouds(input_bag))).cloud
-    if "label" in truth.dtype.names:
+    if "label" in (truth.dtype.names or ()):
         truth_ids = dataset_config(metadata.dataset).classes.to_train(truth["label"])
         images["ground_truth"] = label_colors(build_range_image(points, projection, truth_ids), colors)
     for name, rgb in images.items():
@@ -119,14 +119,15 @@ def run(args: argparse.Namespace) -> int:
             source = f"{count} KITTI scans from {args.kitti}"
         else:
             print(f"simulating {args.scans} HDL-64E scans (seed {args.seed}) ...", file=sys.stderr)
-            scans = simulated_scans(args.scans, args.seed)
-            count = len(scans)
+            simulated = simulated_scans(args.scans, args.seed)
+            scans = iter(simulated)
+            count = len(simulated)
             source = f"{count} simulated HDL-64E scans (seed {args.seed})"
         write_scan_bag(input_bag, scans, on_scan=Progress(count, "writing bag").update)
         domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
         summary = replay_live(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
                               log_dir=out, overrides=overrides, timeout=120.0)
-        has_truth = "label" in next(iter(read_clouds(input_bag))).cloud.dtype.names
+        has_truth = "label" in (next(iter(read_clouds(input_bag))).cloud.dtype.names or ())
         matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
         images = write_images(input_bag, labelled_bag, out, model)
     except FmvnetError as err:
