@@ -20,6 +20,8 @@
   <exec_depend>launch_xml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <!-- onnxruntime, mcap and rosbags have no rosdep keys, and numba must match the numpy it
        runs with: pip install them (README). -->
 

@@ -25,13 +25,17 @@ setup(
     # rclpy and the message packages come from the ROS distribution on a robot (colcon) and
     # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
     # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.compiled).
-    install_requires=["numpy", "numba", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags"],
+    # tqdm (progress bars) and Pillow (PNG images) for the commands; the node imports neither.
+    install_requires=["numpy", "numba", "onnxruntime", "pyyaml", "mcap", "mcap-ros2-support", "rosbags", "tqdm", "Pillow"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],
+        # matplotlib: the charts of `fmvnet bench --png`.
+        "plots": ["matplotlib"],
         # colcon: the tests build the package in a fresh colcon workspace, as a robot does;
-        # ruff and mypy (with the PyYAML stubs) are the static checks of .ci/run.
-        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML"],
+        # ruff and mypy (with the PyYAML and tqdm stubs) are the static checks of .ci/run; matplotlib
+        # for the tests of `fmvnet bench --png`.
+        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML", "types-tqdm", "matplotlib"],
     },
     zip_safe=True,
     entry_points={

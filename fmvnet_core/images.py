@@ -1,6 +1,10 @@
-"""Range images as pictures: range through a colour map, labels in their class colours."""
+"""Range images as pictures: range through a colour map, labels in their class colours, and
+PNG files of them (Pillow, imported when one is written)."""
 
 from __future__ import annotations
+
+import io
+from pathlib import Path
 
 import numpy as np
 
@@ -31,3 +35,26 @@ def label_colors(image: RangeImage, colors: np.ndarray) -> np.ndarray:
     rgb = colors[image.labels]
     rgb[~image.mask] = 0
     return rgb
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W) grey or (H, W, 3) RGB uint8 image."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"encode_png: expected uint8 pixels, got {image.dtype}")
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+        raise ValueError(f"encode_png: expected an (H, W) or (H, W, 3) image, got shape {image.shape}")
+    if image.shape[0] == 0 or image.shape[1] == 0:
+        raise ValueError(f"encode_png: empty image {image.shape}")
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write ``image`` (see :func:`encode_png`) to ``path``; returns the path."""
+    path = Path(path)
+    path.write_bytes(encode_png(image))
+    return path

@@ -1,4 +1,9 @@
-"""A plain-text progress bar on stderr (no dependency): ``label [#####.....] 3/6  1.2 s``."""
+"""Progress on stderr with tqdm, told the count done so far: ``Progress(total, label).update(done)``.
+
+On a terminal tqdm redraws its bar; on anything else (a log file, a pipe, CI) the bar is off and
+one plain line is written when the work is done (``label: 6/6 in 1.2 s``), so logs do not fill
+with redraws. tqdm is imported only when a bar is made: the node never makes one.
+"""
 
 from __future__ import annotations
 
@@ -8,26 +13,25 @@ from typing import TextIO
 
 
 class Progress:
-    """Redraws one line per :meth:`update`; on a non-terminal stream it writes only the last line."""
+    """A tqdm bar over ``total`` steps, updated with absolute counts (``on_scan(count)`` callbacks)."""
 
-    def __init__(self, total: int, label: str, stream: TextIO | None = None, width: int = 30):
+    def __init__(self, total: int, label: str, stream: TextIO | None = None) -> None:
+        from tqdm import tqdm
+
         self.total = max(total, 1)
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
-        self.width = width
         self.start = time.perf_counter()
-        self._interactive = bool(getattr(self.stream, "isatty", lambda: False)())
-
-    def line(self, done: int) -> str:
-        filled = self.width * min(done, self.total) // self.total
-        elapsed = time.perf_counter() - self.start
-        return f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {done}/{self.total}  {elapsed:.1f} s"
+        interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._bar = tqdm(total=self.total, desc=label, file=self.stream, disable=not interactive, leave=True,
+                         dynamic_ncols=True)
 
     def update(self, done: int) -> None:
-        if self._interactive:
-            self.stream.write("\r" + self.line(done))
+        if self._bar.disable:
             if done >= self.total:
-                self.stream.write("\n")
-        elif done >= self.total:
-            self.stream.write(self.line(done) + "\n")
-        self.stream.flush()
+                self.stream.write(f"{self.label}: {done}/{self.total} in {time.perf_counter() - self.start:.1f} s\n")
+                self.stream.flush()
+            return
+        self._bar.update(min(done, self.total) - self._bar.n)
+        if done >= self.total:
+            self._bar.close()

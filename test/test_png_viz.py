@@ -1,36 +1,26 @@
-"""The zlib PNG encoder (decoded back by hand) and ``fmvnet viz`` on a real scan."""
+"""The PNG encoder (Pillow; decoded back with Pillow) and ``fmvnet viz`` on a real scan."""
 
 from __future__ import annotations
 
-import struct
-import zlib
+import io
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.png import encode_png
+from fmvnet_core.images import encode_png
 from fmvnet_ros.cli import main
 
 
 def _decode(data: bytes) -> tuple[int, np.ndarray]:
-    """Colour type and pixels of a PNG written by encode_png (filter 0, one IDAT)."""
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    offset, chunks = 8, {}
-    while offset < len(data):
-        (length,) = struct.unpack(">I", data[offset : offset + 4])
-        kind = data[offset + 4 : offset + 8]
-        body = data[offset + 8 : offset + 8 + length]
-        (crc,) = struct.unpack(">I", data[offset + 8 + length : offset + 12 + length])
-        assert crc == zlib.crc32(kind + body) & 0xFFFFFFFF
-        chunks[kind] = body
-        offset += 12 + length
-    width, height, depth, colour, *_ = struct.unpack(">IIBBBBB", chunks[b"IHDR"])
-    channels = 3 if colour == 2 else 1
-    raw = np.frombuffer(zlib.decompress(chunks[b"IDAT"]), np.uint8).reshape(height, 1 + width * channels)
-    assert depth == 8 and (raw[:, 0] == 0).all() and b"IEND" in chunks
-    pixels = raw[:, 1:].reshape(height, width, channels)
-    return colour, pixels[..., 0] if channels == 1 else pixels
+    """Colour type (IHDR: 0 grey, 2 RGB) and pixels of an 8-bit PNG."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    depth, colour = data[24], data[25]
+    assert depth == 8
+    with Image.open(io.BytesIO(data)) as image:
+        pixels = np.asarray(image)
+    return colour, pixels
 
 
 def test_png_round_trip_rgb_and_grey():

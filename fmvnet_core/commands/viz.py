@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
-from ..images import label_colors, range_colors
+from ..images import label_colors, range_colors, write_png
 from ..pipeline import PipelineConfig
-from ..png import write_png
 from ..projection import scan_unfolding, spherical_projection
 from ..range_image import RangeImage, build_range_image, knni
 from ..errors import FmvnetError

@@ -15,9 +15,10 @@ Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat
 
 Without a model (``--model``, else the shipped one if present), or with ``--no-inference``, only
 pre- and post-processing are timed and the output says that inference was not. ``--png``
-draws a histogram of the end-to-end (or, without a model, the SU++ +KNNI pre-processing)
-latency. Like the node, the process keeps freed memory for the next scan
-(``--default-allocator``: glibc's defaults).
+draws (matplotlib) a histogram of the end-to-end (or, without a model, the SU++ +KNNI
+pre-processing) latency with its median, p90 and p99 marked, and beside it
+(``NAME_stages.png``) the per-stage breakdown: each stage's median and p90. Like the node,
+the process keeps freed memory for the next scan (``--default-allocator``: glibc's defaults).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from fmvnet_core.bag_scans import kitti_clouds
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
 from fmvnet_core.engine import ModelError
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.png import write_png
+from fmvnet_core.plots import latency_histogram, stage_breakdown
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.timing import stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
@@ -67,7 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--default-allocator", action="store_true",
                         help="leave glibc's allocator settings as they are (default: keep freed memory, as the node)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
-    parser.add_argument("--png", type=Path, help="write a latency histogram PNG here")
+    parser.add_argument("--png", type=Path, help="write a latency histogram PNG here, and the stage chart beside it (NAME_stages.png)")
 
 
 def _kitti_clouds(path: Path, scans: str | None) -> list:
@@ -85,25 +86,6 @@ def _points(msg) -> np.ndarray:
     cloud = cloud_from_message(msg)
     points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
     return points[valid_returns(points)]
-
-
-def histogram_png(values_ms, path: Path, bins: int = 40, size: tuple[int, int] = (240, 640)) -> Path:
-    """A bar histogram (no text: axes from min to max ms, the median as a red line) as PNG."""
-    height, width = size
-    values = np.asarray(values_ms, dtype=np.float64)
-    lo, hi = float(values.min()), float(values.max())
-    counts, edges = np.histogram(values, bins=bins, range=(lo, hi if hi > lo else lo + 1e-3))
-    image = np.full((height, width, 3), 255, dtype=np.uint8)
-    bar_width = width // bins
-    tops = (height - 1 - (counts / max(counts.max(), 1)) * (height - 10)).astype(int)
-    rows = np.arange(height)[:, None]
-    columns = np.minimum(np.arange(width) // bar_width, bins - 1)
-    filled = rows >= tops[columns][None, :]
-    filled[:, np.arange(width) % bar_width == bar_width - 1] = False  # gaps between bars
-    image[filled] = (60, 110, 200)
-    median_column = int((np.median(values) - edges[0]) / (edges[-1] - edges[0]) * (bins * bar_width - 1))
-    image[:, max(0, min(width - 1, median_column))] = (220, 30, 30)
-    return write_png(path, image)
 
 
 def run_bench(args: argparse.Namespace) -> dict:
@@ -168,8 +150,16 @@ def run_bench(args: argparse.Namespace) -> dict:
     else:
         result["inference_not_timed_because"] = why
     if args.png is not None:
-        values = node["total"] if labeller is not None else pre["su++_knni"]
-        result["png"] = str(histogram_png(values, args.png))
+        if labeller is not None:
+            values, stages = node["total"], result["node"]
+            what, per_stage = f"node path at {result['model_size']}, end to end", f"node path at {result['model_size']}"
+        else:
+            values, stages = pre["su++_knni"], result["preprocess_stages"]
+            what = f"SU++ +KNNI pre-processing at {result['preprocess_size']}"
+            per_stage = f"pre-/post-processing at {result['preprocess_size']}"
+        result["png"] = str(latency_histogram(values, args.png, what))
+        stages_png = args.png.with_name(f"{args.png.stem}_stages{args.png.suffix}")
+        result["png_stages"] = str(stage_breakdown(stages, stages_png, f"{per_stage}, per stage"))
     return result
 
 
@@ -191,6 +181,7 @@ def format_report(result: dict) -> str:
         lines.append(f"inference NOT timed: {result['inference_not_timed_because']}")
     if "png" in result:
         lines.append(f"histogram: {result['png']}")
+        lines.append(f"stage chart: {result['png_stages']}")
     return "\n".join(lines)
 
 

@@ -30,9 +30,8 @@ from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import read_metadata
 from fmvnet_core.evaluation import evaluate_bags
-from fmvnet_core.images import label_colors, range_colors
+from fmvnet_core.images import label_colors, range_colors, write_png
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.png import write_png
 from fmvnet_core.progress import Progress
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import build_range_image, knni
