@@ -51,6 +51,7 @@ from fmvnet_core.errors import FmvnetError
 from fmvnet_core.engine import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
 from fmvnet_core.models import FMVNet, create_model
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.range_image import INPUT_CHANNELS
 
 log = logging.getLogger(__name__)
 
@@ -213,7 +214,7 @@ class _CalibrationReader:
 
 
 def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) -> None:
-    dummy = torch.zeros(1, 6, height, width)
+    dummy = torch.zeros(1, len(INPUT_CHANNELS), height, width)
     image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {0: "batch"}
     pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {0: "batch"}
     axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from ..range_image import INPUT_CHANNELS
 from .fmvnet import ARCHITECTURES, ArchConfig, FMVNet
 from .stems import STEMS
 
@@ -17,7 +18,7 @@ def model_names() -> list[str]:
 def create_model(
     name: str,
     num_classes: int,
-    in_channels: int = 6,
+    in_channels: int = len(INPUT_CHANNELS),
     stem: str = "fmvnet",
     aux_heads: bool = True,
     *,

@@ -44,6 +44,7 @@ from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix
 from ..models import create_model
 from ..pipeline import PipelineConfig
+from ..range_image import INPUT_CHANNELS
 from .augment import AugmentConfig
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
@@ -251,7 +252,7 @@ class Trainer:
 
         model_cfg = config.model
         self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
-        model = create_model(self.arch, self.classes.num_classes, in_channels=6, stem=self.stem,
+        model = create_model(self.arch, self.classes.num_classes, in_channels=len(INPUT_CHANNELS), stem=self.stem,
                              drop_path_rate=model_cfg.get("drop_path_rate"))
         if model_cfg.get("init"):  # start from another run's weights (fine-tuning), not a resume
             init = torch.load(model_cfg["init"], map_location="cpu", weights_only=True)
