@@ -30,13 +30,19 @@ setup(
     # kernels (bf16 on CPUs that have it), so it comes by default where it exists.
     install_requires=[
         "numpy", "numba", "onnxruntime>=1.23", "pyyaml", "mcap", "mcap-ros2-support", "rosbags",
+        # tqdm (progress bars) and Pillow (PNG images) for the commands; the node imports neither.
+        "tqdm", "Pillow",
         "onnxruntime-ep-openvino; platform_machine == 'x86_64' and sys_platform == 'linux'",
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "train": ["torch>=2.4", "onnx"],
-        # colcon: the tests build the package in a fresh colcon workspace, as a robot does.
-        "test": ["pytest", "colcon-common-extensions"],
+        # matplotlib: the charts of `fmvnet bench --png`.
+        "plots": ["matplotlib"],
+        # colcon: the tests build the package in a fresh colcon workspace, as a robot does;
+        # ruff and mypy (with the PyYAML and tqdm stubs) are the static checks of .ci/run; matplotlib
+        # for the tests of `fmvnet bench --png`.
+        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML", "types-tqdm", "matplotlib"],
     },
     zip_safe=True,
     entry_points={

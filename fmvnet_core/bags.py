@@ -16,10 +16,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Final, Iterator, Sequence
 
 import numpy as np
 
+from .errors import FmvnetError
 from .pointcloud import Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
@@ -27,7 +28,7 @@ from .pointcloud import Field, array_to_cloud, cloud_to_array
 #: was recorded. ``fmvnet kitti2bag --time-offset`` overrides it.
 DEFAULT_EPOCH_S = 1317600000.0
 #: rosbag2 metadata version of ROS 2 Jazzy.
-METADATA_VERSION = 8
+METADATA_VERSION: Final = 8
 STORAGES = ("mcap", "sqlite3")
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
@@ -35,7 +36,7 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 
 
-class BagError(ValueError):
+class BagError(FmvnetError, ValueError):
     """A bag is missing, unreadable or lacks what was asked of it; the message says which."""
 
 

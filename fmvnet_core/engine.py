@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 import onnxruntime as ort
 
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
 
@@ -32,7 +33,7 @@ METADATA_FORMAT = 1
 INPUT_NAME = "range_image"
 OUTPUT_NAMES = ("label", "confidence", "logits")
 
-class ModelError(RuntimeError):
+class ModelError(FmvnetError, RuntimeError):
     """A model file is missing, is not ONNX, lacks fmvnet metadata, or cannot run the input."""
 
 
@@ -280,18 +281,19 @@ def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) ->
         if problem:
             raise ProviderUnavailable(problem)
         return requested, []
-    passed_over = []
+    passed_over: list[str] = []
     for precision in spec.precisions:
         if precision == "fp32":
             return precision, passed_over
         problem = precision_problem(spec, precision)
         agreement = recorded_agreement(metadata, spec.name, precision)
-        if problem is None and agreement is None:
-            problem = "not verified on real scans at export (re-export with this provider installed)"
-        elif problem is None and agreement < MIN_RUNTIME_AGREEMENT:
-            problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
         if problem is None:
-            return precision, passed_over
+            if agreement is None:
+                problem = "not verified on real scans at export (re-export with this provider installed)"
+            elif agreement < MIN_RUNTIME_AGREEMENT:
+                problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
+            else:
+                return precision, passed_over
         passed_over.append(f"{precision}: {problem}")
     raise AssertionError(f"{spec.name} lists no fp32")  # every provider runs fp32
 

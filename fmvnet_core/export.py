@@ -47,6 +47,7 @@ from torch import nn
 from fmvnet_core import __version__
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.config import dataset_config
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.engine import (
     INPUT_NAME,
     METADATA_KEY,
@@ -81,7 +82,7 @@ THRESHOLDS: dict[str, Threshold] = {
 }
 
 
-class ExportError(RuntimeError):
+class ExportError(FmvnetError, RuntimeError):
     """The exported graph is invalid or disagrees with torch beyond the precision's threshold."""
 
 
@@ -166,7 +167,7 @@ def build_metadata(
         dataset=dataset,
         num_classes=classes.num_classes,
         class_names=tuple(classes.names),
-        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),
+        colors=tuple(tuple(int(c) for c in rgb) for rgb in classes.colors),  # type: ignore[misc]  # (C, 3) colours
         raw_ids=tuple(int(r) for r in classes.raw_ids),
         input_means=tuple(float(m) for m in pipeline.normalization.means),
         input_stds=tuple(float(s) for s in pipeline.normalization.stds),
@@ -262,7 +263,7 @@ class _CalibrationReader:
 
 
 def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) -> None:
-    dummy = torch.zeros(1, 6, height, width)
+    dummy = torch.zeros(1, len(INPUT_CHANNELS), height, width)
     image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {0: "batch"}
     pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {0: "batch"}
     axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}

@@ -17,6 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import FmvnetError
+
 # sensor_msgs/PointField datatype codes.
 INT8 = 1
 UINT8 = 2
@@ -55,7 +57,7 @@ _NUMPY_TO_DATATYPE: dict[tuple[str, int], int] = {
 PACKED_COLOUR_FIELDS = ("rgb", "rgba")
 
 
-class CloudError(ValueError):
+class CloudError(FmvnetError, ValueError):
     """A PointCloud2 layout or buffer is malformed or unsupported; the message says how.
 
     ``kind`` groups the problem for callers that count and log each kind once: ``size`` (buffer
@@ -135,8 +137,10 @@ def dtype_to_fields(dtype: np.dtype) -> list[Field]:
     if dtype.names is None:
         raise CloudError(f"expected a structured dtype with named fields, got {dtype}", "datatype")
     fields = []
+    named = dtype.fields
+    assert named is not None  # a dtype with names has fields
     for name in dtype.names:
-        field_dtype, offset = dtype.fields[name][:2]
+        field_dtype, offset = named[name][:2]
         base, shape = field_dtype.base, field_dtype.shape
         if base.byteorder == ">" or (base.byteorder == "=" and np.little_endian is False):
             raise CloudError(f"field '{name}' is big-endian; clouds are written little-endian", "datatype")

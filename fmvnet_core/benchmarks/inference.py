@@ -28,12 +28,12 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from fmvnet_core.commands.stats import parse_widths
 from fmvnet_core.config import dataset_config
 from fmvnet_core.engine import PROVIDERS, InferenceEngine, ModelError, read_metadata
+from fmvnet_core.errors import DataError
+from fmvnet_core.options import parse_widths
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
-from fmvnet_core.readers import DataError
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"

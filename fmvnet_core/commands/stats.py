@@ -23,8 +23,9 @@ from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
 from ..metrics import ConfusionMatrix, upper_bound_labels
+from ..options import parse_widths
 from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
-from ..readers import DataError
+from ..errors import FmvnetError
 from ..rings import checked_ring_indices
 from ..skew import skew_sequence_scan
 from ..training.setting import PAPER_SETTINGS, parse_setting
@@ -40,17 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--widths", default="512,1024,2048", help="comma-separated image widths")
     parser.add_argument("--dataset", default="semantickitti", help="dataset of the folder: its adapter, classes and sensor (config/datasets/<name>.yaml)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-
-
-def parse_widths(text: str) -> list[int]:
-    """``--widths`` text: comma-separated positive image widths, e.g. ``512,1024,2048``."""
-    try:
-        widths = [int(w) for w in text.split(",") if w.strip()]
-    except ValueError as err:
-        raise DataError(f"--widths {text!r}: expected comma-separated integers") from err
-    if not widths or min(widths) < 1:
-        raise DataError(f"--widths {text!r}: expected positive widths")
-    return widths
 
 
 def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
@@ -90,11 +80,13 @@ def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
         labelled += labels is not None
         skewed = None
         if can_skew:
+            assert poses is not None and times is not None
             number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
             skewed = skew_sequence_scan(scan.points, poses, times, number, sensor.scan_period_s)
         for setting in settings:
             parsed = parse_setting(setting)
             points = skewed if parsed.skewed else scan.points
+            assert points is not None  # SK settings only when the scan could be skewed
             for width in widths:
                 projection: Projection
                 if parsed.projection == "sp":
@@ -152,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         widths = parse_widths(args.widths)
         sequence = open_folder(args.dataset, Path(args.sequence), args.scans)
         result = compute(sequence, widths)
-    except DataError as err:
+    except FmvnetError as err:
         print(f"fmvnet stats: {err}", file=sys.stderr)
         return 1
     if args.json:

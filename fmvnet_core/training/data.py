@@ -40,7 +40,7 @@ from torch.utils.data import Dataset
 from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..pipeline import Pipeline, PipelineConfig
-from ..readers import DataError
+from ..errors import DataError
 from ..rings import ring_indices
 from .augment import AugmentConfig, LabelledPoints, augment
 from .setting import parse_setting, scan_points, setting_pipeline_config
@@ -151,6 +151,7 @@ class RangeImageDataset(Dataset):
         # Without rings (SU++, points as read: not augmented) the pipeline runs RIG itself and
         # projects with RIG's azimuths.
         prepared = self.pipeline.preprocess(points.points, points.ring_index, points.labels)
+        assert prepared.labels is not None  # labels were given
         return prepared.tensor, prepared.labels
 
     def _cached_image(self, item: int) -> tuple[np.ndarray, np.ndarray]:

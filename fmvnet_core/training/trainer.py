@@ -45,6 +45,7 @@ from ..datasets.simulated import SimulatedSequence, parse_seed_range
 from ..metrics import ConfusionMatrix
 from ..models import create_model
 from ..pipeline import PipelineConfig
+from ..range_image import INPUT_CHANNELS
 from .augment import AugmentConfig
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
@@ -216,7 +217,7 @@ def save_atomic(obj: dict, path: Path) -> None:
 
 
 def rng_states() -> dict[str, Any]:
-    states = {"torch": torch.get_rng_state()}
+    states: dict[str, Any] = {"torch": torch.get_rng_state()}
     if torch.cuda.is_available():
         states["cuda"] = torch.cuda.get_rng_state_all()
     return states
@@ -259,7 +260,7 @@ class Trainer:
         if self.rank_batch < 2:
             # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
             raise ValueError(f"batch_size {batch} over {self.ctx.world} rank(s) leaves {self.rank_batch} per rank; need >= 2")
-        self.sampler = DistributedSampler(
+        self.sampler: DistributedSampler = DistributedSampler(
             self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
         )
         self.steps_per_epoch = len(self.sampler) // self.rank_batch
@@ -272,7 +273,7 @@ class Trainer:
 
         model_cfg = config.model
         self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
-        model = create_model(self.arch, self.classes.num_classes, in_channels=6, stem=self.stem,
+        model = create_model(self.arch, self.classes.num_classes, in_channels=len(INPUT_CHANNELS), stem=self.stem,
                              drop_path_rate=model_cfg.get("drop_path_rate"))
         if model_cfg.get("init"):  # start from another run's weights (fine-tuning), not a resume
             init = torch.load(model_cfg["init"], map_location="cpu", weights_only=True)
@@ -282,7 +283,7 @@ class Trainer:
         # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
         # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
         self.memory_format = torch.channels_last if run["channels_last"] else torch.contiguous_format
-        model.to(self.ctx.device, memory_format=self.memory_format)
+        model.to(self.ctx.device, memory_format=self.memory_format)  # type: ignore[call-overload]  # Module.to takes it; the stubs do not say so
         if self.ctx.distributed and self.ctx.device.type == "cuda":
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         self.model = model
@@ -491,7 +492,7 @@ class Trainer:
             return
         digests: list[str | None] = [None] * self.ctx.world
         dist.all_gather_object(digests, self.parameter_digest())
-        self.log(f"weights digest per rank: {' '.join(d[:16] for d in digests)}")
+        self.log(f"weights digest per rank: {' '.join(str(d)[:16] for d in digests)}")
         if len(set(digests)) != 1:
             raise RuntimeError(f"the {self.ctx.world} ranks ended with different weights: {digests}")
 

@@ -24,21 +24,21 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.bags import DEFAULT_EPOCH_S, BagError, BagScan, read_clouds, stamp_to_ns, write_scan_bag
-from fmvnet_core.commands.eval import evaluate_bags
-from fmvnet_core.commands.kitti2bag import kitti_scans
-from fmvnet_core.commands.viz import label_colors, range_colors
+from fmvnet_core.bag_scans import kitti_scans
+from fmvnet_core.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import ModelError, read_metadata
+from fmvnet_core.engine import read_metadata
+from fmvnet_core.evaluation import evaluate_bags
+from fmvnet_core.images import label_colors, range_colors, write_png
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.png import write_png
 from fmvnet_core.progress import Progress
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import build_range_image, knni
-from fmvnet_core.readers import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.simulator import simulate_sequence
-from fmvnet_ros.commands.replay import OUTPUT_TOPIC, parse_overrides, print_summary, replay_live, resolve_model
+from fmvnet_ros.live import replay_live
+from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4
@@ -91,7 +91,7 @@ def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) ->
         "predicted_labels": label_colors(build_range_image(points, projection, cloud["label"]), colors),
     }
     truth = next(iter(read_clouds(input_bag))).cloud
-    if "label" in truth.dtype.names:
+    if "label" in (truth.dtype.names or ()):
         truth_ids = dataset_config(metadata.dataset).classes.to_train(truth["label"])
         images["ground_truth"] = label_colors(build_range_image(points, projection, truth_ids), colors)
     for name, rgb in images.items():
@@ -118,17 +118,18 @@ def run(args: argparse.Namespace) -> int:
             source = f"{count} KITTI scans from {args.kitti}"
         else:
             print(f"simulating {args.scans} HDL-64E scans (seed {args.seed}) ...", file=sys.stderr)
-            scans = simulated_scans(args.scans, args.seed)
-            count = len(scans)
+            simulated = simulated_scans(args.scans, args.seed)
+            scans = iter(simulated)
+            count = len(simulated)
             source = f"{count} simulated HDL-64E scans (seed {args.seed})"
         write_scan_bag(input_bag, scans, on_scan=Progress(count, "writing bag").update)
         domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
         summary = replay_live(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
                               log_dir=out, overrides=overrides, timeout=120.0)
-        has_truth = "label" in next(iter(read_clouds(input_bag))).cloud.dtype.names
+        has_truth = "label" in (next(iter(read_clouds(input_bag))).cloud.dtype.names or ())
         matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
         images = write_images(input_bag, labelled_bag, out, model)
-    except (ModelError, DataError, BagError, RuntimeError, FileNotFoundError) as err:
+    except FmvnetError as err:
         print(f"fmvnet demo: {err}", file=sys.stderr)
         return 1
     names = dataset_config(read_metadata(model).dataset).classes.names
