@@ -280,18 +280,19 @@ def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) ->
         if problem:
             raise ProviderUnavailable(problem)
         return requested, []
-    passed_over = []
+    passed_over: list[str] = []
     for precision in spec.precisions:
         if precision == "fp32":
             return precision, passed_over
         problem = precision_problem(spec, precision)
         agreement = recorded_agreement(metadata, spec.name, precision)
-        if problem is None and agreement is None:
-            problem = "not verified on real scans at export (re-export with this provider installed)"
-        elif problem is None and agreement < MIN_RUNTIME_AGREEMENT:
-            problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
         if problem is None:
-            return precision, passed_over
+            if agreement is None:
+                problem = "not verified on real scans at export (re-export with this provider installed)"
+            elif agreement < MIN_RUNTIME_AGREEMENT:
+                problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
+            else:
+                return precision, passed_over
         passed_over.append(f"{precision}: {problem}")
     raise AssertionError(f"{spec.name} lists no fp32")  # every provider runs fp32
 
@@ -381,7 +382,7 @@ class InferenceEngine:
             self.provider = spec.name
             break
         else:
-            raise ModelError(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
+            raise ProviderUnavailable(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
         self.providers = list(self._session.get_providers())
         self.passed_over = passed_over
         explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
