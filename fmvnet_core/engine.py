@@ -383,7 +383,7 @@ class InferenceEngine:
             self.provider = spec.name
             break
         else:
-            raise ModelError(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
+            raise ProviderUnavailable(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
         self.providers = list(self._session.get_providers())
         self.passed_over = passed_over
         explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
