@@ -307,11 +307,16 @@ def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | No
             _CalibrationReader(calibration),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
-            # u8 activations x s8 weights: the fast pairing of onnxruntime's x86 int8 kernels;
-            # only the convolutions and matrix products, where the time goes
-            activation_type=QuantType.QUInt8,
+            # s8 activations with zero point 0 x s8 per-channel symmetric weights (OpenVINO's
+            # and NNCF's convention): OpenVINO's CPU plugin then folds each GELU and the
+            # re-quantisation after it into the AMX int8 1x1 convolution before it. With u8
+            # asymmetric activations those ran as separate subgraphs and int8 was slower than
+            # bf16; onnxruntime's own CPU kernels are slower with s8 activations (docs/int8.md).
+            # Only the convolutions and matrix products, where the time goes.
+            activation_type=QuantType.QInt8,
             weight_type=QuantType.QInt8,
             op_types_to_quantize=["Conv", "MatMul"],
+            extra_options={"ActivationSymmetric": True, "WeightSymmetric": True},
         )
         return onnx.load(str(quantized))
     raise ExportError(f"unknown precision {precision!r}; expected fp32, fp16 or int8")
