@@ -264,8 +264,10 @@ class _CalibrationReader:
 
 def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) -> None:
     dummy = torch.zeros(1, len(INPUT_CHANNELS), height, width)
-    image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {0: "batch"}
-    pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {0: "batch"}
+    # A fixed-size model has a fixed batch of 1 as well (the engine runs one scan at a time):
+    # OpenVINO compiles a dynamic batch dimension into slower kernels (docs/int8.md).
+    image_axes = {0: "batch", 2: "height", 3: "width"} if dynamic else {}
+    pixel_axes = {0: "batch", 1: "height", 2: "width"} if dynamic else {}
     axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}
     with warnings.catch_warnings():
         # the torch.export-based exporter needs onnxscript, which fmvnet does not depend on

@@ -104,6 +104,8 @@ def test_checkpoint_export_carries_everything_the_node_needs(exported, checkpoin
     graph = onnx.load(str(exported))
     assert max(o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")) >= 17
     assert not [i.name for i in graph.graph.initializer if "aux_heads" in i.name]  # training-only heads dropped
+    [image] = graph.graph.input  # a fixed-size model: one scan, every dimension static
+    assert [d.dim_value for d in image.type.tensor_type.shape.dim] == [1, 6, 64, 512]
 
 
 @pytest.mark.slow
