@@ -21,6 +21,7 @@ from typing import Callable, Final, Iterator, Sequence
 import numpy as np
 
 from .errors import FmvnetError
+from . import stamps
 from .pointcloud import Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
@@ -77,9 +78,10 @@ def stamp_to_ns(seconds: float) -> int:
     return int(round(seconds * 1e6)) * 1000
 
 
-def _time_msg(stamp_ns: int):
+def _time_msg(ns: int):
     time_type = typestore().types["builtin_interfaces/msg/Time"]
-    return time_type(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    sec, nanosec = stamps.sec_nanosec(ns)
+    return time_type(sec=sec, nanosec=nanosec)
 
 
 def _header(stamp_ns: int, frame_id: str):
@@ -347,10 +349,9 @@ def read_clouds(bag: str | Path, topic: str | None = None) -> Iterator[BagCloud]
         connections = [c for c in reader.connections if c.topic == topic]
         for connection, log_time, raw in reader.messages(connections=connections):
             msg = reader.deserialize(raw, connection.msgtype)
-            stamp = msg.header.stamp
             yield BagCloud(
                 topic=topic,
-                stamp_ns=stamp.sec * 1_000_000_000 + stamp.nanosec,
+                stamp_ns=stamps.stamp_ns(msg.header),
                 log_time_ns=log_time,
                 frame_id=msg.header.frame_id,
                 cloud=cloud_from_message(msg),
@@ -365,7 +366,7 @@ def read_transforms(bag: str | Path, static: bool = False) -> list[tuple[int, st
         connections = [c for c in reader.connections if c.topic == topic]
         for connection, _, raw in reader.messages(connections=connections):
             for tf in reader.deserialize(raw, connection.msgtype).transforms:
-                stamp = tf.header.stamp.sec * 1_000_000_000 + tf.header.stamp.nanosec
+                stamp = stamps.stamp_ns(tf.header)
                 out.append((stamp, tf.header.frame_id, tf.child_frame_id, transform_to_matrix(tf.transform)))
     return out
 
@@ -470,7 +471,7 @@ def header_stamp_ns(data: bytes) -> int:
         raise BagError(f"a serialised message of {len(data)} bytes has no header")
     little = data[1] == 1  # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
     sec, nanosec = np.frombuffer(data, dtype="<i4, <u4" if little else ">i4, >u4", count=1, offset=4)[0]
-    return int(sec) * 1_000_000_000 + int(nanosec)
+    return int(sec) * stamps.NS_PER_S + int(nanosec)
 
 
 def deserialize(data: bytes, msgtype: str):

@@ -16,6 +16,7 @@ from std_msgs.msg import Header
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.stamps import sec_nanosec
 
 
 class CdrError(FmvnetError, ValueError):
@@ -124,5 +125,5 @@ def array_message(points: np.ndarray, stamp_ns: int, frame_id: str, height: int 
     """PointCloud2 holding the structured array ``points`` (organised rows when ``height`` > 1)."""
     fields, point_step, data = pc.array_to_cloud(points)
     header = Header(frame_id=frame_id)
-    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    header.stamp.sec, header.stamp.nanosec = sec_nanosec(stamp_ns)
     return cloud_message(header, fields, point_step, array.array("B", data), len(points) // height, height)

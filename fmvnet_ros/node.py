@@ -32,6 +32,7 @@ from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
 from fmvnet_core.allocator import retain_freed_memory
+from fmvnet_core.stamps import stamp_ns
 from fmvnet_ros import health
 from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
 from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError
@@ -213,7 +214,7 @@ class FmvnetNode(Node):
         if kind not in self._logged_kinds:
             self._logged_kinds.add(kind)
             scan = "scan" if header is None else (
-                f"scan (stamp {header.stamp.sec + header.stamp.nanosec * 1e-9:.6f}, frame '{header.frame_id}')")
+                f"scan (stamp {stamp_ns(header) * 1e-9:.6f}, frame '{header.frame_id}')")
             self.get_logger().error(
                 f"skipped {scan}: [{kind}] {reason} "
                 f"-- later scans with this problem are only counted in /diagnostics"
@@ -235,8 +236,7 @@ class FmvnetNode(Node):
         timings["convert"] += (parsed - start) * 1e3
         timings["publish"] = (done - assigned) * 1e3
         timings["total"] = (done - start) * 1e3
-        now = self.get_clock().now().nanoseconds * 1e-9
-        latency_ms = (now - (cloud.header.stamp.sec + cloud.header.stamp.nanosec * 1e-9)) * 1e3
+        latency_ms = (self.get_clock().now().nanoseconds - stamp_ns(cloud.header)) * 1e-6
         self._health.processed(timings["total"], latency_ms)
         if self._timing_pubs:
             for stage, value in timings.items():
