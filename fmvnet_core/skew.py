@@ -12,34 +12,12 @@ and the raw point is eq:raw_point, ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and
 from the two previous LiDAR-frame poses (eq:relative_pose, eq:angular_velocity,
 eq:translational_velocity).
 
-Time convention of SemanticKITTI (established from the data, there being no raw KITTI scans
-here). The paper prints ``alpha = theta / 360`` with time 0 at the first point. We measured,
-on the six real scans 000000-000005 of sequence 00 with the SemanticKITTI ``poses.txt``, the
-SU++ ``K_ratio`` (eq:ratio_kept_points, distinct (ring, column) pixels / points at 64x2048)
-after skewing under every candidate: rotation counter-clockwise or clockwise in atan2 terms,
-sweep starting at azimuth 0 or 180 deg, reference instant at the start, middle or end of the
-sweep, velocity sign +/-. A wrong convention pushes points apart that fired side by side and
-stacks others, so it loses pixels; the right one restores the sensor's regular firing grid.
-Mean K_ratio over the six scans (DSK, the scans as stored: 91.59 %):
-
-- clockwise from 180 deg, reference mid-sweep (azimuth 0), + sign: **92.54 %** (best in
-  every one of the six scans: 92.60 92.48 92.48 92.50 92.60 92.56 vs DSK 91.73 91.72 91.65
-  91.49 91.53 91.40);
-- counter-clockwise from 0 deg, reference mid-sweep: 91.86 %; every other candidate,
-  including the paper's literal ``theta/360`` from time 0 (90.59 %), is *worse* than DSK
-  (90.15 .. 90.84 %);
-- moving the reference instant of the winner off the middle loses pixels on both sides
-  (fraction 0.4 / 0.45 / 0.5 / 0.55 / 0.6: 92.36 / 92.50 / 92.54 / 92.46 / 92.29 %; with
-  KITTI's odometry ground-truth poses 92.33 / 92.57 / 92.62 / 92.50 / 92.29 %);
-- at 64x512 / 64x1024 the winner gives 24.15 / 47.92 % against DSK 24.11 / 47.75 % (the
-  paper's tab:su++_sp, whole dataset: SU++ +SK 24.18 / 47.92 %, +DSK 24.11 / 47.47 %).
-
-That is the physical picture: the HDL-64E spins clockwise seen from above, KITTI's sweep
-starts and ends behind the car and the cameras are triggered, and the poses taken, when the
-laser faces forward, half-way through the sweep. It is kiss-icp's KITTI convention too
-(timestamps ``0.5 * (1 - atan2(y, x) / pi)``, deskewing to the mid-sweep pose). Within each
-ring KITTI *stores* points by increasing atan2 azimuth from 0 deg (see ``rings.py``), which
-is therefore not their firing order.
+Time convention of SemanticKITTI: :data:`KITTI_SWEEP`, clockwise from behind the car,
+deskewed to the mid-sweep pose (kiss-icp's KITTI convention too). The paper's literal
+``alpha = theta / 360`` from time 0 makes scans *worse* than not skewing at all; how the
+convention was established from the data is in ``docs/measurements.md``. Within each ring
+KITTI *stores* points by increasing atan2 azimuth from 0 deg (see ``rings.py``), which is
+therefore not their firing order.
 """
 
 from __future__ import annotations
