@@ -62,6 +62,20 @@ def _load_yaml(path: Path) -> dict:
 
 
 @dataclass(frozen=True)
+class SweepConvention:
+    """When each azimuth of a sweep is fired, relative to the pose the scan is expressed in.
+
+    ``clockwise``: the atan2 azimuth decreases with time (Velodyne spin direction).
+    ``start_azimuth_deg``: atan2 azimuth of the first firing of the sweep.
+    ``reference_fraction``: fraction of the sweep at which the deskewed frame is the sensor frame.
+    """
+
+    clockwise: bool
+    start_azimuth_deg: float
+    reference_fraction: float
+
+
+@dataclass(frozen=True)
 class SensorProfile:
     """Range-image geometry of one LiDAR model."""
 
@@ -132,6 +146,8 @@ class DatasetConfig:
     normalization: Normalization
     intensity_range: tuple[float, float]
     splits: dict[str, tuple[str, ...]]
+    #: when the scans' azimuths were fired, where the dataset documents or shows it (``sweep:``)
+    sweep: SweepConvention | None = None
 
 
 @lru_cache(maxsize=None)
@@ -185,9 +201,12 @@ def dataset_config(name: str) -> DatasetConfig:
             normalization=normalization,
             intensity_range=tuple(data["intensity_range"]),
             splits={k: tuple(v) for k, v in data["splits"].items()},
+            sweep=SweepConvention(**data["sweep"]) if "sweep" in data else None,
         )
     except KeyError as err:
         raise ConfigError(f"{path}: missing key {err}") from err
+    except TypeError as err:
+        raise ConfigError(f"{path}: {err}") from err
     if max(learning_map.values()) >= class_map.num_classes:
         raise ConfigError(f"{path}: learning_map names a train id beyond the class list")
     return config

@@ -22,32 +22,25 @@ therefore not their firing order.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
 from .compiled import kernel
+from .config import ConfigError, SweepConvention, dataset_config
 from .lie import so3_log
 from .errors import DataError
 
 
-@dataclass(frozen=True)
-class SweepConvention:
-    """When each azimuth of a sweep is fired, relative to the pose the scan is expressed in.
-
-    ``clockwise``: the atan2 azimuth decreases with time (Velodyne spin direction).
-    ``start_azimuth_deg``: atan2 azimuth of the first firing of the sweep.
-    ``reference_fraction``: fraction of the sweep at which the deskewed frame is the sensor frame.
-    """
-
-    clockwise: bool
-    start_azimuth_deg: float
-    reference_fraction: float
+#: SemanticKITTI / KITTI odometry (``sweep:`` in config/datasets/semantickitti.yaml): clockwise
+#: from the back, deskewed to the mid-sweep (forward-facing, camera-trigger) pose.
+def _kitti_sweep() -> SweepConvention:
+    sweep = dataset_config("semantickitti").sweep
+    if sweep is None:
+        raise ConfigError("config/datasets/semantickitti.yaml: no sweep convention (sweep:)")
+    return sweep
 
 
-#: SemanticKITTI / KITTI odometry (established above): clockwise from the back, deskewed to
-#: the mid-sweep (forward-facing, camera-trigger) pose.
-KITTI_SWEEP = SweepConvention(clockwise=True, start_azimuth_deg=180.0, reference_fraction=0.5)
+KITTI_SWEEP = _kitti_sweep()
 
 
 def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP) -> np.ndarray:

@@ -4,6 +4,12 @@ name: semantickitti
 sensor: hdl64e
 # Remission in the .bin files lies in [0, 1].
 intensity_range: [0.0, 1.0]
+# When each azimuth of a sweep fired, relative to the pose a (deskewed) scan is expressed in
+# (fmvnet_core.config.SweepConvention): the HDL-64E spins clockwise seen from above, the sweep
+# starts and ends behind the car, and the scans are deskewed to the mid-sweep pose, when the
+# laser faces forward and the cameras are triggered. Established from the data:
+# docs/measurements.md.
+sweep: {clockwise: true, start_azimuth_deg: 180.0, reference_fraction: 0.5}
 splits:
   train: ["00", "01", "02", "03", "04", "05", "06", "07", "09", "10"]
   val: ["08"]
