@@ -3,7 +3,7 @@
 # width      – range-image width used by the models trained for this sensor
 # fov_up_deg / fov_down_deg – vertical field of view, used by spherical projection (SP)
 # max_ring_points – validation rule of Alg. 1 (RIG): more points on one ring means RIG failed
-# scan_period_s – time of one sweep (Δt of eq:angular_velocity)
+# scan_period_s – time of one sweep (Δt of Eq. (3))
 hdl64e:
   num_rings: 64
   width: 2048

@@ -25,7 +25,7 @@ _NUSCENES_STAMP = re.compile(r"__(\d{16})\.pcd\.bin$")
 
 
 def sweep_time(points: np.ndarray, sensor: SensorProfile) -> np.ndarray:
-    """(N,) float32 seconds from the first firing of the sweep, from the azimuth (eq:relative_timestamp).
+    """(N,) float32 seconds from the first firing of the sweep, from the azimuth (Eq. (5)).
 
     For a skewed scan the azimuths of the stored (deskewed) points are used, as in
     :func:`fmvnet_core.skew.skew_sequence_scan`. nuScenes sweeps get the same convention; it

@@ -1,5 +1,5 @@
-"""SO(3) exponential and logarithm maps (the paper's ``Exp`` and ``Log`` of eq:angular_velocity
-and eq:raw_point), vectorised over any leading shape.
+"""SO(3) exponential and logarithm maps (the paper's ``Exp`` and ``Log`` of Eq. (3)
+and Eq. (6)), vectorised over any leading shape.
 
 Rotation vectors ``phi`` are axis * angle (radians); ``so3_exp`` is Rodrigues' formula and
 ``so3_log`` its inverse with the angle in [0, pi]. Both switch to Taylor series near 0, and
@@ -44,7 +44,7 @@ def vee(matrix: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """Exp: (..., 3) rotation vectors -> (..., 3, 3) rotation matrices (Rodrigues, eq:raw_point).
+    """Exp: (..., 3) rotation vectors -> (..., 3, 3) rotation matrices (Rodrigues, Eq. (6)).
 
     ``R = I + a K + b K^2`` with ``K = hat(phi)``, ``a = sin(t)/t``, ``b = (1 - cos(t))/t^2``.
     """
@@ -63,7 +63,7 @@ def so3_exp(phi: np.ndarray) -> np.ndarray:
 
 
 def so3_log(rotation: np.ndarray) -> np.ndarray:
-    """Log: (..., 3, 3) rotation matrices -> (..., 3) rotation vectors, angle in [0, pi] (eq:angular_velocity).
+    """Log: (..., 3, 3) rotation matrices -> (..., 3) rotation vectors, angle in [0, pi] (Eq. (3)).
 
     The angle is ``atan2(|vee(R)|, (tr R - 1) / 2)``, accurate at every angle. Below
     :data:`LARGE_ANGLE` the vector is ``theta / sin(theta) * vee(R)`` (Taylor series near 0);

@@ -1,10 +1,10 @@
-"""Metrics of sec:metrics_for_scan_unfolding++ and the segmentation scores.
+"""Metrics of Sec. IV-D and the segmentation scores.
 
-* :func:`k_ratio`: eq:ratio_kept_points, the share of points kept in the range image.
-* :func:`upper_bound_labels`: the round trip points -> image -> points of sec:metrics_for_kept_points
+* :func:`k_ratio`: Eq. (12), the share of points kept in the range image.
+* :func:`upper_bound_labels`: the round trip points -> image -> points of Sec. IV-D2
   whose mIoU is the paper's upper bound of a projection.
-* :class:`ConfusionMatrix`: IoU per class and mIoU (eq:miou), accumulated over scans.
-* :func:`skew_mse`: eq:metric_skew_scan_x_coord .. eq:metric_skew_scan_range.
+* :class:`ConfusionMatrix`: IoU per class and mIoU (Eq. (13)), accumulated over scans.
+* :func:`skew_mse`: Eqs. (8)-(11).
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ from .errors import DataError
 
 
 def k_ratio(projection: Projection) -> float:
-    """eq:ratio_kept_points: ``M / N``, kept points over all points of the scan."""
+    """Eq. (12): ``M / N``, kept points over all points of the scan."""
     return float(np.count_nonzero(projection.pixel_point != EMPTY)) / projection.num_points
 
 
 def upper_bound_labels(labels: np.ndarray, projection: Projection) -> np.ndarray:
     """The labels the points get back after their labels went into the range image and out
-    again through the LUT (the three steps of sec:metrics_for_kept_points): each pixel holds
+    again through the LUT (the three steps of Sec. IV-D2): each pixel holds
     its owning point's label; every point reads its pixel's. Kept points get their own label."""
     labels = np.asarray(labels)
     if labels.shape != (projection.num_points,):
@@ -82,7 +82,7 @@ class ConfusionMatrix:
         return self.counts.sum(axis=1) > 0
 
     def miou(self, present_only: bool = False) -> float:
-        """eq:miou over the non-ignored classes (or only those present in the ground truth)."""
+        """Eq. (13) over the non-ignored classes (or only those present in the ground truth)."""
         classes = self.scored_classes
         if present_only:
             classes = classes[self.present()[classes]]
@@ -124,7 +124,7 @@ class ConfusionMatrix:
 
 
 def skew_mse(points_a: np.ndarray, points_b: np.ndarray) -> dict[str, float]:
-    """eq:metric_skew_scan_x_coord .. _range: mean squared differences of x, y, z and range
+    """Eqs. (8)-(11): mean squared differences of x, y, z and range
     between two versions of the same points (e.g. re-skewed scan vs raw ground truth)."""
     if points_a.ndim != 2 or points_a.shape[1] < 3 or points_a.shape[:1] != points_b.shape[:1]:
         raise DataError(f"skew_mse: need two (N, >=3) arrays of equal N, got {points_a.shape} and {points_b.shape}")

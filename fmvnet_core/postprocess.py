@@ -5,7 +5,7 @@ callers gather ``label_image.ravel()[idx]`` (and the confidence the same way), s
 serves labels, confidences and any other per-pixel output. :func:`knn_vote` votes among
 several pixels and so returns the labels themselves.
 
-* :func:`lut_pixels`: the paper's LUT (sec:scan_unfolding++, Fig. look_up_table): each point
+* :func:`lut_pixels`: the paper's LUT (Sec. IV, Fig. 4): each point
   reads its own pixel.
 * :func:`nla_pixels`: FIDNet's nearest label assignment (``NN_filter``): a point that does not
   own its pixel reads the pixel of its window whose range is closest to its own.
@@ -25,7 +25,7 @@ from .errors import DataError, check_odd_window
 
 
 def lut_pixels(projection: Projection) -> np.ndarray:
-    """(N,) int64 flat pixel ``v * W + u`` of each point (the LUT, eq:u_v_coords)."""
+    """(N,) int64 flat pixel ``v * W + u`` of each point (the LUT, Eq. (7))."""
     return projection.pixel_index
 
 

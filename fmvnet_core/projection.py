@@ -4,10 +4,10 @@ Two ways to give every point a pixel ``(v, u)``:
 
 * :func:`spherical_projection` (SP): RangeNet++'s projection, rows from the pitch angle inside
   a fixed vertical field of view, columns from the yaw angle.
-* :func:`scan_unfolding` (SU++): the paper's eq:u_v_coords, columns from the azimuth and rows
+* :func:`scan_unfolding` (SU++): the paper's Eq. (7), columns from the azimuth and rows
   from the ring (laser) index, so each laser fills exactly one row.
 
-Both return a :class:`Projection`, which is the paper's LUT (Fig. look_up_table): point index ->
+Both return a :class:`Projection`, which is the paper's LUT (Fig. 4): point index ->
 ``(v, u)``, and the inverse pixel -> the point that owns it. Several points may fall on one
 pixel; the nearest one owns it (as in RangeNet++, which writes points far to near), ties going
 to the lower point index. Empty pixels are ``-1`` so that point 0 is never taken for empty
@@ -101,7 +101,7 @@ def _unfold(
     """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point, -1), or
     at the first point whose ring index is not a row of the image, (..., that point's index).
 
-    The same results as ``point_ranges`` + eq:u_v_coords + ``_owners``, without their
+    The same results as ``point_ranges`` + Eq. (7) + ``_owners``, without their
     scan-sized passes and temporaries: at 64x2048 every pass costs, as the scan (2 MB) and
     its images outgrow the core's 2 MB cache.
     """
@@ -171,7 +171,7 @@ def scan_unfolding(
     width: int,
     azimuth: np.ndarray | None = None,
 ) -> Projection:
-    """SU++ (eq:u_v_coords): ``u = floor(theta / 360 * W)``, ``v = ring index``.
+    """SU++ (Eq. (7)): ``u = floor(theta / 360 * W)``, ``v = ring index``.
 
     ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`), computed here
     unless given (RIG computes it too: ``RingReport.azimuth``); the image has one row per

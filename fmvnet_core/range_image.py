@@ -265,14 +265,14 @@ def knni_fill(
     ``-(K//2) .. K//2`` (not 0), the row wrapping around because azimuth is circular. Only
     pixels that own a point are candidates. Offsets are visited left to right and a candidate
     replaces the current choice only if its range is strictly smaller (Alg. 2 line 13), so on
-    equal ranges the leftmost neighbour wins (Fig. rdknni: ``r_p3 <= r_p5`` -> p3).
+    equal ranges the leftmost neighbour wins (Fig. 6: ``r_p3 <= r_p5`` -> p3).
 
     At every empty pixel ``source`` is the chosen pixel (flat index ``v * W + u``), or EMPTY
     where no candidate was found; at owned pixels it is undefined (never written: that pass
     would cost as much as the search). ``labels``, an (H, W) :func:`pixel_labels` image, are
     updated in place: a filled pixel takes its source's label, or for variant ``"C"`` label 0
     (ignored) where its candidates' labels differ. The values of the variants
-    (sec:model_on_knni): ``"A"`` and ``"C"`` copy the source's values, ``"B"`` averages the
+    (Sec. VII-C): ``"A"`` and ``"C"`` copy the source's values, ``"B"`` averages the
     candidates' (:meth:`KnniFill.average`).
     """
     height, width = projection.height, projection.width

@@ -1,4 +1,4 @@
-"""Skewing the "deskewing" scans (Sec. sec:skew_the_deskewing_scans, eq:relative_pose .. eq:raw_point).
+"""Skewing the "deskewing" scans (Sec. IV-B, Eqs. (1)-(6)).
 
 SemanticKITTI scans are motion-compensated ("deskewed"): every point is expressed in the
 sensor frame of one reference instant of the sweep. Skewing re-applies the sensor motion
@@ -8,9 +8,9 @@ seam of the sweep.
 
 Motion model. With the sensor pose at time ``s`` (seconds from the reference instant) equal
 to ``(Exp(s * phi), s * v)`` in the reference frame, a deskewed point is ``p = Exp(s phi) p* + s v``
-and the raw point is eq:raw_point, ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and ``v`` come
-from the two previous LiDAR-frame poses (eq:relative_pose, eq:angular_velocity,
-eq:translational_velocity).
+and the raw point is Eq. (6), ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and ``v`` come
+from the two previous LiDAR-frame poses (Eq. (1), Eq. (3),
+Eq. (4)).
 
 Time convention of SemanticKITTI: :data:`KITTI_SWEEP`, clockwise from behind the car,
 deskewed to the mid-sweep pose (kiss-icp's KITTI convention too). The paper's literal
@@ -44,7 +44,7 @@ KITTI_SWEEP = _kitti_sweep()
 
 
 def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP) -> np.ndarray:
-    """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (eq:relative_timestamp)."""
+    """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (Eq. (5))."""
     theta = np.degrees(np.arctan2(points[:, 1], points[:, 0]), dtype=np.float64)
     offset = convention.start_azimuth_deg - theta if convention.clockwise else theta - convention.start_azimuth_deg
     return np.mod(offset, 360.0) / 360.0
@@ -53,7 +53,7 @@ def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP
 def relative_time_from_azimuth(
     points: np.ndarray, scan_period: float, convention: SweepConvention = KITTI_SWEEP
 ) -> np.ndarray:
-    """(N,) seconds from the reference instant, from each point's azimuth (eq:relative_timestamp).
+    """(N,) seconds from the reference instant, from each point's azimuth (Eq. (5)).
 
     The paper's ``alpha = theta / 360`` is a fraction of the sweep; it is multiplied by the
     scan period and shifted so that 0 is the instant the deskewed scan refers to.
@@ -69,7 +69,7 @@ def relative_time_from_field(
     """(N,) seconds from the reference instant, from a per-point time field (seconds since sweep start).
 
     For sensors that stamp each point (Ouster ``t``, Velodyne ``time``) this replaces the
-    azimuth estimate of eq:relative_timestamp.
+    azimuth estimate of Eq. (5).
     """
     point_time = np.asarray(point_time, dtype=np.float64)
     if not np.isfinite(point_time).all():
@@ -82,8 +82,8 @@ def constant_velocity(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Angular (rad/s) and translational (m/s) velocity of the constant-velocity model.
 
-    eq:relative_pose: ``zeta = zeta_{t-2}^-1 zeta_{t-1}``; eq:angular_velocity:
-    ``phi = Log(R_{t-2}^T R_{t-1}) / dt``; eq:translational_velocity:
+    Eq. (1): ``zeta = zeta_{t-2}^-1 zeta_{t-1}``; Eq. (3):
+    ``phi = Log(R_{t-2}^T R_{t-1}) / dt``; Eq. (4):
     ``v = R_{t-2}^T (t_{t-1} - t_{t-2}) / dt``. Poses are LiDAR-frame 4x4 (sensor -> world);
     the velocities are expressed in the sensor frame.
     """
@@ -179,7 +179,7 @@ def skew(
     angular_velocity: np.ndarray,
     linear_velocity: np.ndarray,
 ) -> np.ndarray:
-    """eq:raw_point: ``p* = Exp(s phi)^-1 (p - s v)`` for every point; extra columns kept.
+    """Eq. (6): ``p* = Exp(s phi)^-1 (p - s v)`` for every point; extra columns kept.
 
     ``rel_time`` is seconds from the reference instant (:func:`relative_time_from_azimuth`).
     Returns an array of the input's dtype and shape.

@@ -13,7 +13,7 @@ import sys
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "stats": ("fmvnet_core.commands.stats", "K_ratio and upper-bound mIoU of SP vs SU++ (tab:su++_sp)"),
+    "stats": ("fmvnet_core.commands.stats", "K_ratio and upper-bound mIoU of SP vs SU++ (Table V)"),
     "viz": ("fmvnet_core.commands.viz", "write PNG range images (SP, SU++, SU++ +KNNI) of a scan"),
     "export": ("fmvnet_core.commands.export", "export a checkpoint to a self-describing ONNX file"),
     "train": ("fmvnet_core.commands.train", "train a model from a YAML config (torchrun for many GPUs)"),

@@ -214,7 +214,7 @@ class ScanLabeller:
         """One cloud buffer -> labels; raises ``scan_io.ScanRejected`` for scans to skip.
 
         ``twist`` = (angular, linear velocity in the LiDAR frame) skews deskewed input back
-        (sec:skew_the_deskewing_scans) before projection.
+        (Sec. IV-B) before projection.
         """
         scan, pipeline, prepared, convert_ms = self._prepare(
             data, fields, width, height, point_step, row_step, is_bigendian, twist

@@ -1,4 +1,4 @@
-"""The three loss terms of eq:loss_funcs against small hand-computed cases."""
+"""The three loss terms of Eq. (14) against small hand-computed cases."""
 
 from __future__ import annotations
 

@@ -86,7 +86,7 @@ def test_fmvnet_bn_has_fmvnets_parameter_count():
 
 
 def test_fast_fmvnet_macs_match_the_papers_flops():
-    """tab:fmvnet_depth_channels: 190.60 G at 6x64x2048 -- the paper's "FLOPs" are MACs, not 2 x MACs."""
+    """Table III: 190.60 G at 6x64x2048 -- the paper's "FLOPs" are MACs, not 2 x MACs."""
     macs = count_macs("fast_fmvnet", NUM_CLASSES, (6, 64, 2048))
     assert macs / 1e9 == pytest.approx(190.60, rel=0.02)
 

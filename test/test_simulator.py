@@ -123,7 +123,7 @@ def test_deskew_of_skew_reproduces_the_raw_scan(turning):
 
 
 def test_skewing_recovers_the_raw_scan(turning):
-    """tab:skewing_the_scan on simulated data: SK (skew the deskewed twin with velocities
+    """Table IV on simulated data: SK (skew the deskewed twin with velocities
     estimated from the poses, times from the azimuths) vs DSK (the twin as is), both
     against the raw scan. Measured (seed 7, 10 m/s, 0.3 rad/s, scan 2), MSE in m^2:
     SK x 2.4e-5 y 2.5e-5 r 9.9e-6; DSK x 9.2e-2 y 1.8e-2 r 4.6e-2; z 0 (level sensor)."""

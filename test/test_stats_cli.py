@@ -1,4 +1,4 @@
-"""``fmvnet stats`` on the real scans of sequence 00: the promised JSON names and tab:su++_sp's ordering."""
+"""``fmvnet stats`` on the real scans of sequence 00: the promised JSON names and Table V's ordering."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def test_stats_json_names_values_and_ordering(kitti_sequence, capsys):
     settings = result["settings"]
     for width in ("512", "2048"):
         for metric in ("k_ratio", "upper_bound_miou"):
-            # SU++ above SP, skewed at least as high as deskewed (tab:su++_sp)
+            # SU++ above SP, skewed at least as high as deskewed (Table V)
             assert settings["su_dsk"][width][metric] > settings["sp_dsk"][width][metric]
             assert settings["su_sk"][width][metric] > settings["sp_sk"][width][metric]
             assert settings["su_sk"][width][metric] >= settings["su_dsk"][width][metric]

@@ -1,4 +1,4 @@
-# Fast FMVNet on nuScenes lidarseg (tab:32x1088_nuscenes_val_results: 75.6 % mIoU on val).
+# Fast FMVNet on nuScenes lidarseg (Table XIII: 75.6 % mIoU on val).
 # Rings are stored in the sweeps; the sweeps are used as stored (su_dsk_knni). 32x1088 images.
 # The split scene lists are read from <root>/splits/{train,val}.txt (fmvnet_core.datasets.nuscenes).
 model:

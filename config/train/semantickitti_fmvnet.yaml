@@ -1,6 +1,6 @@
-# FMVNet (ConvNeXt-T sized, LayerNorm) on SemanticKITTI, the paper's setting (sec:experiments): SU++ on skewed scans +
-# KNNI-A, 64x2048, AdamW lr 0.002 / wd 0.0001, batch 8, 50 epochs, seed 123, eq:loss_funcs.
-# Paper (tab:64x2048_kitti_val_results, no pre-training): 68.6 % mIoU on sequence 08.
+# FMVNet (ConvNeXt-T sized, LayerNorm) on SemanticKITTI, the paper's setting (Sec. VII): SU++ on skewed scans +
+# KNNI-A, 64x2048, AdamW lr 0.002 / wd 0.0001, batch 8, 50 epochs, seed 123, Eq. (14).
+# Paper (Table XI, no pre-training): 68.6 % mIoU on sequence 08.
 # GPUs: torchrun --nproc_per_node 4 -m fmvnet_ros.cli train config/train/semantickitti_fmvnet.yaml data.root=/path/to/dataset
 model:
   arch: fmvnet

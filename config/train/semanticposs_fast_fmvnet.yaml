@@ -1,4 +1,4 @@
-# Fast FMVNet on SemanticPOSS (tab:64x2048_poss_test_results: 54.3 % mIoU on sequence 02).
+# Fast FMVNet on SemanticPOSS (Table XII: 54.3 % mIoU on sequence 02).
 # Rings come from the tag files (SU++ needs no RIG); SemanticPOSS has no poses, so the scans
 # are used as stored (su_dsk_knni). 40x1800 images (config/sensors.yaml, pandora40).
 model:

@@ -1,4 +1,4 @@
-"""Pre-processing latency per scan, stage by stage (tab:time_consumed), on real KITTI scans.
+"""Pre-processing latency per scan, stage by stage (Table XIV), on real KITTI scans.
 
     python -m fmvnet_core.benchmarks.preprocess --kitti SEQUENCE_DIR [--widths 512,1024,2048]
         [--repeats 50] [--scans A-B] [--json] [--default-allocator]
@@ -7,7 +7,7 @@ The stages are what :class:`~fmvnet_core.pipeline.Pipeline` measures of itself w
 (the figures the node reports); the totals are wall time around each ``Pipeline.preprocess``
 call, so they hold the stages plus the little between them, and ``nla`` is wall time around
 :func:`~fmvnet_core.postprocess.nla_pixels`. Three pre-processings
-(the paper's tab:time_consumed): ``sp`` (spherical projection + network input),
+(the paper's Table XIV): ``sp`` (spherical projection + network input),
 ``su++`` (RIG + scan unfolding + network input) and ``su++_knni`` (the same with KNNI-A:
 what a ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048). Stages of
 ``su++_knni``: ``rings`` (RIG, Alg. 1), ``su_lut`` (the SU++ LUT), ``knni`` (Alg. 2 on the LUT),
@@ -40,7 +40,7 @@ from ..pipeline import Pipeline, PipelineConfig
 from ..postprocess import nla_pixels
 from ..errors import DataError
 
-#: The three pre-processings of tab:time_consumed, as (projection, KNNI variant).
+#: The three pre-processings of Table XIV, as (projection, KNNI variant).
 PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
 #: Stages of the su++_knni pipeline (its own timing names), as the benchmark calls them.
 SU_STAGES = {"rings": "rings", "su_lut": "project", "knni": "knni", "tensor": "tensor"}

@@ -1,4 +1,4 @@
-"""``fmvnet eval``: per-class IoU and mIoU (eq:miou) of predictions against ground truth.
+"""``fmvnet eval``: per-class IoU and mIoU (Eq. (13)) of predictions against ground truth.
 
 Dispatch on the first argument:
 

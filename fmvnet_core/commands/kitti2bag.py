@@ -4,7 +4,7 @@ Unlike the usual KITTI converters, the clouds carry what ring-based methods need
 
 * ``x, y, z, intensity`` float32 (intensity named so, in the dataset's own scale),
 * ``ring`` uint16 from RIG (Alg. 1, :func:`fmvnet_core.rings.ring_indices`; nuScenes stores it),
-* ``time`` float32, seconds from the start of the sweep, from the azimuth (eq:relative_timestamp
+* ``time`` float32, seconds from the start of the sweep, from the azimuth (Eq. (5)
   under :data:`fmvnet_core.skew.KITTI_SWEEP`: clockwise from behind the car; the header stamp,
   from ``times.txt``, is the mid-sweep instant, ``time == scan_period / 2``),
 * ``label`` uint16, the raw SemanticKITTI class (low 16 bits of the .label file), when labels exist.

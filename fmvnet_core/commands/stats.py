@@ -1,10 +1,10 @@
-"""``fmvnet stats SEQUENCE_DIR``: the paper's tab:su++_sp on a sequence (SemanticKITTI by default).
+"""``fmvnet stats SEQUENCE_DIR``: the paper's Table V on a sequence (SemanticKITTI by default).
 
 The folder is read with ``--dataset``'s adapter (:func:`fmvnet_core.datasets.registry.open_folder`);
 rings are the dataset's own where it stores them, else RIG's. SK settings need poses and times.
 For SP and SU++, on the scans as stored (deskewed, DSK) and re-skewed (SK, ``fmvnet_core.skew``),
-at each width: K_ratio (eq:ratio_kept_points, kept points over all points of the chosen scans)
-and, over the chosen scans that have labels, the upper-bound mIoU (sec:metrics_for_kept_points). The mIoU averages
+at each width: K_ratio (Eq. (12), kept points over all points of the chosen scans)
+and, over the chosen scans that have labels, the upper-bound mIoU (Sec. IV-D2). The mIoU averages
 the classes present in the chosen scans' ground truth (on a few scans the semantic-kitti-api
 mean over all 19 classes would mostly measure which classes are absent); ``--json`` gives both.
 """
@@ -30,7 +30,7 @@ from ..rings import checked_ring_indices
 from ..skew import skew_sequence_scan
 from ..training.setting import PAPER_SETTINGS, parse_setting
 
-#: The settings of tab:su++_sp (the paper's, without KNNI), in its order.
+#: The settings of Table V (the paper's, without KNNI), in its order.
 SETTINGS = tuple(name for name in PAPER_SETTINGS if not parse_setting(name).knni)
 PAPER_LABELS = {"sp_dsk": "SP+DSK", "sp_sk": "SP+SK", "su_dsk": "SU+++DSK", "su_sk": "SU+++SK"}
 
@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
-    """The numbers of tab:su++_sp for ``sequence`` (classes and sensor of its dataset); SK
+    """The numbers of Table V for ``sequence`` (classes and sensor of its dataset); SK
     settings need poses and times."""
     config = dataset_config(sequence.dataset)
     sensor = config.sensor

@@ -7,7 +7,7 @@ dataset's class colours, plus ``overview.png`` stacking them all. Rows are repea
 
 The two projections lay columns out differently, each as its source defines it: SP
 (RangeNet++) puts the forward direction in the middle with yaw decreasing to the right;
-SU++ (eq:u_v_coords) starts at azimuth 0 (forward) on the left, increasing to the right.
+SU++ (Eq. (7)) starts at azimuth 0 (forward) on the left, increasing to the right.
 """
 
 from __future__ import annotations

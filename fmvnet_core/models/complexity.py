@@ -1,6 +1,6 @@
 """Model size and cost: inference parameters and multiply-accumulates, as the paper reports them.
 
-The paper's "FLOPs" (``tab:fmvnet_depth_channels``: Fast FMVNet 190.60 G at 6x64x2048) are
+The paper's "FLOPs" (Table III: Fast FMVNet 190.60 G at 6x64x2048) are
 multiply-accumulates, as mmcv's ``get_flops`` counts them; ``torch.utils.flop_counter`` counts
 2 FLOPs per MAC, so ``macs = flops / 2``.
 """
@@ -35,7 +35,7 @@ def parameter_count(name: str, num_classes: int, stem: str = "fmvnet") -> int:
 
 
 # The paper's figures (M parameters, G "FLOPs" = G MACs at 6x64x2048, 20 SemanticKITTI classes):
-# tab:convnext_to_fmvnet, tab:fmvnet_depth_channels, tab:fmvnet_stem_variants, tab:time_models.
+# Table I, Table III, Table VIII, Table XV.
 PAPER_FIGURES: dict[tuple[str, str], tuple[float, float | None]] = {
     ("fast_fmvnet", "fmvnet"): (4.31, 190.60),
     ("fmvnet_bn", "fmvnet"): (59.3, None),

@@ -1,8 +1,8 @@
-"""ConvNeXt backbone (Liu et al. 2022) as revised into FMVNet (``sec:fmvnet``).
+"""ConvNeXt backbone (Liu et al. 2022) as revised into FMVNet (Sec. VI).
 
 One implementation serves every variant: ``norm="ln"`` is ConvNeXt's block (channels-last
 LayerNorm + Linear layers, FMVNet); ``norm="bn"`` is the channels-first block of
-``sec:fast_fmvnet`` (BatchNorm + 1x1 convs, no permutes; FMVNet-BN and Fast FMVNet).
+Sec. VI-C (BatchNorm + 1x1 convs, no permutes; FMVNet-BN and Fast FMVNet).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class ConvNeXtBlock(nn.Module):
 
 
 class ConvNeXt(nn.Module):
-    """Stem + four stages; returns the four stage outputs, each normalised (``sec:normalization``)."""
+    """Stem + four stages; returns the four stage outputs, each normalised (Sec. VI-B3)."""
 
     def __init__(
         self,

@@ -1,14 +1,14 @@
-"""FMVNet, FMVNet-BN and Fast FMVNet (``sec:fmvnet``): ConvNeXt backbone + UPer head + FCN aux heads.
+"""FMVNet, FMVNet-BN and Fast FMVNet (Sec. VI): ConvNeXt backbone + UPer head + FCN aux heads.
 
 The variants are named configurations of one network (``ARCHITECTURES``):
 
 - ``fmvnet``: ConvNeXt-T depths [3,3,9,3], dims [96,192,384,768], LayerNorm, FMVNet-Stem,
-  UPer head width 512 (``tab:convnext_to_fmvnet``, 59.25 M parameters).
-- ``fmvnet_bn``: the same with BatchNorm, channels-first throughout (``sec:fast_fmvnet``).
+  UPer head width 512 (Table I, 59.25 M parameters).
+- ``fmvnet_bn``: the same with BatchNorm, channels-first throughout (Sec. VI-C).
 - ``fast_fmvnet``: BatchNorm, depths [3,4,6,3], dims [128]*4, UPer width 128
-  (``tab:fmvnet_depth_channels``, 4.31 M parameters).
+  (Table III, 4.31 M parameters).
 
-Auxiliary FCN heads on stages 3 and 4 (``sec:auxiliary_heads_weights``) only run in training;
+Auxiliary FCN heads on stages 3 and 4 (Sec. VII-D1) only run in training;
 they are not part of the inference graph (``create_model(..., aux_heads=False)`` leaves them out).
 """
 

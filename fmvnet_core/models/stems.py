@@ -1,9 +1,9 @@
-"""Stem modules of ``sec:stem_variants`` (Fig. stem_modules): inputs (B, 6, H, W) -> (B, C, H, W).
+"""Stem modules of Sec. VII-D2 (Fig. 7): inputs (B, 6, H, W) -> (B, C, H, W).
 
 All stems keep the input resolution (stride 1). "Basic convolution module" = conv -> norm -> GELU.
 The MM (multi-modal) stems treat each input channel as its own modality: their "depthwise"
 convolutions use ``groups = in_channels`` of the first module (6), with a channel multiplier,
-which is what reproduces the parameter counts and MACs of ``tab:fmvnet_stem_variants`` (59.34 /
+which is what reproduces the parameter counts and MACs of Table VIII (59.34 /
 59.32 / 59.27 M).
 """
 

@@ -1,4 +1,4 @@
-"""Point-level augmentation, applied before projection (sec:experiments: random scaling,
+"""Point-level augmentation, applied before projection (Sec. VII: random scaling,
 horizontal flip, rotation, PolarMix, LaserMix).
 
 Every function maps a :class:`LabelledPoints` to a new one; each point keeps its label and ring

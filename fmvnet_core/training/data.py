@@ -1,6 +1,6 @@
 """Training samples: the paper's five input settings, built on demand from dataset adapters.
 
-A setting names projection, skewing and KNNI (sec:experiments, Fig. sp_su_dsk_sk_knni):
+A setting names projection, skewing and KNNI (Sec. VII, Fig. 8):
 
 ============  ===========  ======================  =====
 setting       projection   points                  KNNI

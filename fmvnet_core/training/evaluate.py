@@ -4,7 +4,7 @@ The predictor maps a (6, H, W) network input to ((H, W) labels, (H, W) confidenc
 model (``trainer.torch_predictor``) or an ONNX model (``InferenceEngine.run``). Every scan goes
 through the same :class:`~fmvnet_core.pipeline.Pipeline` as at run time — projection, KNNI,
 network input, then back to *all* points of the scan through the config's post-processing
-(NLA by default) — so the IoU is over points, as in the paper (eq:miou), not over pixels.
+(NLA by default) — so the IoU is over points, as in the paper (Eq. (13)), not over pixels.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The training loss of eq:loss_funcs: L = w1 WCE + w2 Lovasz-softmax + w3 boundary, plus aux heads.
+"""The training loss of Eq. (14): L = w1 WCE + w2 Lovasz-softmax + w3 boundary, plus aux heads.
 
 Loss = L(main) + w4 * sum_i L(aux_i), with w1, w2, w3, w4 = 1, 1, 1.5, 0.4 (paper). Train id 0
 ("unlabeled", and every empty range-image pixel) is ignored by all three terms.
@@ -109,7 +109,7 @@ def boundary_loss(probs: torch.Tensor, labels: torch.Tensor, theta0: int = 3, th
 
 @dataclass(frozen=True)
 class LossWeights:
-    """w1 (WCE), w2 (Lovasz), w3 (boundary), w4 (each auxiliary head) of eq:loss_funcs."""
+    """w1 (WCE), w2 (Lovasz), w3 (boundary), w4 (each auxiliary head) of Eq. (14)."""
 
     wce: float = 1.0
     lovasz: float = 1.0
@@ -118,7 +118,7 @@ class LossWeights:
 
 
 class SegmentationLoss(torch.nn.Module):
-    """eq:loss_funcs over the main logits and the auxiliary heads' logits (all at input size)."""
+    """Eq. (14) over the main logits and the auxiliary heads' logits (all at input size)."""
 
     class_weights: torch.Tensor  # a buffer (register_buffer)
 

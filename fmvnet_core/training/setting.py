@@ -1,6 +1,6 @@
 """The paper's input settings (numpy only; shared by training and evaluation).
 
-A setting names projection, skewing and KNNI (sec:experiments, Fig. sp_su_dsk_sk_knni):
+A setting names projection, skewing and KNNI (Sec. VII, Fig. 8):
 ``sp_dsk``, ``sp_sk``, ``su_dsk``, ``su_sk``, ``su_sk_knni`` (see ``training/data.py``).
 """
 

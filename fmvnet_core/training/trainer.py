@@ -1,7 +1,7 @@
 """The trainer: one CPU .. many GPUs (torchrun, DistributedDataParallel), resumable bit for bit.
 
-Settings of sec:experiments: AdamW (lr 0.002, weight decay 0.0001), seed 123, batch 8, 50
-epochs; loss eq:loss_funcs. The schedule (not given by the paper) is a linear warm-up followed
+Settings of Sec. VII: AdamW (lr 0.002, weight decay 0.0001), seed 123, batch 8, 50
+epochs; loss Eq. (14). The schedule (not given by the paper) is a linear warm-up followed
 by a cosine decay to ``min_lr_ratio * lr``, stepped every iteration.
 
 Distributed: under ``torchrun`` (``WORLD_SIZE`` > 1) the process group comes from ``env://``,

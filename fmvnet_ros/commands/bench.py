@@ -2,7 +2,7 @@
 
 Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat``:
 
-* **pre-processing** (the paper's ``tab:time_consumed``, side by side): ``sp`` (spherical
+* **pre-processing** (the paper's Table XIV, side by side): ``sp`` (spherical
   projection + network input), ``su++`` (RIG + scan unfolding + network input) and
   ``su++_knni`` (the same with KNNI-A), with the stages of
   :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_lut``, ``knni``, ``tensor``,
@@ -171,7 +171,7 @@ def format_report(result: dict) -> str:
         return lines
 
     lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
-    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed; {result['allocator']})",
+    lines += table(f"pre-processing at {result['preprocess_size']} (Table XIV; {result['allocator']})",
                    result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])
     if result["inference_timed"]:
