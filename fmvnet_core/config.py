@@ -86,6 +86,14 @@ class SensorProfile:
     fov_down_deg: float
     max_ring_points: int
     scan_period_s: float
+    #: beam elevations as blocks of evenly spaced values (first, last, count), highest first
+    beam_blocks_deg: tuple[tuple[float, float, int], ...] | None = None
+
+    def beam_elevations_deg(self) -> np.ndarray | None:
+        """(num_rings,) beam elevations, highest first, from ``beam_blocks_deg`` (None without it)."""
+        if self.beam_blocks_deg is None:
+            return None
+        return np.concatenate([np.linspace(first, last, int(count)) for first, last, count in self.beam_blocks_deg])
 
 
 @dataclass(frozen=True)
@@ -157,6 +165,8 @@ def sensor_profiles() -> dict[str, SensorProfile]:
     profiles = {}
     for name, fields in data.items():
         try:
+            if "beam_blocks_deg" in fields:
+                fields = {**fields, "beam_blocks_deg": tuple(tuple(block) for block in fields["beam_blocks_deg"])}
             profiles[name] = SensorProfile(name=name, **fields)
         except TypeError as err:
             raise ConfigError(f"{path}: sensor {name!r}: {err}") from err

@@ -14,8 +14,9 @@ tree crowns and bushes ellipsoids. Every ray is intersected analytically with th
 with the primitives inside its azimuth window (vectorised over rays; the only loop is over
 primitives).
 
-Sensor: 64 beams, upper block +2.0 .. -8.33 deg in 1/3 deg steps, lower block -8.83 ..
--24.8 deg in ~0.515 deg steps (HDL-64E S2 nominal layout); ``firings_per_ring`` firings per
+Sensor: the 64 beams of the HDL-64E S2 nominal layout (``beam_blocks_deg`` in
+config/sensors.yaml: +2.0 .. -8.33 deg in 1/3 deg steps, -8.83 .. -24.8 deg in ~0.515 deg
+steps); ``firings_per_ring`` firings per
 sweep, clockwise from the back, with a random phase per sweep; range noise, range-dependent
 dropouts, a minimum and maximum range; remission per material plus noise.
 
@@ -57,10 +58,12 @@ _MATERIAL_CODE = {name: i for i, name in enumerate(MATERIALS)}
 
 
 def hdl64e_s2_elevations_deg() -> np.ndarray:
-    """(64,) nominal HDL-64E S2 beam elevations, highest first (ring 0 = +2 deg)."""
-    upper = np.linspace(2.0, -8.333, 32)
-    lower = np.linspace(-8.833, -24.8, 32)
-    return np.concatenate([upper, lower])
+    """(64,) nominal HDL-64E S2 beam elevations, highest first (ring 0 = +2 deg): the
+    ``beam_blocks_deg`` of ``hdl64e`` in config/sensors.yaml."""
+    elevations = sensor_profile("hdl64e").beam_elevations_deg()
+    if elevations is None:
+        raise ConfigError("config/sensors.yaml: hdl64e has no beam_blocks_deg (the simulator's beams)")
+    return elevations
 
 
 @dataclass(frozen=True)
