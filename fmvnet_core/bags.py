@@ -114,8 +114,9 @@ def point_cloud2(header, fields: Sequence[Field], point_step: int, data, width: 
     )
 
 
-def cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
-    """An unorganised (height 1) PointCloud2 message holding the structured array ``cloud``."""
+def bag_cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
+    """An unorganised (height 1) rosbags PointCloud2 message holding the structured array ``cloud``
+    (``fmvnet_ros.messages.array_message`` is the rclpy one)."""
     fields, point_step, data = array_to_cloud(cloud)
     return point_cloud2(_header(stamp_ns, frame_id), fields, point_step, data, len(cloud))
 
@@ -225,7 +226,7 @@ class BagWriter:
 
     def write_cloud(self, topic: str, cloud: np.ndarray, stamp_ns: int, frame_id: str) -> None:
         """Write ``cloud`` as a PointCloud2 stamped and logged at ``stamp_ns``."""
-        self.write_message(topic, CLOUD_TYPE, cloud_message(cloud, stamp_ns, frame_id), stamp_ns)
+        self.write_message(topic, CLOUD_TYPE, bag_cloud_message(cloud, stamp_ns, frame_id), stamp_ns)
 
     def write_tf(self, poses: Sequence[np.ndarray], stamp_ns: int, parents: Sequence[str], children: Sequence[str], static: bool = False) -> None:
         msg = tf_message(poses, stamp_ns, parents, children)

@@ -33,8 +33,8 @@ import numpy as np
 
 from fmvnet_core.bags import (
     CLOUD_TYPE,
+    bag_cloud_message,
     cloud_from_message,
-    cloud_message,
     deserialize,
     read_raw_messages,
 )
@@ -73,7 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _kitti_clouds(path: Path, scans: str | None) -> list:
     """PointCloud2 messages of :func:`kitti_clouds`."""
-    return [cloud_message(cloud, stamp_ns, "velodyne") for stamp_ns, cloud in kitti_clouds(path, scans)]
+    return [bag_cloud_message(cloud, stamp_ns, "velodyne") for stamp_ns, cloud in kitti_clouds(path, scans)]
 
 
 def _bag_clouds(bag: Path, topic: str | None) -> list:
