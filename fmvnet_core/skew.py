@@ -1,4 +1,4 @@
-"""Skewing the "deskewing" scans (Sec. sec:skew_the_deskewing_scans, eq:relative_pose .. eq:raw_point).
+"""Skewing the "deskewing" scans (Sec. IV-B, Eqs. (1)-(6)).
 
 SemanticKITTI scans are motion-compensated ("deskewed"): every point is expressed in the
 sensor frame of one reference instant of the sweep. Skewing re-applies the sensor motion
@@ -8,72 +8,43 @@ seam of the sweep.
 
 Motion model. With the sensor pose at time ``s`` (seconds from the reference instant) equal
 to ``(Exp(s * phi), s * v)`` in the reference frame, a deskewed point is ``p = Exp(s phi) p* + s v``
-and the raw point is eq:raw_point, ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and ``v`` come
-from the two previous LiDAR-frame poses (eq:relative_pose, eq:angular_velocity,
-eq:translational_velocity).
+and the raw point is Eq. (6), ``p* = Exp(s phi)^-1 (p - s v)``. ``phi`` and ``v`` come
+from the two previous LiDAR-frame poses (Eq. (1), Eq. (3),
+Eq. (4)).
 
-Time convention of SemanticKITTI (established from the data, there being no raw KITTI scans
-here). The paper prints ``alpha = theta / 360`` with time 0 at the first point. We measured,
-on the six real scans 000000-000005 of sequence 00 with the SemanticKITTI ``poses.txt``, the
-SU++ ``K_ratio`` (eq:ratio_kept_points, distinct (ring, column) pixels / points at 64x2048)
-after skewing under every candidate: rotation counter-clockwise or clockwise in atan2 terms,
-sweep starting at azimuth 0 or 180 deg, reference instant at the start, middle or end of the
-sweep, velocity sign +/-. A wrong convention pushes points apart that fired side by side and
-stacks others, so it loses pixels; the right one restores the sensor's regular firing grid.
-Mean K_ratio over the six scans (DSK, the scans as stored: 91.59 %):
-
-- clockwise from 180 deg, reference mid-sweep (azimuth 0), + sign: **92.54 %** (best in
-  every one of the six scans: 92.60 92.48 92.48 92.50 92.60 92.56 vs DSK 91.73 91.72 91.65
-  91.49 91.53 91.40);
-- counter-clockwise from 0 deg, reference mid-sweep: 91.86 %; every other candidate,
-  including the paper's literal ``theta/360`` from time 0 (90.59 %), is *worse* than DSK
-  (90.15 .. 90.84 %);
-- moving the reference instant of the winner off the middle loses pixels on both sides
-  (fraction 0.4 / 0.45 / 0.5 / 0.55 / 0.6: 92.36 / 92.50 / 92.54 / 92.46 / 92.29 %; with
-  KITTI's odometry ground-truth poses 92.33 / 92.57 / 92.62 / 92.50 / 92.29 %);
-- at 64x512 / 64x1024 the winner gives 24.15 / 47.92 % against DSK 24.11 / 47.75 % (the
-  paper's tab:su++_sp, whole dataset: SU++ +SK 24.18 / 47.92 %, +DSK 24.11 / 47.47 %).
-
-That is the physical picture: the HDL-64E spins clockwise seen from above, KITTI's sweep
-starts and ends behind the car and the cameras are triggered, and the poses taken, when the
-laser faces forward, half-way through the sweep. It is kiss-icp's KITTI convention too
-(timestamps ``0.5 * (1 - atan2(y, x) / pi)``, deskewing to the mid-sweep pose). Within each
-ring KITTI *stores* points by increasing atan2 azimuth from 0 deg (see ``rings.py``), which
-is therefore not their firing order.
+Time convention of SemanticKITTI: :data:`KITTI_SWEEP`, clockwise from behind the car,
+deskewed to the mid-sweep pose (kiss-icp's KITTI convention too). The paper's literal
+``alpha = theta / 360`` from time 0 makes scans *worse* than not skewing at all; how the
+convention was established from the data is in ``docs/measurements.md``. Within each ring
+KITTI *stores* points by increasing atan2 azimuth from 0 deg (see ``rings.py``), which is
+therefore not their firing order.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
 from .compiled import kernel
+from .config import ConfigError, SweepConvention, dataset_config
 from .lie import so3_log
 from .errors import DataError
 
 
-@dataclass(frozen=True)
-class SweepConvention:
-    """When each azimuth of a sweep is fired, relative to the pose the scan is expressed in.
-
-    ``clockwise``: the atan2 azimuth decreases with time (Velodyne spin direction).
-    ``start_azimuth_deg``: atan2 azimuth of the first firing of the sweep.
-    ``reference_fraction``: fraction of the sweep at which the deskewed frame is the sensor frame.
-    """
-
-    clockwise: bool
-    start_azimuth_deg: float
-    reference_fraction: float
+#: SemanticKITTI / KITTI odometry (``sweep:`` in config/datasets/semantickitti.yaml): clockwise
+#: from the back, deskewed to the mid-sweep (forward-facing, camera-trigger) pose.
+def _kitti_sweep() -> SweepConvention:
+    sweep = dataset_config("semantickitti").sweep
+    if sweep is None:
+        raise ConfigError("config/datasets/semantickitti.yaml: no sweep convention (sweep:)")
+    return sweep
 
 
-#: SemanticKITTI / KITTI odometry (established above): clockwise from the back, deskewed to
-#: the mid-sweep (forward-facing, camera-trigger) pose.
-KITTI_SWEEP = SweepConvention(clockwise=True, start_azimuth_deg=180.0, reference_fraction=0.5)
+KITTI_SWEEP = _kitti_sweep()
 
 
 def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP) -> np.ndarray:
-    """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (eq:relative_timestamp)."""
+    """Fraction of the sweep in [0, 1) at which each point's azimuth is fired (Eq. (5))."""
     theta = np.degrees(np.arctan2(points[:, 1], points[:, 0]), dtype=np.float64)
     offset = convention.start_azimuth_deg - theta if convention.clockwise else theta - convention.start_azimuth_deg
     return np.mod(offset, 360.0) / 360.0
@@ -82,7 +53,7 @@ def sweep_fraction(points: np.ndarray, convention: SweepConvention = KITTI_SWEEP
 def relative_time_from_azimuth(
     points: np.ndarray, scan_period: float, convention: SweepConvention = KITTI_SWEEP
 ) -> np.ndarray:
-    """(N,) seconds from the reference instant, from each point's azimuth (eq:relative_timestamp).
+    """(N,) seconds from the reference instant, from each point's azimuth (Eq. (5)).
 
     The paper's ``alpha = theta / 360`` is a fraction of the sweep; it is multiplied by the
     scan period and shifted so that 0 is the instant the deskewed scan refers to.
@@ -98,7 +69,7 @@ def relative_time_from_field(
     """(N,) seconds from the reference instant, from a per-point time field (seconds since sweep start).
 
     For sensors that stamp each point (Ouster ``t``, Velodyne ``time``) this replaces the
-    azimuth estimate of eq:relative_timestamp.
+    azimuth estimate of Eq. (5).
     """
     point_time = np.asarray(point_time, dtype=np.float64)
     if not np.isfinite(point_time).all():
@@ -111,8 +82,8 @@ def constant_velocity(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Angular (rad/s) and translational (m/s) velocity of the constant-velocity model.
 
-    eq:relative_pose: ``zeta = zeta_{t-2}^-1 zeta_{t-1}``; eq:angular_velocity:
-    ``phi = Log(R_{t-2}^T R_{t-1}) / dt``; eq:translational_velocity:
+    Eq. (1): ``zeta = zeta_{t-2}^-1 zeta_{t-1}``; Eq. (3):
+    ``phi = Log(R_{t-2}^T R_{t-1}) / dt``; Eq. (4):
     ``v = R_{t-2}^T (t_{t-1} - t_{t-2}) / dt``. Poses are LiDAR-frame 4x4 (sensor -> world);
     the velocities are expressed in the sensor frame.
     """
@@ -208,7 +179,7 @@ def skew(
     angular_velocity: np.ndarray,
     linear_velocity: np.ndarray,
 ) -> np.ndarray:
-    """eq:raw_point: ``p* = Exp(s phi)^-1 (p - s v)`` for every point; extra columns kept.
+    """Eq. (6): ``p* = Exp(s phi)^-1 (p - s v)`` for every point; extra columns kept.
 
     ``rel_time`` is seconds from the reference instant (:func:`relative_time_from_azimuth`).
     Returns an array of the input's dtype and shape.

@@ -2,7 +2,7 @@
 
 Two tables, each stage as min / median / p90 / p99 / max over scans x ``--repeat``:
 
-* **pre-processing** (the paper's ``tab:time_consumed``, side by side): ``sp`` (spherical
+* **pre-processing** (the paper's Table XIV, side by side): ``sp`` (spherical
   projection + network input), ``su++`` (RIG + scan unfolding + network input) and
   ``su++_knni`` (the same with KNNI-A), with the stages of
   :mod:`fmvnet_core.benchmarks.preprocess` (``rings``, ``su_lut``, ``knni``, ``tensor``,
@@ -33,8 +33,8 @@ import numpy as np
 
 from fmvnet_core.bags import (
     CLOUD_TYPE,
+    bag_cloud_message,
     cloud_from_message,
-    cloud_message,
     deserialize,
     read_raw_messages,
 )
@@ -75,7 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _kitti_clouds(path: Path, scans: str | None) -> list:
     """PointCloud2 messages of :func:`kitti_clouds`."""
-    return [cloud_message(cloud, stamp_ns, "velodyne") for stamp_ns, cloud in kitti_clouds(path, scans)]
+    return [bag_cloud_message(cloud, stamp_ns, "velodyne") for stamp_ns, cloud in kitti_clouds(path, scans)]
 
 
 def _bag_clouds(bag: Path, topic: str | None) -> list:
@@ -176,7 +176,7 @@ def format_report(result: dict) -> str:
         return lines
 
     lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
-    lines += table(f"pre-processing at {result['preprocess_size']} (tab:time_consumed; {result['allocator']})",
+    lines += table(f"pre-processing at {result['preprocess_size']} (Table XIV; {result['allocator']})",
                    result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])
     if result["inference_timed"]:
