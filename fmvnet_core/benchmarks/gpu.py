@@ -10,14 +10,14 @@ graph unless ``--no-cuda-graphs``; each timed call is one forward pass up to the
 followed by ``torch.cuda.synchronize`` (wall time, perf_counter), so launch overhead counts.
 Training: one step as the trainer takes it (``fmvnet_core.training.trainer``): the model with
 its auxiliary heads in train mode under autocast to ``--dtype`` (fp16 with a GradScaler, bf16
-without, fp32 without autocast), the training loss of eq:loss_funcs
+without, fp32 without autocast), the training loss of Eq. (14)
 (:class:`~fmvnet_core.training.losses.SegmentationLoss`, computed in fp32) on random labels,
 backward and an AdamW step; it runs eagerly (the Lovasz term has data-dependent shapes, so it
 cannot be captured as a graph). Weights are random (latency does not depend on them).
 
 The figures are medians and 90th percentiles over ``--repeats`` calls after ``--warmup``
 untimed ones; the report names the card, torch, CUDA and cuDNN, and puts the paper's figure
-(tab:time_models: Fast FMVNet 20.8 ms, 48.1 FPS at 64x2048, on the A100s the paper used) beside
+(Table XV: Fast FMVNet 20.8 ms, 48.1 FPS at 64x2048, on the A100s the paper used) beside
 the measured one. Without CUDA the script stops with exit status 2, unless ``--device cpu``:
 then the same code runs on the CPU (no CUDA graphs; bf16 and one warm-up call unless told
 otherwise) at the given size, which only exercises it: its figures are no GPU's.
@@ -44,7 +44,7 @@ from .preprocess import time_call
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
 PAPER = {"latency_ms": 20.8, "fps": 48.1, "size": "64x2048", "card": "NVIDIA A100",
-         "source": ("tab:time_models (Fast FMVNet); the paper trained on 4 A100s, the table does not "
+         "source": ("Table XV (Fast FMVNet); the paper trained on 4 A100s, the table does not "
                     "state precision or batch")}
 DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16, "fp32": torch.float32}
 
