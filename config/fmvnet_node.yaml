@@ -8,7 +8,7 @@ fmvnet_node:
     # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-
     # image pipeline). A relative path is looked up in the working directory, then in
     # share/fmvnet_ros/ of the install, then in the source tree.
-    model_path: "models/fast_fmvnet_semantickitti.onnx"
+    model_path: "models/fast_fmvnet_semantickitti_64x512.onnx"
     # ONNX Runtime execution providers in order of preference, full or short names (tensorrt,
     # cuda, openvino, cpu), CPU always last; [auto] tries TensorRT, CUDA, OpenVINO, CPU and keeps
     # the first that runs the model. An unknown name stops the node.

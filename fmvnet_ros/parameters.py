@@ -13,7 +13,9 @@ from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 
-SHIPPED_MODEL = "models/fast_fmvnet_semantickitti.onnx"
+# The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
+# is for robots with a GPU execution provider.
+SHIPPED_MODEL = "models/fast_fmvnet_semantickitti_64x512.onnx"
 RELIABILITIES = ("best_effort", "reliable")
 
 

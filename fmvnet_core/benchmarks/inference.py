@@ -10,7 +10,8 @@ Inputs are the network tensors of real scans. All configurations of one width ar
 interleaved, one call each in turn and the order reversed every round, because this kind of
 machine drifts from minute to minute; each figure is the median (and 90th percentile) over
 ``--repeats`` rounds after warm-up. ``agreement`` is the share of valid pixels whose label equals
-that of ONNX Runtime's CPU provider in fp32 on the same file (the reference row).
+that of the reference row: ONNX Runtime's CPU provider on the fp32 file (all files are the same
+random-init model), or on the ``--model`` file.
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ class Row:
     precision: str  # what the engine runs it in
     median_ms: float
     p90_ms: float
-    speedup: float  # over ONNX Runtime CPU fp32 on the fp32 file, same width, same rounds
-    agreement: float  # of labels with the CPU fp32 engine on the same file, valid pixels
+    speedup: float  # over the reference row (ONNX Runtime CPU on the fp32 file), same width and rounds
+    agreement: float  # of labels with the reference row's, over valid pixels
 
 
 def cpu_name() -> str:
@@ -150,8 +151,11 @@ def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tu
         engines += found
         files += [read_metadata(path).precision] * len(found)
         skipped += [f"{path.name}: {w}" for w in why]
-    references = {f: e for f, e in zip(files, engines) if e.provider == "CPUExecutionProvider" and e.precision == f}
-    baseline = next(i for i, e in enumerate(engines) if e.provider == "CPUExecutionProvider" and files[i] == "fp32")
+    # The reference: ONNX Runtime's CPU kernels on the fp32 file (every file is the same model),
+    # or on the one file given.
+    cpu = [i for i, e in enumerate(engines) if e.provider == "CPUExecutionProvider"]
+    baseline = next((i for i in cpu if files[i] == "fp32"), cpu[0])
+    reference = engines[baseline]
     times = time_interleaved(engines, tensors, repeats)
     base = statistics.median(times[baseline])
     image = f"{tensors[0].shape[1]}x{tensors[0].shape[2]}"
@@ -159,7 +163,7 @@ def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tu
     for engine, file, ms in zip(engines, files, times):
         median = statistics.median(ms)
         rows.append(Row(image, file, engine.provider.replace("ExecutionProvider", ""), engine.precision, median,
-                        float(np.percentile(ms, 90)), base / median, agreement(engine, references[file], tensors)))
+                        float(np.percentile(ms, 90)), base / median, agreement(engine, reference, tensors)))
     return rows, skipped
 
 

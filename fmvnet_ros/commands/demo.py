@@ -38,7 +38,7 @@ from fmvnet_core.range_image import build_range_image, knni
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.simulator import simulate_sequence
 from fmvnet_ros.live import replay_live
-from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
+from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL, parse_overrides, print_summary, resolve_model
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4
@@ -46,7 +46,7 @@ ROW_SCALE = 4
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("fmvnet_demo"), help="output folder (default ./fmvnet_demo)")
-    parser.add_argument("--model", help="ONNX model (default: the shipped models/fast_fmvnet_semantickitti.onnx)")
+    parser.add_argument("--model", help=f"ONNX model (default: the shipped {SHIPPED_MODEL})")
     parser.add_argument("--kitti", type=Path, help="use this KITTI sequence folder instead of the simulator")
     parser.add_argument("--scans", type=int, default=3, help="number of scans (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
