@@ -1,17 +1,18 @@
 """Inference latency of Fast FMVNet: execution providers x precisions x widths, interleaved.
 
     python -m fmvnet_core.benchmarks.inference --scans /path/to/sequences/00 [--widths 512,2048]
-        [--files fp32,int8] [--precisions fp32,bf16,fp16] [--model FILE.onnx] [--repeats 10] [--json]
+        [--files fp32,int8] [--precisions fp32,bf16,fp16] [--model FILE.onnx ...] [--repeats 10] [--json]
 
 Every provider this onnxruntime can run (TensorRT, CUDA, OpenVINO, CPU) is tried in every
 precision it offers; the model files are random-init Fast FMVNets exported (and so verified on
-the real scans given) by ``fmvnet_core.export`` in each of ``--files``, or one ``--model``.
+the real scans given) by ``fmvnet_core.export`` in each of ``--files``, or the ``--model`` files
+(of one image size; e.g. a shipped fp32 model and its int8 export).
 Inputs are the network tensors of real scans. All configurations of one width are timed
 interleaved, one call each in turn and the order reversed every round, because this kind of
 machine drifts from minute to minute; each figure is the median (and 90th percentile) over
 ``--repeats`` rounds after warm-up. ``agreement`` is the share of valid pixels whose label equals
-that of the reference row: ONNX Runtime's CPU provider on the fp32 file (all files are the same
-random-init model), or on the ``--model`` file.
+that of the reference row: ONNX Runtime's CPU provider on the (first) fp32 file, whose model
+every file is taken to hold.
 """
 
 from __future__ import annotations
@@ -182,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--widths", default="512,2048", help="image widths of the random-init models (default 512,2048)")
     parser.add_argument("--files", default="fp32", help="precisions of the random-init model files: fp32, fp16, int8")
     parser.add_argument("--precisions", default="fp32,bf16,fp16", help="runtime precisions to try on fp32 files")
-    parser.add_argument("--model", type=Path, help="time this model file instead of random-init ones")
+    parser.add_argument("--model", type=Path, nargs="+", help="time these model files instead of random-init ones")
     parser.add_argument("--repeats", type=int, default=10, help="timed rounds (default 10)")
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: the runtime's)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -198,13 +199,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
     logging.getLogger("fmvnet_core.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
-    header = (f"machine: {cpu_name()}; onnxruntime {ort.__version__}; {args.model or ARCH + ' random init'}, "
+    models = ", ".join(map(str, args.model)) if args.model else ARCH + " random init"
+    header = (f"machine: {cpu_name()}; onnxruntime {ort.__version__}; {models}, "
               f"batch 1, median of {args.repeats} interleaved rounds, threads {args.threads or 'default'}")
     rows, skipped = [], []
     try:
         with tempfile.TemporaryDirectory(prefix="fmvnet-bench-") as tmp:
             if args.model is not None:
-                found, why = benchmark_width([args.model], model_tensors(args.model, args.scans), precisions,
+                found, why = benchmark_width(args.model, model_tensors(args.model[0], args.scans), precisions,
                                              args.repeats, args.threads)
                 rows, skipped = found, why
             for width in widths if args.model is None else ():
