@@ -187,6 +187,20 @@ def test_simulated_training_entries_avoid_the_demo_seed():
     mixed = open_sequences("semantickitti", REPO / ".." / "shared" / "data" / "semantickitti",
                            [{"simulated": {"seeds": "1000-1003", "scans": 2}, "repeat": 2}])
     assert len(mixed) == 2 and mixed[0] is mixed[1] and len(mixed[0]) == 8
+    # What the checkpoint and ONNX metadata say: each sequence once with its repeat, and the start.
+    from types import SimpleNamespace
+
+    from fmvnet_core.training.trainer import Trainer
+
+    fake = SimpleNamespace(
+        dataset_name="semantickitti",
+        setting=SimpleNamespace(name="su_sk_knni"), step=4, steps_per_epoch=2,
+        config=SimpleNamespace(model={"init": "/runs/a/last.pt"}, data={"crop_width": 256}, optim={"batch_size": 2}),
+    )
+    fake.train_set = type("Items", (), {"sequences": mixed, "__len__": lambda self: 16})()
+    text = Trainer.training_data(fake)
+    assert "simulator seeds 1000-1003 x 2 sweeps" in text and "[s1000_0..s1003_1] x 2" in text
+    assert text.count("simulator seeds") == 1 and "16 scans" in text and text.endswith("weights of /runs/a/last.pt")
     with pytest.raises(ValueError, match="SemanticKITTI"):
         open_sequences("semanticposs", "/nonexistent", [{"simulated": {"seeds": "1000"}}])
     # The demo's default seed is DEMO_SEED, and no shipped training config trains on it.

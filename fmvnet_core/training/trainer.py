@@ -356,14 +356,22 @@ class Trainer:
         }
 
     def training_data(self) -> str:
+        """What the weights were trained on, for checkpoints and the ONNX metadata: each distinct
+        sequence once (``x R`` where ``repeat`` lists it R times) and the ``model.init`` start."""
+        seen: dict[int, list] = {}
+        for s in self.train_set.sequences:
+            seen.setdefault(id(s), [s, 0])[1] += 1
         scans = ", ".join(
             f"{getattr(s, 'description', None) or getattr(s, 'path', s.dataset)} [{s.scan_ids[0]}..{s.scan_ids[-1]}]"
-            for s in self.train_set.sequences
+            + (f" x {count}" if count > 1 else "")
+            for s, count in seen.values()
         )
+        init = self.config.model.get("init")
         return (
             f"{self.dataset_name}: {len(self.train_set)} scans ({scans}); setting {self.setting.name}; "
             f"crop width {self.config.data.get('crop_width') or 'full'}; {self.step} steps of batch "
             f"{self.config.optim['batch_size']} ({self.step / self.steps_per_epoch:.1f} epochs)"
+            + (f", starting from the weights of {init}" if init else "")
         )
 
     def save(self) -> Path:
