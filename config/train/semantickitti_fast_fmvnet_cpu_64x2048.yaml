@@ -10,6 +10,9 @@
 # file's previous version, semantickitti_fast_fmvnet_cpu_seq00.yaml (git history).
 # Paths are relative to the repository root (shared/ beside it). A smoke-scale model, NOT a
 # substitute for training on the full dataset.
+# This file is stage 1 of the shipped model; the later fine-tuning stages (model.init from the
+# previous stage, real scans x16, 48 steps at lr 0.001) are command-line overrides of it, listed
+# with their figures in models/fast_fmvnet_semantickitti.md.
 model:
   arch: fast_fmvnet
   stem: fmvnet

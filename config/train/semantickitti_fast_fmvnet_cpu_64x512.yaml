@@ -8,6 +8,9 @@
 # the 64x2048 model; the simulator's scans are skewed already (their true raw sweep is used).
 # Paths are relative to the repository root (shared/ beside it). A smoke-scale model, NOT a
 # substitute for training on the full dataset.
+# This file is stage 1 of the shipped model; the later fine-tuning stages (model.init from the
+# previous stage, real scans x16, 48 steps at lr 0.001) are command-line overrides of it, listed
+# with their figures in models/fast_fmvnet_semantickitti_64x512.md.
 model:
   arch: fast_fmvnet
   stem: fmvnet
