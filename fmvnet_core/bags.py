@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import FmvnetError
 from . import stamps
-from .pointcloud import Field, array_to_cloud, cloud_to_array
+from .pointcloud import CloudBuffer, Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
 #: 2011-10-03T00:00:00Z, the day KITTI odometry sequence 00 (raw drive 2011_10_03_drive_0027)
@@ -124,9 +124,14 @@ def bag_cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
 def cloud_from_message(msg) -> np.ndarray:
     """The structured ``(height * width,)`` array of a (deserialised) PointCloud2 message: a
     view of its buffer where rows are packed (:func:`~fmvnet_core.pointcloud.cloud_to_array`)."""
-    return cloud_to_array(
-        msg.data, message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
-    )
+    return cloud_to_array(message_buffer(msg))
+
+
+def message_buffer(msg) -> CloudBuffer:
+    """The :class:`~fmvnet_core.pointcloud.CloudBuffer` of a (deserialised) PointCloud2 message,
+    rclpy's or rosbags'; its data is the message's own buffer."""
+    return CloudBuffer(msg.data, tuple(message_fields(msg)), msg.width, msg.height, msg.point_step, msg.row_step,
+                       bool(msg.is_bigendian), bool(msg.is_dense))
 
 
 def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:

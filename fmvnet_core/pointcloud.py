@@ -154,15 +154,29 @@ def dtype_to_fields(dtype: np.dtype) -> list[Field]:
     return fields
 
 
-def cloud_to_array(
-    data: bytes | bytearray | memoryview | array.array | np.ndarray,
-    fields: Sequence[Field],
-    width: int,
-    height: int,
-    point_step: int,
-    row_step: int,
-    is_bigendian: bool = False,
-) -> np.ndarray:
+@dataclass(frozen=True)
+class CloudBuffer:
+    """A PointCloud2's points as they travel: its buffer and the layout that reads it, without
+    the header. ``data`` is any buffer (rclpy's ``array.array``, rosbags' ``ndarray``, a view
+    into serialized CDR bytes); nothing is copied or checked until :func:`cloud_to_array`."""
+
+    data: bytes | bytearray | memoryview | array.array | np.ndarray
+    fields: tuple[Field, ...]
+    width: int
+    height: int
+    point_step: int
+    row_step: int
+    is_bigendian: bool = False
+    is_dense: bool = False
+
+    @classmethod
+    def of_array(cls, points: np.ndarray) -> CloudBuffer:
+        """The unorganised (height 1) cloud of a 1-D structured array (:func:`array_to_cloud`)."""
+        fields, point_step, data = array_to_cloud(points)
+        return cls(data, tuple(fields), len(points), 1, point_step, len(points) * point_step)
+
+
+def cloud_to_array(cloud: CloudBuffer) -> np.ndarray:
     """Structured ``(height * width,)`` array of the points in a PointCloud2 buffer.
 
     A zero-copy view of ``data`` (read-only when ``data`` is) whenever rows are packed
@@ -170,9 +184,11 @@ def cloud_to_array(
     Points are in buffer order: row by row, so an organised cloud's row ``r`` is the slice
     ``[r * width:(r + 1) * width]``. Big-endian buffers are viewed with big-endian fields.
     """
+    data, fields, width, height = cloud.data, cloud.fields, cloud.width, cloud.height
+    point_step, row_step = cloud.point_step, cloud.row_step
     if width < 0 or height < 0:
         raise CloudError(f"negative cloud size {height}x{width}", "size")
-    dtype = fields_to_dtype(fields, point_step, is_bigendian)
+    dtype = fields_to_dtype(fields, point_step, cloud.is_bigendian)
     if row_step < width * point_step:
         raise CloudError(
             f"row_step {row_step} is smaller than width * point_step = {width} * {point_step}",
@@ -193,7 +209,7 @@ def cloud_to_array(
     return np.ascontiguousarray(rows).reshape(-1)
 
 
-def cloud_buffer(dtype: np.dtype, num_points: int) -> tuple[array.array, np.ndarray]:
+def writable_cloud(dtype: np.dtype, num_points: int) -> tuple[array.array, np.ndarray]:
     """One writable buffer for ``num_points`` points of ``dtype`` and a structured view of it.
 
     The buffer is an ``array.array('B')``, the type rclpy stores in ``PointCloud2.data``, so the

@@ -208,25 +208,13 @@ class ScanLabeller:
             f"{params['missing_ring']}; points per scan {params['min_points']}..{self.settings.max_points}"
         )
 
-    def label(
-        self,
-        data,
-        fields: tuple[pc.Field, ...],
-        width: int,
-        height: int,
-        point_step: int,
-        row_step: int,
-        is_bigendian: bool,
-        twist: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> LabelledScan:
+    def label(self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None = None) -> LabelledScan:
         """One cloud buffer -> labels; raises ``scan_io.ScanRejected`` for scans to skip.
 
         ``twist`` = (angular, linear velocity in the LiDAR frame) skews deskewed input back
         (Sec. IV-B) before projection.
         """
-        scan, pipeline, prepared, convert_ms = self._prepare(
-            data, fields, width, height, point_step, row_step, is_bigendian, twist
-        )
+        scan, pipeline, prepared, convert_ms = self._prepare(cloud, twist)
         inferred_start = time.perf_counter()
         label_image, confidence_image = self.engine.run(prepared.tensor)
         inferred = time.perf_counter()
@@ -243,19 +231,11 @@ class ScanLabeller:
         return LabelledScan(scan, prepared, label_image, labels, confidence, timings)
 
     def _prepare(
-        self,
-        data,
-        fields: tuple[pc.Field, ...],
-        width: int,
-        height: int,
-        point_step: int,
-        row_step: int,
-        is_bigendian: bool,
-        twist: tuple[np.ndarray, np.ndarray] | None,
+        self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None
     ) -> tuple[InputScan, Pipeline, Prepared, float]:
         """:meth:`label` up to the network input: (scan, its pipeline, prepared, convert ms)."""
         start = time.perf_counter()
-        scan = read_scan(data, fields, width, height, point_step, row_step, is_bigendian, self.settings)
+        scan = read_scan(cloud, self.settings)
         self._check_intensity(scan)
         points = scan.points if twist is None else self._skewed(scan, twist)
         convert_ms = (time.perf_counter() - start) * 1e3
@@ -286,13 +266,10 @@ class ScanLabeller:
         cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
         twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
-        fields, point_step, data = pc.array_to_cloud(cloud)
-        result = self.label(data, tuple(fields), cloud.size, 1, point_step, cloud.size * point_step, False, twist)
+        result = self.label(pc.CloudBuffer.of_array(cloud), twist)
         write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
         if settings.missing_ring != "reject":
-            ringless = repack_fields(cloud[list(names)])
-            fields, point_step, data = pc.array_to_cloud(ringless)
-            self._prepare(data, tuple(fields), ringless.size, 1, point_step, ringless.size * point_step, False, twist)
+            self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
         return time.perf_counter() - start
 
     def _check_intensity(self, scan: InputScan) -> None:

@@ -28,14 +28,7 @@ class RawCloud:
     """A PointCloud2 read from its serialized (CDR) bytes; ``data`` is a view into those bytes."""
 
     header: Header
-    height: int
-    width: int
-    fields: tuple[pc.Field, ...]
-    is_bigendian: bool
-    point_step: int
-    row_step: int
-    data: memoryview
-    is_dense: bool
+    buffer: pc.CloudBuffer  # its data is a memoryview of the serialized bytes
 
 
 class _Reader:
@@ -98,7 +91,8 @@ def parse_cloud(raw: bytes) -> RawCloud:
     point_step, row_step = reader.u32(), reader.u32()
     data = reader.octets()
     is_dense = bool(reader.u8())
-    return RawCloud(header, height, width, tuple(fields), is_bigendian, point_step, row_step, data, is_dense)
+    return RawCloud(header, pc.CloudBuffer(data, tuple(fields), width, height, point_step, row_step, is_bigendian,
+                                           is_dense))
 
 
 def cloud_message(header: Header, fields: tuple[pc.Field, ...] | list[pc.Field], point_step: int,

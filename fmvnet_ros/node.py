@@ -223,10 +223,7 @@ class FmvnetNode(Node):
     # --- processing ---------------------------------------------------------------------------
 
     def _process(self, cloud: RawCloud, start: float, parsed: float) -> None:
-        result = self._labeller.label(
-            cloud.data, cloud.fields, cloud.width, cloud.height, cloud.point_step, cloud.row_step, cloud.is_bigendian,
-            self._twist,
-        )
+        result = self._labeller.label(cloud.buffer, self._twist)
         assigned = time.perf_counter()
         self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.range_image,
                       result.label_image)
@@ -253,7 +250,8 @@ class FmvnetNode(Node):
                     + ", ".join(f"input_{name}" for name in layout.renamed)
                 )
             self._labels_pub.publish(
-                cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.width, cloud.height, cloud.is_dense)
+                cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.buffer.width,
+                              cloud.buffer.height, cloud.buffer.is_dense)
             )
         if self._filtered_pub.get_subscription_count():
             keep = filtered_mask(scan, labels, self._filtered_ids, self._crop_box)

@@ -92,9 +92,7 @@ class OfflineLabeller:
     def label(self, msg) -> tuple[object, dict[str, float]]:
         """A deserialised PointCloud2 -> (labelled PointCloud2 message, stage timings in ms)."""
         start = time.perf_counter()
-        result = self.labeller.label(
-            msg.data, bags.message_fields(msg), msg.width, msg.height, msg.point_step, msg.row_step, msg.is_bigendian
-        )
+        result = self.labeller.label(bags.message_buffer(msg))
         assigned = time.perf_counter()
         layout, buffer = write_labelled(result.scan, result.labels, result.confidence, self.labeller.packed_colors)
         out = bags.point_cloud2(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height,

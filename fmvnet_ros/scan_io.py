@@ -15,7 +15,6 @@ import array
 import dataclasses
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import Sequence
 
 import numpy as np
 
@@ -136,16 +135,7 @@ def valid_returns(points: np.ndarray) -> np.ndarray:
     return _returns(np.ascontiguousarray(points, dtype=np.float32))[0]
 
 
-def read_scan(
-    data: bytes | memoryview | array.array,
-    fields: Sequence[pc.Field],
-    width: int,
-    height: int,
-    point_step: int,
-    row_step: int,
-    is_bigendian: bool,
-    settings: InputSettings,
-) -> InputScan:
+def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
     """Check one PointCloud2 and extract what the pipeline needs, or raise :class:`ScanRejected`.
 
     Missing returns — all of x, y, z NaN, or all exactly 0 (Ouster) — are normal: they are left
@@ -154,8 +144,9 @@ def read_scan(
     organised cloud, else per ``missing_ring``: RIG (Alg. 1, for clouds in sensor order),
     spherical projection, or rejection.
     """
-    if is_bigendian:
+    if buffer.is_bigendian:
         raise ScanRejected("big_endian", "big-endian clouds are not supported (is_bigendian is true)")
+    width, height = buffer.width, buffer.height
     num_points = width * height
     if num_points == 0:
         raise ScanRejected("empty", f"the cloud has no points (width {width}, height {height})")
@@ -169,7 +160,7 @@ def read_scan(
             "too_few_points", f"{num_points} points is fewer than min_points {settings.min_points}"
         )
     try:
-        cloud = pc.cloud_to_array(data, fields, width, height, point_step, row_step, is_bigendian)
+        cloud = pc.cloud_to_array(buffer)
     except pc.CloudError as err:
         raise ScanRejected(err.kind, str(err)) from err
     names = cloud.dtype.names or ()
@@ -218,7 +209,7 @@ def read_scan(
         rel_time = (stamps - stamps.min()) * settings.time_scale
     return InputScan(
         cloud=cloud,
-        fields=tuple(fields),
+        fields=buffer.fields,
         valid=None if all_valid else valid,
         points=valid_points,
         ring_index=ring,
@@ -314,7 +305,7 @@ def write_labelled(
     """
     layout = labelled_layout(scan.fields, scan.point_step)
     num_points = scan.cloud.shape[0]
-    buffer, out = pc.cloud_buffer(layout.dtype, num_points)
+    buffer, out = pc.writable_cloud(layout.dtype, num_points)
     # Copy every input byte of each point at once as an opaque record: the fields stay exactly
     # as they came, padding included, and no per-field conversion happens.
     record = np.dtype((np.void, scan.point_step))
@@ -377,6 +368,6 @@ def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]
     """The input points where ``keep`` (N,) is true, in the input layout: (count, buffer)."""
     record = np.dtype((np.void, scan.point_step))
     count = int(np.count_nonzero(keep))
-    buffer, out = pc.cloud_buffer(record, count)
+    buffer, out = pc.writable_cloud(record, count)
     np.compress(keep, scan.cloud.view(record), out=out)
     return count, buffer

@@ -46,7 +46,7 @@ sequence = SemanticKittiSequence(sequence_dir, "0-0")
 scan = next(kitti_scans(sequence, dataset_config(sequence.dataset).sensor, 0.0, skew=False))
 cloud = scan_cloud(scan.points, scan.ring_index, scan.time)  # the fmvnet kitti2bag layout
 fields, step, data = pc.array_to_cloud(cloud)
-result = labeller.label(data, tuple(fields), cloud.size, 1, step, cloud.size * step, False)
+result = labeller.label(pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step))
 scan_io.write_labelled(result.scan, result.labels, result.confidence, labeller.packed_colors)
 after = {name: len(kernel.signatures) for name, kernel in kernels.items()}
 print(json.dumps({"before": before, "warmed": warmed, "after": after, "seconds": seconds,
@@ -77,7 +77,7 @@ def test_a_model_on_spherical_projection_ignores_rings_and_uses_the_sensor_fov(k
     # Ring values far out of range would reject the scan under SU++; SP never reads them.
     cloud = scan_cloud(scan.points, np.full(len(scan.points), 200), np.zeros(len(scan.points), np.float32))
     fields, step, data = pc.array_to_cloud(cloud)
-    result = labeller.label(data, tuple(fields), cloud.size, 1, step, cloud.size * step, False)
+    result = labeller.label(pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step))
     expected = Pipeline(dataclasses.replace(labeller.engine.pipeline_config, fov_up_deg=2.5, fov_down_deg=-24.0))
     prepared = expected.preprocess(scan.points)
     np.testing.assert_array_equal(result.prepared.tensor, prepared.tensor)

@@ -139,11 +139,12 @@ def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, fra
     parsed = parse_cloud(raw)
     assert (parsed.header.frame_id, parsed.header.stamp.sec, parsed.header.stamp.nanosec) == (
         frame_id, 1_600_000_000, 123_456_789)
-    assert (parsed.height, parsed.width, parsed.point_step, parsed.row_step, parsed.is_bigendian,
-            parsed.is_dense) == (1, len(points), 22, 22 * len(points), False, True)
-    assert [(f.name, f.offset, f.datatype, f.count) for f in parsed.fields] == [
+    cloud = parsed.buffer
+    assert (cloud.height, cloud.width, cloud.point_step, cloud.row_step, cloud.is_bigendian,
+            cloud.is_dense) == (1, len(points), 22, 22 * len(points), False, True)
+    assert [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields] == [
         (f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    assert parsed.data.obj is raw and bytes(parsed.data) == bytes(msg.data)
+    assert cloud.data.obj is raw and bytes(cloud.data) == bytes(msg.data)
     with pytest.raises(CdrError, match="ends after"):
         parse_cloud(raw[:-100])
 

@@ -45,7 +45,7 @@ def test_view_of_real_scan_matches_struct_encoding(kitti_sequence):
     points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")[:3000]
     ring = ring_indices(read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")).ring_index[:3000]
     data = _pack_xyzir(points, ring)
-    cloud = pc.cloud_to_array(data, XYZIR, len(points), 1, 32, 32 * len(points))
+    cloud = pc.cloud_to_array(pc.CloudBuffer(data, XYZIR, len(points), 1, 32, 32 * len(points)))
     assert cloud.shape == (len(points),)
     assert not cloud.flags.owndata  # a view of the buffer, not a copy
     np.testing.assert_array_equal(cloud["x"], points[:, 0])
@@ -67,7 +67,7 @@ def test_round_trip_keeps_bytes_and_declares_rgb_float32(kitti_sequence):
     rgb = next(f for f in fields if f.name == "rgb")
     assert rgb.datatype == pc.FLOAT32 and rgb.offset == 16
     assert [f.datatype for f in fields if f.name == "label"] == [pc.UINT16]
-    back = pc.cloud_to_array(data, fields, len(points), 1, point_step, len(data))
+    back = pc.cloud_to_array(pc.CloudBuffer(data, tuple(fields), len(points), 1, point_step, len(data)))
     assert back.tobytes() == cloud.tobytes()
     np.testing.assert_array_equal(pc.unpack_rgb(back["rgb"][:2]), colours)
     assert struct.unpack_from("<I", data, 16)[0] == 0xF59664
@@ -75,7 +75,7 @@ def test_round_trip_keeps_bytes_and_declares_rgb_float32(kitti_sequence):
 
 def test_cloud_buffer_is_rclpy_array_and_writable():
     dtype = pc.fields_to_dtype(XYZIR, 32)
-    buffer, view = pc.cloud_buffer(dtype, 10)
+    buffer, view = pc.writable_cloud(dtype, 10)
     assert isinstance(buffer, array.array) and buffer.typecode == "B" and len(buffer) == 320
     view["ring"] = np.arange(10)
     assert struct.unpack_from("<H", buffer, 9 * 32 + 20)[0] == 9
@@ -88,7 +88,7 @@ def test_organised_cloud_with_row_padding_is_compacted():
         for c in range(width):
             struct.pack_into("<fff", data, r * row_step + c * point_step, r, c, r * 10 + c)
             struct.pack_into("<fH", data, r * row_step + c * point_step + 16, 0.5, r)
-    cloud = pc.cloud_to_array(bytes(data), XYZIR, width, height, point_step, row_step)
+    cloud = pc.cloud_to_array(pc.CloudBuffer(bytes(data), XYZIR, width, height, point_step, row_step))
     assert cloud.shape == (6,)
     np.testing.assert_array_equal(cloud["z"], [0, 1, 2, 10, 11, 12])
     np.testing.assert_array_equal(cloud["ring"], [0, 0, 0, 1, 1, 1])
@@ -96,13 +96,13 @@ def test_organised_cloud_with_row_padding_is_compacted():
 
 def test_big_endian_buffer_is_read_with_big_endian_fields():
     data = struct.pack(">fffIfH10x", 1.5, -2.0, 3.25, 0, 0.75, 7)
-    cloud = pc.cloud_to_array(data, XYZIR, 1, 1, 32, 32, is_bigendian=True)
+    cloud = pc.cloud_to_array(pc.CloudBuffer(data, XYZIR, 1, 1, 32, 32, is_bigendian=True))
     assert cloud["x"][0] == 1.5 and cloud["z"][0] == 3.25 and cloud["ring"][0] == 7
 
 
 def test_count_greater_than_one_is_a_subarray():
     fields = [pc.Field("xyz", 0, pc.FLOAT32, 3), pc.Field("t", 12, pc.FLOAT64)]
-    cloud = pc.cloud_to_array(struct.pack("<fffd", 1, 2, 3, 0.5), fields, 1, 1, 20, 20)
+    cloud = pc.cloud_to_array(pc.CloudBuffer(struct.pack("<fffd", 1, 2, 3, 0.5), tuple(fields), 1, 1, 20, 20))
     np.testing.assert_array_equal(cloud["xyz"][0], [1, 2, 3])
     assert pc.dtype_to_fields(cloud.dtype) == fields
 
@@ -125,7 +125,7 @@ def test_count_greater_than_one_is_a_subarray():
 )
 def test_malformed_layouts_are_named(fields, point_step, width, row_step, data_len, message):
     with pytest.raises(pc.CloudError, match=re.escape(message)):
-        pc.cloud_to_array(bytes(data_len), fields, width, 1, point_step, row_step)
+        pc.cloud_to_array(pc.CloudBuffer(bytes(data_len), tuple(fields), width, 1, point_step, row_step))
 
 
 def test_pack_rgb_rejects_wrong_shape():
@@ -143,5 +143,5 @@ def test_pack_rgb_rejects_wrong_shape():
 )
 def test_errors_carry_their_kind(fields, data_len, kind):
     with pytest.raises(pc.CloudError) as err:
-        pc.cloud_to_array(bytes(data_len), fields, 1, 1, 32, 32)
+        pc.cloud_to_array(pc.CloudBuffer(bytes(data_len), tuple(fields), 1, 1, 32, 32))
     assert err.value.kind == kind

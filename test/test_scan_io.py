@@ -27,7 +27,7 @@ def _layout(names, formats, offsets, itemsize):
 def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
     fields, step, data = pc.array_to_cloud(cloud)
     width = len(cloud) // height
-    return read_scan(data, fields, width, height, step, width * step, False, settings)
+    return read_scan(pc.CloudBuffer(data, tuple(fields), width, height, step, width * step), settings)
 
 
 @pytest.fixture(scope="module")
