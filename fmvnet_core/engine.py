@@ -372,6 +372,7 @@ class InferenceEngine:
         height, width = int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"])
         warmup = np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32)
         self.skipped: list[str] = []
+        model_failed = False  # a provider ran the model and it failed: the file, not the setup
         for spec in resolve_providers(providers):
             try:
                 self.precision, passed_over = choose_precision(spec, precision, self.metadata)
@@ -379,11 +380,13 @@ class InferenceEngine:
                 self.run(warmup)
             except ModelError as err:  # ProviderUnavailable included
                 self.skipped.append(f"{spec.name}: {err}")
+                model_failed |= not isinstance(err, ProviderUnavailable)
                 continue
             self.provider = spec.name
             break
         else:
-            raise ProviderUnavailable(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
+            error = ModelError if model_failed else ProviderUnavailable
+            raise error(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
         self.providers = list(self._session.get_providers())
         self.passed_over = passed_over
         explicit = providers is not None and [p.lower() for p in providers] != ["auto"]

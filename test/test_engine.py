@@ -21,6 +21,7 @@ from fmvnet_core.engine import (
     INPUT_NAME,
     METADATA_KEY,
     InferenceEngine,
+    ProviderUnavailable,
     ModelError,
     ModelMetadata,
     read_metadata,
@@ -247,3 +248,15 @@ def test_missing_corrupt_and_metadata_less_files_say_which(tmp_path, weights):
     onnx.save(conv_graph(*weights, None), str(bare))
     with pytest.raises(ModelError, match="bare.onnx: ONNX model lacks fmvnet metadata"):
         InferenceEngine(bare)
+
+
+def test_a_graph_whose_size_disagrees_with_its_metadata_is_a_model_error(tmp_path, weights):
+    meta = metadata()
+    graph = conv_graph(*weights, metadata(pipeline={**meta.pipeline, "height": 2 * HEIGHT}))
+    for dim, size in zip(graph.graph.input[0].type.tensor_type.shape.dim, (1, 6, HEIGHT, WIDTH)):
+        dim.dim_value = size  # the graph takes 8x16; its metadata says 16x16
+    path = tmp_path / "mislabelled.onnx"
+    onnx.save(graph, str(path))
+    with pytest.raises(ModelError, match=r"mislabelled.onnx failed to run a 16x16 input") as error:
+        InferenceEngine(path, providers=["cpu"])
+    assert not isinstance(error.value, ProviderUnavailable)  # the file is wrong, not the providers
