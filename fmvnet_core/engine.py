@@ -17,7 +17,7 @@ import logging
 import os
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import onnxruntime as ort
@@ -127,7 +127,7 @@ def _load(path: Path, make: Callable[[str], ort.InferenceSession]) -> ort.Infere
         raise ModelError(f"model file not found: {path}")
     try:
         return make(str(path))
-    except ProviderUnavailable:
+    except (ProviderUnavailable, ValueError):  # the provider, or the caller's settings: not the file
         raise
     except Exception as err:  # onnxruntime raises its own exception types (InvalidProtobuf, Fail...)
         raise ModelError(f"{path}: not a loadable ONNX model: {err}") from err
@@ -254,6 +254,20 @@ def precision_problem(spec: Provider, precision: str) -> str | None:
     return None
 
 
+def label_agreement(
+    labels: Iterable[np.ndarray], reference: Iterable[np.ndarray], tensors: Iterable[np.ndarray]
+) -> float:
+    """Share of the valid pixels (mask channel set) of ``tensors`` where ``labels`` equal
+    ``reference``: how :data:`MIN_RUNTIME_AGREEMENT` is measured."""
+    mask = INPUT_CHANNELS.index("mask")
+    agree = total = 0
+    for label, ref, tensor in zip(labels, reference, tensors, strict=True):
+        valid = tensor[mask] > 0
+        agree += int(np.count_nonzero(label[valid] == ref[valid]))
+        total += int(np.count_nonzero(valid))
+    return agree / max(total, 1)
+
+
 def recorded_agreement(metadata: ModelMetadata, provider_name: str, precision: str) -> float | None:
     """Label agreement with fp32 that ``fmvnet export`` measured for a provider and precision."""
     for entry in metadata.verification.get("runtime", ()):
@@ -313,8 +327,9 @@ def create_session(
             raise ValueError(f"threads must be >= 1, got {threads}")
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
-    entry_options = _provider_options(spec, precision, threads)
-    if spec.plugin and spec.name not in _classic_providers():
+    plugin = bool(spec.plugin) and spec.name not in _classic_providers()
+    entry_options = _provider_options(spec, precision, threads, plugin)
+    if plugin:
         options.add_provider_for_devices(_plugin_devices(spec), entry_options)
         return ort.InferenceSession(model, sess_options=options)
     if spec.name not in ort.get_available_providers():
@@ -331,7 +346,7 @@ def _classic_providers() -> set[str]:
     return {p for p in ort.get_available_providers() if p not in registered or p == "CPUExecutionProvider"}
 
 
-def _provider_options(spec: Provider, precision: str, threads: int | None) -> dict[str, str]:
+def _provider_options(spec: Provider, precision: str, threads: int | None, plugin: bool) -> dict[str, str]:
     if spec.short == "openvino":
         config: dict[str, str] = {"PERFORMANCE_HINT": "LATENCY"}
         if precision in _OPENVINO_HINT:  # an fp16 / int8 file keeps OpenVINO's own choice
@@ -339,7 +354,7 @@ def _provider_options(spec: Provider, precision: str, threads: int | None) -> di
         if threads is not None:
             config["INFERENCE_NUM_THREADS"] = str(threads)
         entry = {"load_config": json.dumps({"CPU": config})}
-        if spec.name in _classic_providers():  # the plugin takes its device from the device list
+        if not plugin:  # the plugin takes its device from the device list
             entry["device_type"] = "CPU"
         return entry
     if spec.short == "tensorrt":
@@ -364,10 +379,6 @@ class InferenceEngine:
         precision: str = "auto",
     ) -> None:
         self.path = Path(path)
-        if threads is not None and threads < 1:
-            raise ValueError(f"threads must be >= 1, got {threads}")
-        if precision not in PRECISION_CHOICES:
-            raise ValueError(f"precision must be one of {', '.join(PRECISION_CHOICES)}, got {precision!r}")
         self.metadata = read_metadata(self.path)
         height, width = int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"])
         warmup = np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32)

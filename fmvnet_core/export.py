@@ -57,6 +57,7 @@ from fmvnet_core.engine import (
     ModelError,
     ModelMetadata,
     create_session,
+    label_agreement,
     precision_problem,
 )
 from fmvnet_core.range_image import INPUT_CHANNELS
@@ -228,25 +229,21 @@ def verify_runtime_precisions(
 ) -> tuple[dict[str, Any], ...]:
     """Label agreement with torch fp32, over the valid pixels of the given real scans, of every
     reduced precision ``precision: auto`` could pick on each provider available here."""
-    mask = INPUT_CHANNELS.index("mask")
+    fp32_labels = [ref.argmax(axis=0) for ref in reference]
     results = []
     for spec in PROVIDERS:
         for precision in spec.precisions[: spec.precisions.index("fp32")]:
-            try:
-                problem = precision_problem(spec, precision)
-                if problem:
-                    raise ModelError(problem)
-                session = create_session(onnx_bytes, spec, precision)
-                labels = [session.run(["label"], {INPUT_NAME: t[None]})[0][0] for t in tensors]
-            except Exception as err:  # not installed here, or onnxruntime's own errors: not verified
-                log.info("runtime %s on %s not verified: %s", precision, spec.name, err)
+            problem = precision_problem(spec, precision)
+            if problem is None:
+                try:
+                    session = create_session(onnx_bytes, spec, precision)
+                    labels = [session.run(["label"], {INPUT_NAME: t[None]})[0][0] for t in tensors]
+                except Exception as err:  # not installed here, or onnxruntime's own errors
+                    problem = str(err)
+            if problem is not None:
+                log.info("runtime %s on %s not verified: %s", precision, spec.name, problem)
                 continue
-            agree = total = 0
-            for label, tensor, ref in zip(labels, tensors, reference):
-                valid = tensor[mask] > 0
-                agree += int((label[valid] == ref.argmax(axis=0)[valid]).sum())
-                total += int(valid.sum())
-            agreement = agree / max(total, 1)
+            agreement = label_agreement(labels, fp32_labels, tensors)
             results.append({"provider": spec.name, "precision": precision, "argmax_agreement": agreement,
                             "passed": agreement >= MIN_RUNTIME_AGREEMENT})
     return tuple(results)
@@ -350,12 +347,13 @@ def export_model(
         graph = _convert(fp32_path, metadata.precision, calibration, workdir)
         onnx.checker.check_model(graph, full_check=True)
         reference = _torch_logits(model, verify_tensors)
-        result = verify(graph.SerializeToString(), reference, verify_tensors, verify_ids, metadata.precision)
+        graph_bytes = graph.SerializeToString()
+        result = verify(graph_bytes, reference, verify_tensors, verify_ids, metadata.precision)
         if not result.passed:
             raise ExportError(f"ONNX model disagrees with torch: {result.summary()} (thresholds "
                               f"{THRESHOLDS[metadata.precision]})")
         if metadata.precision == "fp32":
-            runtime = verify_runtime_precisions(graph.SerializeToString(), reference, verify_tensors)
+            runtime = verify_runtime_precisions(graph_bytes, reference, verify_tensors)
             result = replace(result, runtime=runtime)
         log.info("export verification %s", result.summary())
         metadata = replace(metadata, verification=asdict(result))

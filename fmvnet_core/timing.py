@@ -1,8 +1,22 @@
-"""Summaries of latencies."""
+"""Summaries of latencies, and the name of the CPU they were measured on."""
 
 from __future__ import annotations
 
+import platform
+from pathlib import Path
+
 import numpy as np
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), for benchmark reports."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
 
 
 def stats(values: list[float]) -> dict[str, float]:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import sys
 from collections.abc import Callable
@@ -39,6 +38,7 @@ import torch
 from ..config import dataset_config
 from ..models import create_model
 from ..training.losses import SegmentationLoss, class_weights
+from ..timing import cpu_name, stats
 from .preprocess import time_call
 
 ARCH = "fast_fmvnet"
@@ -50,8 +50,8 @@ DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16, "fp32": torch.float32}
 
 
 def _stats(times: list[float]) -> dict[str, float]:
-    return {"n": len(times), "min_ms": min(times), "median_ms": statistics.median(times),
-            "p90_ms": float(np.percentile(times, 90)), "max_ms": max(times)}
+    figures = stats(times)
+    return {"n": figures.pop("n"), **{f"{key}_ms": value for key, value in figures.items()}}
 
 
 def _sync(device: torch.device) -> Callable[[], None]:
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     generator = torch.Generator().manual_seed(0)
     torch.manual_seed(0)
     result: dict[str, Any] = {
-        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU: {_cpu_name()}",
+        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU: {cpu_name()}",
         "torch": torch.__version__, "cuda": torch.version.cuda,
         "cudnn": torch.backends.cudnn.version() if device.type == "cuda" else None,
         "model": ARCH, "size": f"{args.height}x{args.width}", "dtype": args.dtype,
@@ -157,17 +157,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if device.type == "cuda":
         result["max_memory_allocated_mib"] = torch.cuda.max_memory_allocated(device) / 2**20
     return result
-
-
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as info:
-            for line in info:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def format_report(result: dict[str, Any]) -> str:

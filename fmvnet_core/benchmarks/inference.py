@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import platform
 import statistics
 import tempfile
 import time
@@ -31,16 +30,16 @@ import numpy as np
 import onnxruntime as ort
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import PROVIDERS, InferenceEngine, ModelError, read_metadata
+from fmvnet_core.engine import PROVIDERS, InferenceEngine, ModelError, label_agreement, read_metadata
+from fmvnet_core.export import scan_tensors
 from fmvnet_core.errors import DataError
 from fmvnet_core.options import parse_widths
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.range_image import INPUT_CHANNELS
+from fmvnet_core.timing import cpu_name
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
 FILE_PRECISIONS = ("fp32", "fp16", "int8")
-MASK = INPUT_CHANNELS.index("mask")
 
 
 @dataclass(frozen=True)
@@ -53,16 +52,6 @@ class Row:
     p90_ms: float
     speedup: float  # over the reference row (ONNX Runtime CPU on the fp32 file), same width and rounds
     agreement: float  # of labels with the reference row's, over valid pixels
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def engines_for(path: Path, precisions: tuple[str, ...], threads: int | None) -> tuple[list[InferenceEngine], list[str]]:
@@ -101,21 +90,12 @@ def time_interleaved(engines: list[InferenceEngine], tensors: list[np.ndarray], 
     return times
 
 
-def agreement(engine: InferenceEngine, reference: InferenceEngine, tensors: list[np.ndarray]) -> float:
-    agree = total = 0
-    for tensor in tensors:
-        valid = tensor[MASK] > 0
-        agree += int((engine.run(tensor)[0][valid] == reference.run(tensor)[0][valid]).sum())
-        total += int(valid.sum())
-    return agree / max(total, 1)
-
-
 def random_models(folder: Path, width: int, files: list[str], scans: Path) -> tuple[list[Path], list[np.ndarray]]:
     """Random-init Fast FMVNet files at ``width`` in each precision of ``files`` (exported and
     verified on scans 0-2, int8 calibrated on 3-5), and the tensors of scans 0-2."""
     import torch  # only to make the models; the timed path is ONNX Runtime's
 
-    from fmvnet_core.export import build_metadata, export_model, scan_tensors
+    from fmvnet_core.export import build_metadata, export_model
     from fmvnet_core.models import create_model
 
     torch.manual_seed(0)
@@ -134,29 +114,20 @@ def random_models(folder: Path, width: int, files: list[str], scans: Path) -> tu
     return paths, tensors
 
 
-def model_tensors(path: Path, scans: Path) -> list[np.ndarray]:
-    from fmvnet_core.pipeline import Pipeline
-    from fmvnet_core.datasets.registry import open_folder
-
-    meta = read_metadata(path)
-    pipeline = Pipeline(PipelineConfig.from_dict(meta.pipeline))
-    sequence = open_folder(meta.dataset, scans, "0-2")
-    return [pipeline.preprocess(sequence[i].points, sequence[i].ring_index).tensor for i in range(len(sequence))]
-
-
 def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tuple[str, ...], repeats: int,
                     threads: int | None) -> tuple[list[Row], list[str]]:
-    engines, skipped, files = [], [], []
+    engines: list[InferenceEngine] = []
+    skipped: list[str] = []
     for path in paths:
         found, why = engines_for(path, precisions, threads)
         engines += found
-        files += [read_metadata(path).precision] * len(found)
         skipped += [f"{path.name}: {w}" for w in why]
+    files = [engine.metadata.precision for engine in engines]
     # The reference: ONNX Runtime's CPU kernels on the fp32 file (every file is the same model),
     # or on the one file given.
     cpu = [i for i, e in enumerate(engines) if e.provider == "CPUExecutionProvider"]
     baseline = next((i for i in cpu if files[i] == "fp32"), cpu[0])
-    reference = engines[baseline]
+    reference = [engines[baseline].run(tensor)[0] for tensor in tensors]
     times = time_interleaved(engines, tensors, repeats)
     base = statistics.median(times[baseline])
     image = f"{tensors[0].shape[1]}x{tensors[0].shape[2]}"
@@ -164,7 +135,8 @@ def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tu
     for engine, file, ms in zip(engines, files, times):
         median = statistics.median(ms)
         rows.append(Row(image, file, engine.provider.replace("ExecutionProvider", ""), engine.precision, median,
-                        float(np.percentile(ms, 90)), base / median, agreement(engine, reference, tensors)))
+                        float(np.percentile(ms, 90)), base / median,
+                        label_agreement([engine.run(t)[0] for t in tensors], reference, tensors)))
     return rows, skipped
 
 
@@ -206,8 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with tempfile.TemporaryDirectory(prefix="fmvnet-bench-") as tmp:
             if args.model is not None:
-                found, why = benchmark_width(args.model, model_tensors(args.model[0], args.scans), precisions,
-                                             args.repeats, args.threads)
+                meta = read_metadata(args.model[0])
+                _, tensors = scan_tensors(args.scans, PipelineConfig.from_dict(meta.pipeline), "0-2", meta.dataset)
+                found, why = benchmark_width(args.model, tensors, precisions, args.repeats, args.threads)
                 rows, skipped = found, why
             for width in widths if args.model is None else ():
                 paths, tensors = random_models(Path(tmp), width, files, args.scans)
