@@ -44,16 +44,22 @@ class ScanSequence(Protocol):
         ...
 
 
+def parse_inclusive_range(text: str | int, option: str, what: str = "scan numbers") -> tuple[int, int]:
+    """``"A-B"`` (inclusive), ``"A"`` or an int -> (A, B); ``option`` and ``what`` name the text
+    and its numbers in the error messages."""
+    first, _, last = str(text).partition("-")
+    try:
+        return int(first), int(last or first)
+    except ValueError as err:
+        raise DataError(f"{option} {text!r}: expected A-B with integer {what}") from err
+
+
 def parse_scan_range(text: str | None, numbers: Sequence[int], option: str = "--scans") -> list[int]:
     """Positions in ``numbers`` (the available scan numbers) of those in ``"A-B"`` (inclusive)
     or ``"A"``; None -> all. ``option`` names where the text came from, for the error messages."""
     if text is None:
         return list(range(len(numbers)))
-    first, _, last = text.partition("-")
-    try:
-        lo, hi = int(first), int(last or first)
-    except ValueError as err:
-        raise DataError(f"{option} {text!r}: expected A-B with integer scan numbers") from err
+    lo, hi = parse_inclusive_range(text, option)
     chosen = [i for i, number in enumerate(numbers) if lo <= number <= hi]
     if not chosen:
         raise DataError(f"{option} {text!r}: no scans in that range (have {numbers[0]}..{numbers[-1]})")

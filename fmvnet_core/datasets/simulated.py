@@ -28,8 +28,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..readers import DataError
-from . import Scan
+from ..errors import DataError
+from . import Scan, parse_inclusive_range
 
 #: The seed ``fmvnet demo`` simulates by default (``fmvnet_ros/commands/demo.py``).
 DEMO_SEED = 0
@@ -37,11 +37,7 @@ DEMO_SEED = 0
 
 def parse_seed_range(text: str | int, option: str = "seeds") -> list[int]:
     """``"A-B"`` (inclusive), ``"A"`` or an int -> the list of seeds."""
-    first, _, last = str(text).partition("-")
-    try:
-        lo, hi = int(first), int(last or first)
-    except ValueError as err:
-        raise DataError(f"{option} {text!r}: expected A-B with integer seeds") from err
+    lo, hi = parse_inclusive_range(text, option, "seeds")
     if lo < 0 or hi < lo:
         raise DataError(f"{option} {text!r}: expected 0 <= A <= B")
     return list(range(lo, hi + 1))
