@@ -32,6 +32,11 @@ fmvnet_node:
     fov_up_deg: 0.0
     # Lower vertical field of view (see fov_up_deg). Range: -90 .. 90.
     fov_down_deg: 0.0
+    # How ring values map to range-image rows (top beam in row 0): auto learns each ring's elevation
+    # from the first scans (top-first, bottom-first and laser-id numbering alike) and re-checks it;
+    # top_first / bottom_first pin the numbering; by_elevation learns it on every scan. One of: auto,
+    # top_first, bottom_first, by_elevation.
+    ring_order: "auto"
     # Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel,
     # others: laser_id). Must differ from intensity_field and from x, y, z.
     ring_field: "ring"
@@ -96,3 +101,7 @@ fmvnet_node:
     debug:
       # Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.
       publish_timings: true
+
+    # An override of a parameter the node does not have (a typo such as knni_window) stops the
+    # node instead of only being warned about.
+    strict_parameters: false

@@ -27,6 +27,9 @@ from .errors import DataError
 #: seen in sequence 00 is 7 deg; between rings the drop is ~340 deg (last point -> first point).
 DEFAULT_THRESHOLD_DEG = 45.0
 
+#: How ring values become range-image rows (the node's ``ring_order`` parameter).
+RING_ORDERS = ("auto", "top_first", "bottom_first", "by_elevation")
+
 
 @dataclass(frozen=True)
 class RingReport:

@@ -24,13 +24,12 @@ from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, senso
 from fmvnet_core.engine import InferenceEngine, ModelError, ProviderUnavailable
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_ros.parameters import NodeSettings, SensorSettings
 from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
 
-#: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
-NODE_NAME = "fmvnet_node"
 #: Per-scan stages a ScanLabeller times (the node adds "publish" and "total").
 STAGES = ("convert", "project", "knni", "inference", "nla")
 
@@ -76,27 +75,22 @@ def resolve_model_path(
     )
 
 
-def resolve_sensor(params: dict, config: PipelineConfig, dataset: str, log: Log) -> SensorProfile:
+def resolve_sensor(settings: SensorSettings, config: PipelineConfig, dataset: str, log: Log) -> SensorProfile:
     """The sensor from ``sensor_profile`` (else the model's training sensor), with ``num_rings``
     and ``fov_*_deg`` applied when set, checked against the model."""
     trained_on = dataset_config(dataset).sensor
-    if params["sensor_profile"]:
+    if settings.profile:
         try:
-            profile = sensor_profile(params["sensor_profile"])
+            profile = sensor_profile(settings.profile)
         except ConfigError as err:
             raise StartupError(f"parameter sensor_profile: {err}") from err
         source = f"sensor_profile {profile.name}"
     else:
         profile, source = trained_on, f"the model's training sensor {trained_on.name}"
-    num_rings = params["num_rings"] or profile.num_rings
-    if params["num_rings"]:
+    num_rings = settings.num_rings or profile.num_rings
+    if settings.num_rings:
         source += f", num_rings {num_rings}"
-    if params["fov_up_deg"] or params["fov_down_deg"]:
-        fov = (float(params["fov_up_deg"]), float(params["fov_down_deg"]))
-        if fov[0] <= fov[1]:
-            raise StartupError(f"parameters fov_up_deg {fov[0]} and fov_down_deg {fov[1]}: up must be above down")
-    else:
-        fov = (profile.fov_up_deg, profile.fov_down_deg)
+    fov = settings.fov_deg or (profile.fov_up_deg, profile.fov_down_deg)
     log.info(
         f"sensor: {num_rings} rings, vertical FOV {fov[0]:g}..{fov[1]:g} deg (from {source}); "
         f"range image {config.height}x{config.width}"
@@ -135,13 +129,13 @@ class LabelledScan:
 class ScanLabeller:
     """Model, sensor, pipelines and input settings built once from the node's parameter values."""
 
-    def __init__(self, params: dict, log: Log) -> None:
-        self.params = params
+    def __init__(self, settings: NodeSettings, log: Log) -> None:
+        self.node_settings = settings
         self._log = log
-        model_path = resolve_model_path(str(params["model_path"]))
+        model_path = resolve_model_path(settings.model.path)
         try:
-            self.engine = InferenceEngine(model_path, list(params["providers"]), int(params["threads"]) or None,
-                                          str(params["precision"]))
+            self.engine = InferenceEngine(model_path, list(settings.model.providers), settings.model.threads or None,
+                                          settings.model.precision)
         except ValueError as err:
             raise StartupError(f"parameter providers: {err}") from err
         except ProviderUnavailable as err:
@@ -168,7 +162,7 @@ class ScanLabeller:
         self.colors = meta.colors_array
         self.packed_colors = pc.pack_rgb(self.colors)
 
-        self.sensor = resolve_sensor(params, config, meta.dataset, log)
+        self.sensor = resolve_sensor(settings.sensor, config, meta.dataset, log)
         # Spherical projection, in the sensor's field of view: every cloud of a model trained on
         # SP, and clouds without rings under missing_ring: sp.
         self.sp_pipeline = Pipeline(
@@ -176,36 +170,29 @@ class ScanLabeller:
                                 fov_down_deg=self.sensor.fov_down_deg)
         )
         self.pipeline = self.sp_pipeline if config.projection == "sp" else Pipeline(config)
-        skewing_on = self._skewing_on = bool(params["skew.odometry_topic"])
+        skewing_on = self._skewing_on = bool(settings.skew.odometry_topic)
+        given = settings.input
         self.settings = InputSettings(
-            ring_field=str(params["ring_field"]),
-            intensity_field=str(params["intensity_field"]),
-            intensity_scale=float(params["intensity_scale"]),
-            time_field=str(params["skew.time_field"]) if skewing_on else "",
-            time_scale=float(params["skew.time_scale"]),
+            ring_field=given.ring_field,
+            intensity_field=given.intensity_field,
+            intensity_scale=given.intensity_scale,
+            time_field=settings.skew.time_field if skewing_on else "",
+            time_scale=settings.skew.time_scale,
             num_rings=self.sensor.num_rings,
             max_ring_points=self.sensor.max_ring_points,
-            min_points=int(params["min_points"]),
-            max_points=int(params["max_points"]) or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
-            missing_ring=str(params["missing_ring"]),
+            min_points=given.min_points,
+            max_points=given.max_points or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
+            missing_ring=given.missing_ring,
             read_rings=config.projection == "su++",
         )
-        coordinates = ("x", "y", "z")
-        if self.settings.intensity_field in coordinates or self.settings.ring_field in (
-            *coordinates, self.settings.intensity_field
-        ):
-            raise StartupError(
-                f"parameters ring_field '{self.settings.ring_field}' and intensity_field "
-                f"'{self.settings.intensity_field}' must name two different fields, neither of them x, y or z"
-            )
         intensity_range = dataset_config(meta.dataset).intensity_range
         self._train_intensity_max = float(intensity_range[1])
         self._intensity_warned = False
         log.info(
-            f"intensity: field '{params['intensity_field']}' x intensity_scale {params['intensity_scale']:g} "
+            f"intensity: field '{given.intensity_field}' x intensity_scale {given.intensity_scale:g} "
             f"(the model was trained on {meta.dataset} intensities in {list(intensity_range)}); rings: field "
-            f"'{params['ring_field']}', else the row of organised clouds, else missing_ring: "
-            f"{params['missing_ring']}; points per scan {params['min_points']}..{self.settings.max_points}"
+            f"'{given.ring_field}', else the row of organised clouds, else missing_ring: "
+            f"{given.missing_ring}; points per scan {given.min_points}..{self.settings.max_points}"
         )
 
     def label(self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None = None) -> LabelledScan:
@@ -279,7 +266,7 @@ class ScanLabeller:
         if peak > 2 * self._train_intensity_max:
             self._intensity_warned = True
             self._log.warning(
-                f"intensity reaches {peak:g} after intensity_scale {self.params['intensity_scale']:g}, but the "
+                f"intensity reaches {peak:g} after intensity_scale {self.settings.intensity_scale:g}, but the "
                 f"model was trained on intensities up to {self._train_intensity_max:g}: check intensity_scale "
                 f"(0-255 drivers need 1/255)"
             )

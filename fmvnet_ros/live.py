@@ -27,7 +27,7 @@ from typing import Iterator
 from fmvnet_core import bags
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.progress import Progress
-from fmvnet_ros.labeller import NODE_NAME
+from fmvnet_ros.parameters import NODE_NAME
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
 
 STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"

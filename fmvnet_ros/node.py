@@ -14,6 +14,7 @@ No torch anywhere here: the runtime path is numpy + onnxruntime.
 from __future__ import annotations
 
 import array
+import signal
 import sys
 import threading
 import time
@@ -22,12 +23,15 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import rclpy.logging
+from rclpy._rclpy_pybind11 import RCLError  # rclpy re-exports it nowhere public
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
@@ -35,9 +39,9 @@ from fmvnet_core.allocator import retain_freed_memory
 from fmvnet_core.stamps import stamp_ns
 from fmvnet_ros import health
 from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
-from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError
+from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
-from fmvnet_ros.parameters import PARAMETERS, ParameterSpec, ParameterValueError, check_value
+from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, NodeSettings, ParameterSpec, ParameterValueError, QosSettings
 from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
 
 STAGES = (*LABELLER_STAGES, "publish", "total")
@@ -57,11 +61,11 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return descriptor
 
 
-def _qos(reliability: str, depth: int) -> QoSProfile:
+def _qos(settings: QosSettings) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT if reliability == "best_effort" else ReliabilityPolicy.RELIABLE,
+        depth=settings.depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if settings.reliability == "best_effort" else ReliabilityPolicy.RELIABLE,
     )
 
 
@@ -70,38 +74,38 @@ class FmvnetNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        params = self._declare_parameters()
         log = self.get_logger()
+        settings = self._settings()
 
-        self._labeller = ScanLabeller(params, log)
-        self._filtered_ids = self._class_ids(params["filtered_classes"])
-        self._crop_box = self._box(params["filtered_crop_box"])
+        self._labeller = ScanLabeller(settings, log)
+        self._filtered_ids = self._class_ids(settings.filtered.classes)
+        box = settings.filtered.crop_box
+        self._crop_box = None if box is None else np.asarray(box, dtype=np.float32)
 
-        out_qos = _qos(params["qos.output.reliability"], params["qos.output.depth"])
+        out_qos = _qos(settings.output_qos)
         self._labels_pub = self.create_publisher(PointCloud2, "~/output/labels", out_qos)
         self._filtered_pub = self.create_publisher(PointCloud2, "~/output/filtered", out_qos)
         self._range_pub = self.create_publisher(Image, "~/debug/range_image", out_qos)
         self._label_image_pub = self.create_publisher(Image, "~/debug/label_image", out_qos)
         self._outputs = (self._labels_pub, self._filtered_pub, self._range_pub, self._label_image_pub)
         self._timing_pubs = {}
-        if params["debug.publish_timings"]:
+        if settings.publish_timings:
             self._timing_pubs = {
                 stage: self.create_publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in STAGES
             }
             self._timing_pubs["latency"] = self.create_publisher(Float64, "~/debug/pipeline_latency_ms", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._health = health.HealthMonitor(
-            params["diagnostics.max_processing_ms"], params["diagnostics.max_drop_ratio"]
-        )
+        self._health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio)
         self._logged_kinds: set[str] = set()
         self._renamed_logged = False
 
         self._twist: tuple[np.ndarray, np.ndarray] | None = None
-        if params["skew.odometry_topic"]:
-            self.create_subscription(Odometry, params["skew.odometry_topic"], self._on_odometry, 10)
+        skew = settings.skew
+        if skew.odometry_topic:
+            self.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
             log.info(
-                f"skewing deskewed input back with the twist of {params['skew.odometry_topic']} "
-                f"(per-point time: field '{params['skew.time_field']}' x {params['skew.time_scale']:g} s, "
+                f"skewing deskewed input back with the twist of {skew.odometry_topic} "
+                f"(per-point time: field '{skew.time_field}' x {skew.time_scale:g} s, "
                 f"else azimuth over a {self._labeller.sensor.scan_period_s:g} s sweep)"
             )
 
@@ -110,36 +114,38 @@ class FmvnetNode(Node):
         self._lock = threading.Condition()
         self._pending: bytes | None = None
         self._running = True
-        in_qos = _qos(params["qos.input.reliability"], params["qos.input.depth"])
         self._subscription = self.create_subscription(
-            PointCloud2, "~/input/points", self._on_cloud, in_qos, raw=True
+            PointCloud2, "~/input/points", self._on_cloud, _qos(settings.input_qos), raw=True
         )
-        self.create_timer(params["diagnostics.period_s"], self._publish_diagnostics)
+        self.create_timer(settings.diagnostics.period_s, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
         self._worker.start()
         log.info(
-            f"listening on {self._subscription.topic_name} (QoS {params['qos.input.reliability']}, "
-            f"depth {params['qos.input.depth']}); publishing {self._labels_pub.topic_name} "
-            f"(QoS {params['qos.output.reliability']})"
+            f"listening on {self._subscription.topic_name} (QoS {settings.input_qos.reliability}, "
+            f"depth {settings.input_qos.depth}); publishing {self._labels_pub.topic_name} "
+            f"(QoS {settings.output_qos.reliability})"
         )
 
     # --- start-up ---------------------------------------------------------------------------
 
-    def _declare_parameters(self) -> dict[str, Any]:
-        values = {}
+    def _settings(self) -> NodeSettings:
+        """Declare every parameter, then validate them all at once (undeclared overrides too)."""
+        values: dict[str, Any] = {}
         for spec in PARAMETERS:
             try:
-                value = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
+                values[spec.name] = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
             except Exception as err:  # rclpy's InvalidParameterValue/TypeException name the value only
                 raise StartupError(f"parameter {spec.name}: {err}") from err
-            try:
-                check_value(spec, value)
-            except ParameterValueError as err:
-                raise StartupError(str(err)) from err
-            values[spec.name] = value
-        return values
+        # rclpy has no public list of the overrides given (-p, --params-file) for this node.
+        for name, parameter in self._parameter_overrides.items():
+            if not self.has_parameter(name):
+                values[name] = parameter.value
+        try:
+            return NodeSettings.from_values(values, self.get_logger().warning)
+        except ParameterValueError as err:
+            raise StartupError(str(err)) from err
 
-    def _class_ids(self, names: list[str]) -> np.ndarray:
+    def _class_ids(self, names: tuple[str, ...]) -> np.ndarray:
         class_names = self._labeller.class_names
         unknown = [n for n in names if n and n not in class_names]
         if unknown:
@@ -148,17 +154,6 @@ class FmvnetNode(Node):
                 + ", ".join(class_names)
             )
         return np.array([class_names.index(n) for n in names if n], dtype=np.int64)
-
-    @staticmethod
-    def _box(values: list[float]) -> np.ndarray | None:
-        box = np.asarray(values, dtype=np.float32)
-        if box.shape != (6,):
-            raise StartupError(f"parameter filtered_crop_box: expected 6 numbers, got {len(values)}")
-        if not box.any():
-            return None
-        if (box[:3] >= box[3:]).any():
-            raise StartupError(f"parameter filtered_crop_box: minimum {box[:3].tolist()} not below maximum {box[3:].tolist()}")
-        return box
 
     # --- callbacks --------------------------------------------------------------------------
 
@@ -289,8 +284,22 @@ class FmvnetNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of the ``fmvnet_node`` executable; returns 0 on SIGINT/SIGTERM, 1 on bad start-up."""
-    rclpy.init(args=args)
+    """Entry point of the ``fmvnet_node`` executable.
+
+    Returns 0 after SIGINT/SIGTERM (the scan in hand is finished and published first), 1 when the
+    node cannot start (the reason in the ROS log), 2 for ROS arguments rcl cannot parse.
+    """
+    try:
+        # Our own handlers, not rclpy's: rclpy's shut the context down at once, so a scan being
+        # published at that moment failed with "publisher's context is invalid".
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:
+        print(f"fmvnet_node: invalid ROS arguments: {err}. Parameters are -p NAME:=VALUE "
+              "(an empty string is -p 'NAME:=\"\"')", file=sys.stderr, flush=True)
+        return 2
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     node = None
     # Before the node's warm-up, so that its scan-sized blocks stay in the heap for real scans.
     allocator = retain_freed_memory()
@@ -299,19 +308,14 @@ def main(args: list[str] | None = None) -> int:
         node.get_logger().info(allocator)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except StartupError as err:
-        print(f"[fmvnet_node] FATAL: {err}", file=sys.stderr, flush=True)
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {err}")
         return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         if node is not None:
             node.stop()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,6 +14,7 @@ import json
 import logging
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,22 +26,25 @@ from fmvnet_core.engine import ModelError
 from fmvnet_core.progress import Progress
 from fmvnet_core.errors import DataError
 from fmvnet_core.timing import stats
-from fmvnet_ros.labeller import NODE_NAME, ScanLabeller, StartupError, resolve_model_path
-from fmvnet_ros.parameters import PARAMETERS, SHIPPED_MODEL
+from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
+from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
 from fmvnet_ros.scan_io import ScanRejected, write_labelled
 
 INPUT_TOPIC = f"/{NODE_NAME}/input/points"
 OUTPUT_TOPIC = f"/{NODE_NAME}/output/labels"
 NODE_PARAMS_FILE = "fmvnet_node.yaml"
+_LOG = logging.getLogger("fmvnet")
 
 
 def params_file(path: Path | None = None) -> Path:
     return path if path is not None else config_dir() / NODE_PARAMS_FILE
 
 
-def node_parameters(path: Path | None = None, overrides: dict | None = None) -> dict[str, object]:
-    """The node's parameter values: its defaults, then the parameter file, then ``overrides``."""
-    values = {spec.name: spec.default for spec in PARAMETERS}
+def node_parameters(path: Path | None = None, overrides: dict | None = None,
+                    warn: Callable[[str], object] = _LOG.warning) -> NodeSettings:
+    """The node's settings from its defaults, then the parameter file, then ``overrides``,
+    validated by the node's own :meth:`NodeSettings.from_values`."""
+    values: dict[str, object] = {}
     file = params_file(path)
     if file.is_file():
         data = yaml.safe_load(file.read_text()) or {}
@@ -58,7 +62,7 @@ def node_parameters(path: Path | None = None, overrides: dict | None = None) -> 
     elif path is not None:
         raise DataError(f"{path}: no such parameter file")
     values.update(overrides or {})
-    return values
+    return NodeSettings.from_values(values, warn)
 
 
 def parse_overrides(assignments: list[str]) -> dict[str, object]:
@@ -84,8 +88,8 @@ def resolve_model(model: str | None) -> Path:
 class OfflineLabeller:
     """The node's per-scan path (:class:`ScanLabeller` + the labelled layout) on bag messages."""
 
-    def __init__(self, model: Path, values: dict[str, object]):
-        self.labeller = ScanLabeller({**values, "model_path": str(model)}, logging.getLogger("fmvnet.replay"))
+    def __init__(self, model: Path, settings: NodeSettings):
+        self.labeller = ScanLabeller(settings.with_model(str(model)), logging.getLogger("fmvnet.replay"))
         self.pipeline = self.labeller.pipeline
         self.engine = self.labeller.engine
 
@@ -138,9 +142,9 @@ def input_topic(bag: Path, topic: str | None) -> str:
     return bags.resolve_cloud_topic(bag, topic, exclude=(OUTPUT_TOPIC,))
 
 
-def replay_offline(bag: Path, out: Path, model: Path, values: dict, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
+def replay_offline(bag: Path, out: Path, model: Path, settings: NodeSettings, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
     topic = input_topic(bag, topic)
-    labeller = OfflineLabeller(model, values)
+    labeller = OfflineLabeller(model, settings)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     summary = ReplaySummary(mode="offline", published=len(clouds), received=0, out=str(out))

@@ -6,15 +6,22 @@ values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two
 
 from __future__ import annotations
 
+import array
+import dataclasses
+import difflib
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from fmvnet_core.engine import PRECISION_CHOICES
+from fmvnet_core.rings import RING_ORDERS
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 
 # The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
 # is for robots with a GPU execution provider.
+#: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
+NODE_NAME = "fmvnet_node"
 SHIPPED_MODEL = "models/fast_fmvnet_semantickitti_64x512.onnx"
 RELIABILITIES = ("best_effort", "reliable")
 
@@ -73,6 +80,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         (-90.0, 90.0),
     ),
     ParameterSpec("fov_down_deg", 0.0, "Lower vertical field of view (see fov_up_deg).", (-90.0, 90.0)),
+    ParameterSpec(
+        "ring_order",
+        "auto",
+        "How ring values map to range-image rows (top beam in row 0): auto learns each ring's "
+        "elevation from the first scans (top-first, bottom-first and laser-id numbering alike) and "
+        "re-checks it; top_first / bottom_first pin the numbering; by_elevation learns it on every scan.",
+        choices=RING_ORDERS,
+    ),
     ParameterSpec(
         "ring_field",
         "ring",
@@ -170,6 +185,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         True,
         "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.",
     ),
+    ParameterSpec(
+        "strict_parameters",
+        False,
+        "An override of a parameter the node does not have (a typo such as knni_window) stops the "
+        "node instead of only being warned about.",
+    ),
 )
 
 
@@ -177,8 +198,32 @@ class ParameterValueError(FmvnetError, ValueError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 
-def check_value(spec: ParameterSpec, value: Any) -> None:
-    """Raise :class:`ParameterValueError` when ``value`` is outside the spec's range or choices."""
+SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+def check_value(spec: ParameterSpec, value: Any) -> Any:
+    """``value`` in the spec's type (an int is a float where a float is due; lists become tuples),
+    or :class:`ParameterValueError` when its type, range or choice is wrong."""
+    default = spec.default
+    expected: tuple[type, ...]
+    if isinstance(default, bool):
+        expected, kind = (bool,), "true or false"
+    elif isinstance(default, int):
+        expected, kind = (int,), "an integer"
+    elif isinstance(default, float):
+        expected, kind = (int, float), "a number"
+    elif isinstance(default, str):
+        expected, kind = (str,), "a string"
+    else:
+        expected, kind = (list, tuple, array.array), "a list"  # rclpy gives number arrays as array.array
+    if not _instance(value, expected) or (isinstance(value, bool) and not isinstance(default, bool)):
+        raise ParameterValueError(f"parameter {spec.name}: expected {kind}, got {value!r}")
+    if isinstance(default, list):
+        item = type(default[0])
+        items = (int, float) if item is float else (item,)
+        if any(not isinstance(v, items) or isinstance(v, bool) for v in value):
+            raise ParameterValueError(f"parameter {spec.name}: expected a list of {item.__name__}, got {value!r}")
+        return tuple(item(v) for v in value)
     if spec.choices is not None and value not in spec.choices:
         raise ParameterValueError(
             f"parameter {spec.name}: {value!r} is not one of {', '.join(spec.choices)}"
@@ -187,3 +232,150 @@ def check_value(spec: ParameterSpec, value: Any) -> None:
         raise ParameterValueError(
             f"parameter {spec.name}: {value!r} is outside [{spec.range[0]}, {spec.range[1]}]"
         )
+    return float(value) if isinstance(default, float) else value
+
+
+def _instance(value: Any, types: tuple[type, ...]) -> bool:
+    """isinstance, kept out of line so that type checkers do not narrow ``value`` (an ``Any``)."""
+    return isinstance(value, types)
+
+
+def unknown_parameters(names: Iterable[str]) -> list[str]:
+    """The names that are not parameters of the node, each with the nearest real one if any."""
+    unknown = []
+    for name in names:
+        if name not in SPECS:
+            near = difflib.get_close_matches(name, SPECS, n=1)
+            unknown.append(f"{name} (did you mean {near[0]}?)" if near else name)
+    return unknown
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    path: str
+    providers: tuple[str, ...]
+    precision: str
+    threads: int  # 0 = the runtime's default
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    profile: str  # "" = the model's training sensor
+    num_rings: int  # 0 = the profile's
+    fov_deg: tuple[float, float] | None  # (up, down); None = the profile's
+    ring_order: str
+
+
+@dataclass(frozen=True)
+class InputParameters:
+    ring_field: str
+    intensity_field: str
+    intensity_scale: float
+    missing_ring: str
+    min_points: int
+    max_points: int  # 0 = from the sensor
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    classes: tuple[str, ...]
+    crop_box: tuple[float, ...] | None  # (x_min, y_min, z_min, x_max, y_max, z_max); None = no box
+
+
+@dataclass(frozen=True)
+class SkewSettings:
+    odometry_topic: str  # "" = skewing off
+    time_field: str
+    time_scale: float
+
+
+@dataclass(frozen=True)
+class QosSettings:
+    reliability: str
+    depth: int
+
+
+@dataclass(frozen=True)
+class DiagnosticsSettings:
+    max_processing_ms: float
+    max_drop_ratio: float
+    period_s: float
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """Every parameter of the node, validated and grouped; built once by :meth:`from_values`."""
+
+    model: ModelSettings
+    sensor: SensorSettings
+    input: InputParameters
+    filtered: FilterSettings
+    skew: SkewSettings
+    input_qos: QosSettings
+    output_qos: QosSettings
+    diagnostics: DiagnosticsSettings
+    publish_timings: bool
+    strict_parameters: bool
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], warn: Callable[[str], object]) -> "NodeSettings":
+        """Settings from {parameter name: value} (defaults for the names missing).
+
+        Names that are not parameters are passed to ``warn``, or, under ``strict_parameters``,
+        raised. Raises :class:`ParameterValueError` naming the parameter for a value of the wrong
+        type, range or choice, or for parameters that contradict each other.
+        """
+        unknown = unknown_parameters(values)
+        if unknown:
+            message = (f"{', '.join(unknown)}: not parameter(s) of {NODE_NAME} (see config/fmvnet_node.yaml)")
+            if values.get("strict_parameters") is True:
+                raise ParameterValueError(f"{message}; remove them, or set strict_parameters:=false to only warn")
+            warn(f"{message}, ignored; strict_parameters:=true makes this an error")
+        v = {spec.name: check_value(spec, values.get(spec.name, spec.default)) for spec in PARAMETERS}
+        if not v["model_path"].strip():
+            raise ParameterValueError(
+                f"parameter model_path is empty; pass -p model_path:=/path/to/model.onnx "
+                f"(or leave it out for the shipped {SHIPPED_MODEL})"
+            )
+        fov = (v["fov_up_deg"], v["fov_down_deg"])
+        if any(fov) and fov[0] <= fov[1]:
+            raise ParameterValueError(
+                f"parameters fov_up_deg {fov[0]:g} and fov_down_deg {fov[1]:g}: up must be above down"
+            )
+        if v["intensity_field"] in COORDINATES or v["ring_field"] in (*COORDINATES, v["intensity_field"]):
+            raise ParameterValueError(
+                f"parameters ring_field '{v['ring_field']}' and intensity_field '{v['intensity_field']}' must "
+                "name two different fields, neither of them x, y or z"
+            )
+        return cls(
+            model=ModelSettings(v["model_path"], v["providers"], v["precision"], v["threads"]),
+            sensor=SensorSettings(v["sensor_profile"], v["num_rings"], fov if any(fov) else None, v["ring_order"]),
+            input=InputParameters(v["ring_field"], v["intensity_field"], v["intensity_scale"], v["missing_ring"],
+                                  v["min_points"], v["max_points"]),
+            filtered=FilterSettings(v["filtered_classes"], _crop_box(v["filtered_crop_box"])),
+            skew=SkewSettings(v["skew.odometry_topic"], v["skew.time_field"], v["skew.time_scale"]),
+            input_qos=QosSettings(v["qos.input.reliability"], v["qos.input.depth"]),
+            output_qos=QosSettings(v["qos.output.reliability"], v["qos.output.depth"]),
+            diagnostics=DiagnosticsSettings(v["diagnostics.max_processing_ms"], v["diagnostics.max_drop_ratio"],
+                                            v["diagnostics.period_s"]),
+            publish_timings=v["debug.publish_timings"],
+            strict_parameters=v["strict_parameters"],
+        )
+
+    def with_model(self, path: str) -> "NodeSettings":
+        return dataclasses.replace(self, model=dataclasses.replace(self.model, path=path))
+
+
+COORDINATES = ("x", "y", "z")
+
+
+def _crop_box(values: tuple[float, ...]) -> tuple[float, ...] | None:
+    if len(values) != 6:
+        raise ParameterValueError(f"parameter filtered_crop_box: expected 6 numbers, got {len(values)}")
+    if not any(values):
+        return None
+    if any(low >= high for low, high in zip(values[:3], values[3:])):
+        raise ParameterValueError(
+            f"parameter filtered_crop_box: minimum {list(values[:3])} not below maximum {list(values[3:])}"
+        )
+    return values

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_ros.labeller import NODE_NAME
+from fmvnet_ros.parameters import NODE_NAME
 
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"

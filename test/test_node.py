@@ -211,8 +211,9 @@ def _topics():
 @pytest.fixture(scope="module")
 def kitti_node(tmp_path_factory, kitti_model):
     log = tmp_path_factory.mktemp("node") / "fmvnet_node.log"
+    # knni_window is not a parameter (a typo users make): warned, the node runs.
     node = NodeProcess(log, {"model_path": kitti_model, "threads": THREADS, "qos.input.reliability": "reliable",
-                             "diagnostics.period_s": 0.5})
+                             "diagnostics.period_s": 0.5, "knni_window": 4})
     peer = Peer(_topics())
     try:
         connected = peer.wait_connected(LABELS, timeout=60)
@@ -231,6 +232,13 @@ def _exchange(peer: Peer, msg, topic: str = LABELS, timeout: float = 60.0):
     received = peer.wait_for(topic, before + 1, timeout)
     assert len(received) > before, f"no message on {topic} within {timeout} s"
     return received[before]
+
+
+@pytest.mark.ros
+def test_unknown_parameter_overrides_are_warned_at_startup(kitti_node):
+    node, _peer = kitti_node
+    assert ("knni_window: not parameter(s) of fmvnet_node (see config/fmvnet_node.yaml), ignored; "
+            "strict_parameters:=true makes this an error") in node.stderr_text()
 
 
 @pytest.mark.ros
@@ -413,6 +421,8 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         ({"providers": "[cpu]", "precision": "bf16"},
          "could run it: CPUExecutionProvider: runs fp32 files in fp32 only, not bf16"),
         ({"precision": "fp8"}, "parameter precision: 'fp8' is not one of auto, fp32, bf16, fp16"),
+        ({"strict_parameters": "true", "knni_window": 4},
+         "[fmvnet_node]: cannot start: knni_window: not parameter(s) of fmvnet_node"),
     ],
 )
 def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, parameters, message):
@@ -424,6 +434,42 @@ def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, p
     text = node.stderr_text()
     assert node.process.returncode == 1, text
     assert message in text and "Traceback" not in text, text
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_scan_finishes_it_and_exits_0_cleanly(tmp_path, kitti_model, kitti_scans, signum):
+    node = NodeProcess(tmp_path / "node.log", {"model_path": kitti_model, "threads": THREADS,
+                                               "qos.input.reliability": "reliable"})
+    peer = Peer(_topics())
+    try:
+        assert peer.wait_connected(LABELS, timeout=60), node.stderr_text()
+        msg = array_message(_kitti_cloud(*kitti_scans[0]), 1, "velodyne")
+        _exchange(peer, msg)
+        for _ in range(3):  # a scan takes longer than this, so the signal lands while one is in hand
+            peer.publisher.publish(msg)
+            time.sleep(0.05)
+        rc = node.stop(signum)
+    finally:
+        peer.close()
+        node.stop()
+    text = node.stderr_text()
+    assert rc == 0, text
+    for trace in ("Traceback", "RCLError", "context is invalid", "Failed to publish"):
+        assert trace not in text, text
+
+
+@pytest.mark.ros
+def test_unparsable_ros_arguments_exit_2_with_one_line(tmp_path):
+    node = NodeProcess(tmp_path / "node.log", {"model_path": ""})  # "-p model_path:=", nothing after it
+    try:
+        node.process.wait(60)
+    finally:
+        node.stop()
+    text = node.stderr_text()
+    assert node.process.returncode == 2, text
+    assert "fmvnet_node: invalid ROS arguments: " in text and "'-p model_path:='" in text, text
+    assert "Traceback" not in text, text
 
 
 @pytest.mark.ros

@@ -56,12 +56,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         model = resolve_model(args.model)
         overrides = parse_overrides(args.param)
+        settings = node_parameters(args.params_file, overrides)  # the node's own checks, in both modes
         if args.live:
             summary = replay_live(args.bag, out, model, args.topic, args.rate, args.lockstep, args.params_file,
                                   args.domain_id, args.timeout, args.storage, overrides=overrides)
         else:
-            values = node_parameters(args.params_file, overrides)
-            summary = replay_offline(args.bag, out, model, values, args.topic, args.storage)
+            summary = replay_offline(args.bag, out, model, settings, args.topic, args.storage)
     except FmvnetError as err:
         print(f"fmvnet replay: {err}", file=sys.stderr)
         return 1

@@ -1,0 +1,75 @@
+"""NodeSettings: the node's parameters validated once, for the node and for offline replay alike."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from fmvnet_ros.offline import node_parameters
+from fmvnet_ros.parameters import PARAMETERS, NodeSettings, ParameterValueError
+
+
+def _settings(**values):
+    warnings: list[str] = []
+    return NodeSettings.from_values(values, warnings.append), warnings
+
+
+def test_defaults_are_grouped_and_typed():
+    settings, warnings = _settings()
+    assert warnings == []
+    assert settings.model.providers == ("auto",) and settings.model.threads == 0
+    assert settings.sensor.fov_deg is None and settings.sensor.ring_order == "auto"
+    assert settings.filtered.classes == ("unlabeled",) and settings.filtered.crop_box is None
+    assert settings.input_qos.reliability == "best_effort" and settings.output_qos.reliability == "reliable"
+    assert isinstance(settings.input.intensity_scale, float)
+
+
+def test_numbers_are_coerced_where_the_parameter_is_a_float():
+    settings, _ = _settings(intensity_scale=1, filtered_crop_box=[-1, -1, -1, 1, 1, 1], fov_up_deg=3, fov_down_deg=-25)
+    assert settings.input.intensity_scale == 1.0 and isinstance(settings.input.intensity_scale, float)
+    assert settings.filtered.crop_box == (-1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
+    assert settings.sensor.fov_deg == (3.0, -25.0)
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"threads": -3}, "parameter threads: -3 is outside [0, 256]"),
+        ({"threads": "many"}, "parameter threads: expected an integer, got 'many'"),
+        ({"threads": True}, "parameter threads: expected an integer, got True"),
+        ({"providers": "cpu"}, "parameter providers: expected a list, got 'cpu'"),
+        ({"filtered_crop_box": [0, 0, "a", 1, 1, 1]}, "parameter filtered_crop_box: expected a list of float"),
+        ({"filtered_crop_box": [0.0, 0.0, 0.0]}, "parameter filtered_crop_box: expected 6 numbers, got 3"),
+        ({"model_path": ""}, "parameter model_path is empty; pass -p model_path:=/path/to/model.onnx"),
+        ({"ring_order": "random"}, "parameter ring_order: 'random' is not one of auto, top_first, bottom_first"),
+        ({"fov_up_deg": 1.0, "fov_down_deg": 3.0}, "parameters fov_up_deg 1 and fov_down_deg 3: up must be above down"),
+        ({"ring_field": "x"}, "parameters ring_field 'x' and intensity_field 'intensity' must name two different"),
+        ({"knni_window": 4, "strict_parameters": True}, "knni_window: not parameter(s) of fmvnet_node"),
+    ],
+)
+def test_bad_values_name_the_parameter(values, message):
+    with pytest.raises(ParameterValueError) as err:
+        _settings(**values)
+    assert message in str(err.value)
+
+
+def test_unknown_names_are_warned_with_the_nearest_parameter_unless_strict():
+    settings, warnings = _settings(min_point=5)
+    assert settings.input.min_points == 100
+    assert warnings == ["min_point (did you mean min_points?): not parameter(s) of fmvnet_node (see "
+                        "config/fmvnet_node.yaml), ignored; strict_parameters:=true makes this an error"]
+
+
+def test_the_shipped_parameter_file_gives_the_defaults():
+    assert node_parameters() == NodeSettings.from_values({s.name: s.default for s in PARAMETERS}, print)
+
+
+def test_offline_replay_validates_parameters_with_the_node_code(tmp_path):
+    # The bag is never opened: the parameters are refused first, naming the right one.
+    run = subprocess.run([sys.executable, "-m", "fmvnet_ros.cli", "replay", str(tmp_path / "missing_bag"),
+                          "-p", "threads:=-3"], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run.stderr
+    assert "parameter threads: -3 is outside [0, 256]" in run.stderr and "model_path" not in run.stderr
+    assert "Traceback" not in run.stderr
