@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import rclpy
 import rclpy.logging
-from rclpy._rclpy_pybind11 import RCLError  # rclpy re-exports it nowhere public
+from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
