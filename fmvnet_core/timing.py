@@ -7,6 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+#: What the labeller times per scan: convert (message -> points), project (rings, SU++ or SP look-up
+#: table, tensor), knni, inference, nla.
+LABELLER_STAGES = ("convert", "project", "knni", "inference", "nla")
+#: The node's stages, each published as ``~/debug/processing_time/<stage>_ms``: the labeller's,
+#: then publish and the total.
+SCAN_STAGES = (*LABELLER_STAGES, "publish", "total")
+
 
 def cpu_name() -> str:
     """The CPU's model name (``/proc/cpuinfo``), for benchmark reports."""

@@ -31,9 +31,9 @@ from numpy.lib.recfunctions import repack_fields
 from fmvnet_core.bag_scans import kitti_clouds
 from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.timing import SCAN_STAGES
 from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.node import STAGES
 
 #: Seconds to wait for each labelled cloud.
 RESULT_TIMEOUT_S = 120.0
@@ -51,7 +51,7 @@ def _wait_for_stage_topics(recorder, timeout: float) -> None:
     """Until the node's per-stage timing topics are discovered (then a moment to match them)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not all(
-        recorder.node.count_publishers(f"{STAGE_TOPIC}{stage}_ms") for stage in STAGES
+        recorder.node.count_publishers(f"{STAGE_TOPIC}{stage}_ms") for stage in SCAN_STAGES
     ):
         time.sleep(0.05)
     time.sleep(1.0)
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                     recorder.wait_for_stages(STAGE_WAIT_S)
                 _wait_for_totals(recorder, diagnostics, sent)  # a /diagnostics report that counts every scan
                 with recorder.lock:
-                    stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in STAGES}
+                    stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in SCAN_STAGES}
                     labelled = len(recorder.outputs)
         except FmvnetError as err:
             print(f"bench_node: {err}", file=sys.stderr)
@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fmvnet_node stage medians over {labelled} labelled of {sent} scans ({len(clouds)} real scans x "
           f"{args.repeats}, {pace}), model {args.model.name} on {diagnostics.get('execution provider', '?')} in "
           f"{diagnostics.get('inference precision', '?')}, input {'without' if args.no_ring else 'with'} ring field:")
-    for stage in STAGES:
+    for stage in SCAN_STAGES:
         print(f"  {stage:>10s} {np.median(times[stage]):9.2f} ms")
     print(f"  {'overhead':>10s} {np.median(overhead):9.2f} ms  (total - inference, median per scan)")
     if args.rate:

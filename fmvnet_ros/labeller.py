@@ -30,8 +30,6 @@ from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labell
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
 
-#: Per-scan stages a ScanLabeller times (the node adds "publish" and "total").
-STAGES = ("convert", "project", "knni", "inference", "nla")
 
 
 class StartupError(FmvnetError, RuntimeError):
@@ -123,7 +121,7 @@ class LabelledScan:
     label_image: np.ndarray  # (H, W) uint16
     labels: np.ndarray  # (M,) uint16, one per valid point of ``scan``
     confidence: np.ndarray  # (M,) float32
-    timings_ms: dict[str, float]  # the STAGES
+    timings_ms: dict[str, float]  # timing.LABELLER_STAGES
 
 
 class ScanLabeller:

@@ -27,6 +27,7 @@ from typing import Iterator
 from fmvnet_core import bags
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.progress import Progress
+from fmvnet_core.timing import SCAN_STAGES
 from fmvnet_ros.parameters import NODE_NAME
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
 
@@ -81,10 +82,9 @@ class Recorder:
         self.publisher = node.create_publisher(PointCloud2, INPUT_TOPIC, reliable_qos)
         self.subscription = node.create_subscription(PointCloud2, OUTPUT_TOPIC, self._on_output, reliable_qos, raw=True)
         self.float_type = Float64
-        from fmvnet_ros.node import STAGES
 
-        self.stage_names = STAGES
-        for stage in STAGES:
+        self.stage_names = SCAN_STAGES
+        for stage in SCAN_STAGES:
             node.create_subscription(Float64, STAGE_TOPIC + f"{stage}_ms", self._stage_callback(stage), 50)
 
     def _on_output(self, raw: bytes) -> None:

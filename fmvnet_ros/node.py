@@ -37,14 +37,13 @@ from std_msgs.msg import Float64, Header
 
 from fmvnet_core.allocator import retain_freed_memory
 from fmvnet_core.stamps import stamp_ns
+from fmvnet_core.timing import SCAN_STAGES
 from fmvnet_ros import health
-from fmvnet_ros.labeller import STAGES as LABELLER_STAGES
 from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
 from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, NodeSettings, ParameterSpec, ParameterValueError, QosSettings
 from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
 
-STAGES = (*LABELLER_STAGES, "publish", "total")
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 
 
@@ -91,7 +90,7 @@ class FmvnetNode(Node):
         self._timing_pubs = {}
         if settings.publish_timings:
             self._timing_pubs = {
-                stage: self.create_publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in STAGES
+                stage: self.create_publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in SCAN_STAGES
             }
             self._timing_pubs["latency"] = self.create_publisher(Float64, "~/debug/pipeline_latency_ms", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
