@@ -20,12 +20,12 @@ from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
-from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile
+from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile, sensor_profiles
 from fmvnet_core.engine import InferenceEngine, ModelError, ProviderUnavailable
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import NodeSettings, SensorSettings
-from fmvnet_ros.scan_io import InputScan, InputSettings, read_scan, write_labelled
+from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
@@ -156,6 +156,7 @@ class ScanLabeller:
         if not meta.trained:
             log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
         self.model_path = model_path
+        self._min_confidence = np.float32(0.9 / meta.num_classes)  # margin for bf16 rounding
         self.class_names = meta.class_names
         self.colors = meta.colors_array
         self.packed_colors = pc.pack_rgb(self.colors)
@@ -206,6 +207,16 @@ class ScanLabeller:
         labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
         assigned = time.perf_counter()
         assert confidence is not None  # the engine gives confidences
+        # A softmax maximum lies in [1/C, 1]; NaN weights give NaN on ONNX Runtime's CPU kernels
+        # but 0 on OpenVINO's, so both count.
+        broken = ~(confidence >= self._min_confidence)  # NaN compares False
+        if broken.any():
+            raise ScanRejected(
+                "non_finite_output",
+                f"the model gave non-finite or impossible confidences (outside [1/{self.engine.metadata.num_classes}, "
+                f"1]) for {int(broken.sum())} of {confidence.size} points; labels not published (input beyond "
+                f"what {self.model_path.name} can represent, or a broken model file)",
+            )
         timings = {
             "convert": convert_ms,
             "project": sum(prepared.timings_ms[s] for s in ("rings", "project", "tensor")),
@@ -221,6 +232,7 @@ class ScanLabeller:
         """:meth:`label` up to the network input: (scan, its pipeline, prepared, convert ms)."""
         start = time.perf_counter()
         scan = read_scan(cloud, self.settings)
+        self._check_ring_count(scan, cloud.height)
         self._check_intensity(scan)
         points = scan.points if twist is None else self._skewed(scan, twist)
         convert_ms = (time.perf_counter() - start) * 1e3
@@ -251,23 +263,57 @@ class ScanLabeller:
         cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
         twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
-        result = self.label(pc.CloudBuffer.of_array(cloud), twist)
+        try:
+            result = self.label(pc.CloudBuffer.of_array(cloud), twist)
+        except ScanRejected as err:
+            raise StartupError(f"parameter model_path: {self.model_path.name} failed on the warm-up scan: {err}") from err
         write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
         if settings.missing_ring != "reject":
             self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
         return time.perf_counter() - start
 
-    def _check_intensity(self, scan: InputScan) -> None:
-        if self._intensity_warned:
+    def _check_ring_count(self, scan: InputScan, rows: int) -> None:
+        """Refuse a cloud whose ring count disagrees with the model's height, whatever the
+        parameters say: one row per ring is SU++'s premise (Sec. III-B), and a 32-ring cloud in a
+        64-row image fills half of it."""
+        if scan.ring_index is None or scan.ring_index.size == 0:
             return
-        peak = scan.peak_intensity
-        if peak > 2 * self._train_intensity_max:
-            self._intensity_warned = True
-            self._log.warning(
-                f"intensity reaches {peak:g} after intensity_scale {self.settings.intensity_scale:g}, but the "
-                f"model was trained on intensities up to {self._train_intensity_max:g}: check intensity_scale "
-                f"(0-255 drivers need 1/255)"
-            )
+        height = self.pipeline.config.height
+        rings = rows if rows > 1 else int(scan.ring_index.max()) + 1
+        if rings == height:
+            return
+        how = f"{rows} rows" if rows > 1 else f"'{self.settings.ring_field}' values 0..{rings - 1}"
+        if scan.ring_source == "rig":
+            how = f"{rings} rings found by RIG"
+        matching = [name for name, profile in sensor_profiles().items() if profile.num_rings == rings]
+        raise ScanRejected(
+            "ring_count",
+            f"the cloud has {rings} rings ({how}) but {self.model_path.name} needs {height} (one range-image "
+            f"row per ring): export a model for this sensor (fmvnet export --sensor "
+            f"{'|'.join(matching) or 'NAME'} ...) and pass it as model_path",
+        )
+
+    def _check_intensity(self, scan: InputScan) -> None:
+        """Warn once when the scaled intensities lie far outside the model's training range,
+        either way, with the intensity_scale that maps them onto it."""
+        if self._intensity_warned or scan.points.size == 0:
+            return
+        peak, trained = scan.peak_intensity, self._train_intensity_max
+        scale = self.settings.intensity_scale
+        if peak > 2 * trained:
+            problem = "above"
+        elif 0 < peak < trained / 20:
+            problem = "far below"
+        else:
+            return
+        # The driver's likely full scale: the first common one (float 0-1, 8 bit, 16 bit) it fits.
+        raw_max = next((m for m in (1.0, 255.0, 65535.0) if peak / scale <= m), peak / scale)
+        self._intensity_warned = True
+        self._log.warning(
+            f"intensity reaches {peak:g} after intensity_scale {scale:g}, {problem} the model's training range "
+            f"0..{trained:g}: if the driver's intensities run 0..{raw_max:g}, set intensity_scale:="
+            f"{trained / raw_max:.10g}"
+        )
 
     def _skewed(self, scan: InputScan, twist: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         period = self.sensor.scan_period_s

@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from bag_helpers import random_model
 from fmvnet_core import pointcloud as pc
@@ -83,3 +84,76 @@ def test_a_model_on_spherical_projection_ignores_rings_and_uses_the_sensor_fov(k
     np.testing.assert_array_equal(result.prepared.tensor, prepared.tensor)
     label_image, confidence_image = labeller.engine.run(prepared.tensor)
     np.testing.assert_array_equal(result.labels, expected.postprocess(prepared, label_image, confidence_image)[0])
+
+
+def _kitti_labeller(model, **overrides):
+    return ScanLabeller(node_parameters(None, {"model_path": str(model), "max_points": 200000, **overrides}),
+                        logging.getLogger("test_labeller"))
+
+
+def _kitti_scan(sequence):
+    from fmvnet_core.readers import read_kitti_scan
+    from fmvnet_core.rings import ring_indices
+
+    points = read_kitti_scan(sequence / "velodyne" / "000000.bin")
+    return points, ring_indices(points).ring_index
+
+
+def _buffer(cloud: np.ndarray) -> pc.CloudBuffer:
+    fields, step, data = pc.array_to_cloud(cloud)
+    return pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step)
+
+
+def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_sequence, nuscenes_scan,
+                                                                          tmp_path_factory):
+    from fmvnet_core.readers import read_nuscenes_scan
+    from fmvnet_ros.scan_io import ScanRejected
+
+    # No sensor parameters at all: the 32 rings come from the data.
+    labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
+    points, ring = read_nuscenes_scan(nuscenes_scan)
+    cloud = scan_cloud(points, ring, np.zeros(len(points), np.float32))
+    with pytest.raises(ScanRejected) as err:
+        labeller.label(_buffer(cloud))
+    assert err.value.kind == "ring_count"
+    message = str(err.value)
+    assert message.startswith("the cloud has 32 rings ('ring' values 0..31) but ") and "needs 64" in message
+    assert "fmvnet export --sensor " in message and "hdl32e" in message and "vlp32c" in message
+
+
+@pytest.mark.parametrize(("scale", "advice"), [
+    (255.0, "above the model's training range 0..1: if the driver's intensities run 0..255, set intensity_scale:=0.003921568627"),
+    (1 / 255, "far below the model's training range 0..1: if the driver's intensities run 0..1, set intensity_scale:=1"),
+])
+def test_intensities_outside_the_training_range_are_warned_once_with_the_scale_to_set(
+        kitti_sequence, tmp_path_factory, caplog, scale, advice):
+    labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
+    points, ring = _kitti_scan(kitti_sequence)
+    points[:, 3] *= np.float32(scale)  # what a driver with another intensity range publishes
+    cloud = _buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
+    with caplog.at_level(logging.WARNING, logger="test_labeller"):
+        labeller.label(cloud)
+        labeller.label(cloud)
+    warnings = [r.getMessage() for r in caplog.records if "intensity reaches" in r.getMessage()]
+    assert len(warnings) == 1 and advice in warnings[0], warnings
+
+
+def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_sequence, tmp_path):
+    import onnx
+    from onnx import numpy_helper
+
+    from fmvnet_ros.scan_io import ScanRejected
+
+    points, ring = _kitti_scan(kitti_sequence)
+    model = export_random_model(tmp_path / "m.onnx", "semantickitti", 64, 256, [points], [ring])
+    graph = onnx.load(model)
+    for tensor in graph.graph.initializer:  # NaN weights, as a diverged training run leaves them
+        values = numpy_helper.to_array(tensor)
+        if values.dtype == np.float32 and values.size > 1:
+            tensor.CopyFrom(numpy_helper.from_array(np.full_like(values, np.nan), tensor.name))
+    onnx.save(graph, model)
+    labeller = _kitti_labeller(model)
+    with pytest.raises(ScanRejected) as err:
+        labeller.label(_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32))))
+    assert err.value.kind == "non_finite_output"
+    assert "non-finite or impossible confidences" in str(err.value) and "labels not published" in str(err.value)
