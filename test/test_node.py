@@ -367,6 +367,20 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
     assert f"on {engine.provider} in {engine.precision}" in node.stderr_text()
 
 
+@pytest.mark.ros
+def test_a_32_beam_cloud_into_the_64_row_model_is_refused_on_its_first_scan(kitti_node, nuscenes_scan):
+    node, peer = kitti_node
+    points, ring = read_nuscenes_scan(nuscenes_scan)  # 32 rings in its 'ring' field; no sensor parameters
+    cloud = structured_cloud(points, KITTI_DTYPE, ring=ring)
+    before = len(peer.received[LABELS])
+    peer.publisher.publish(array_message(cloud, 11, "lidar_top"))
+    log = node.wait_for_log("[ring_count]", timeout=30)
+    assert "[ring_count] the cloud has 32 rings ('ring' values 0..31) but " in log, log
+    assert "fmvnet export --sensor " in log and "hdl32e" in log
+    assert wait_until(lambda: peer.diagnostic(NODE_NAME, "malformed: ring_count") == "1", timeout=10)
+    assert len(peer.received[LABELS]) == before
+
+
 @pytest.fixture(scope="module")
 def nuscenes_model(tmp_path_factory, nuscenes_scan):
     points, ring = read_nuscenes_scan(nuscenes_scan)
