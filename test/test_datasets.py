@@ -195,7 +195,8 @@ def test_simulated_training_entries_avoid_the_demo_seed():
     fake = SimpleNamespace(
         dataset_name="semantickitti",
         setting=SimpleNamespace(name="su_sk_knni"), step=4, steps_per_epoch=2,
-        config=SimpleNamespace(model={"init": "/runs/a/last.pt"}, data={"crop_width": 256}, optim={"batch_size": 2}),
+        config=SimpleNamespace(model=SimpleNamespace(init="/runs/a/last.pt"), data=SimpleNamespace(crop_width=256),
+                               optim=SimpleNamespace(batch_size=2)),
     )
     fake.train_set = type("Items", (), {"sequences": mixed, "__len__": lambda self: 16})()
     text = Trainer.training_data(fake)

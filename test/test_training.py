@@ -17,6 +17,7 @@ import torch
 import yaml
 
 from fmvnet_core.commands.eval import run_model
+from fmvnet_core.commands.train import load_config
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import PipelineConfig
@@ -32,7 +33,8 @@ from fmvnet_core.training.augment import (
 from fmvnet_core.training.data import RangeImageDataset
 from fmvnet_core.training.evaluate import evaluate_sequences
 from fmvnet_core.training.setting import PAPER_SETTINGS, parse_setting
-from fmvnet_core.training.trainer import TrainConfig, Trainer, apply_overrides
+from fmvnet_core.training.train_config import TrainConfig, apply_overrides
+from fmvnet_core.training.trainer import Trainer
 
 REPO = Path(__file__).resolve().parent.parent
 KITTI = PipelineConfig.from_dataset("semantickitti")
@@ -168,6 +170,69 @@ def test_config_overrides_and_errors():
         TrainConfig.from_dict({"data": {"dataset": "x", "root": "x", "train": []}})
 
 
+# The config of a checkpoint written by fmvnet 0.1.0 (/work/runs/fast_fmvnet_cpu_64x512): the
+# keys its YAML gave, optim and run filled in, loss empty.
+OLD_CHECKPOINT_CONFIG = {
+    "model": {"arch": "fast_fmvnet", "stem": "fmvnet"},
+    "data": {"dataset": "semantickitti", "root": "../shared/data/semantickitti", "width": 512,
+             "train": [{"sequence": "00", "scans": "0-1", "repeat": 8}, {"simulated": {"seeds": "1000-1031", "scans": 1}}],
+             "val": [{"sequence": "00", "scans": "2"}], "setting": "su_sk_knni", "crop_width": 256},
+    "augment": {"scaling": [0.95, 1.05], "flip": 0.5, "rotation": False, "polarmix": 0.0, "lasermix": 0.0},
+    "optim": {"lr": 0.002, "weight_decay": 0.0001, "epochs": 5, "batch_size": 2, "warmup_steps": 10, "min_lr_ratio": 0.01},
+    "loss": {},
+    "run": {"out_dir": "/work/runs/fast_fmvnet_cpu_64x512", "seed": 123, "amp": "auto", "threads": 2, "workers": 0,
+            "log_every": 4, "checkpoint_every": 8, "eval_every": 2, "stop_after": None, "device": "auto", "channels_last": True},
+}
+
+
+def test_config_round_trips_through_checkpoints_and_yaml(tmp_path):
+    for path in sorted((REPO / "config" / "train").glob("*.yaml")):
+        config = TrainConfig.from_dict(yaml.safe_load(path.read_text()))
+        assert TrainConfig.from_dict(config.to_dict()) == config, path.name
+        assert TrainConfig.from_dict(yaml.safe_load(yaml.safe_dump(config.to_dict()))) == config, path.name
+    # A checkpoint is read with weights_only=True: its config must be plain values.
+    torch.save({"config": config.to_dict()}, tmp_path / "last.pt")
+    assert TrainConfig.from_dict(torch.load(tmp_path / "last.pt", weights_only=True)["config"]) == config
+    old = TrainConfig.from_dict(OLD_CHECKPOINT_CONFIG)
+    assert old.data.train[1] == {"simulated": {"seeds": "1000-1031", "scans": 1}} and old.data.val[0]["scans"] == "2"
+    assert old.data.repeat == 1 and old.data.sensor is None and old.model.init is None
+    assert old.augment == AugmentConfig(scaling=(0.95, 1.05), rotation=False, polarmix=0.0, lasermix=0.0)
+    assert (old.loss.wce, old.loss.boundary, old.loss.weight_power) == (1.0, 1.5, 0.5)  # Eq. (14)'s defaults
+    assert (old.optim.epochs, old.run.threads, old.run.stop_after) == (5, 2, None)
+    assert TrainConfig.from_dict(old.to_dict()) == old
+
+
+def test_config_overrides_are_type_checked_and_errors_name_the_key(tmp_path):
+    base = OLD_CHECKPOINT_CONFIG
+
+    def parsed(*overrides: str) -> TrainConfig:
+        return TrainConfig.from_dict(apply_overrides(base, list(overrides)))
+
+    config = parsed("optim.lr=1e-3", "optim.epochs=2", "loss.wce=2", "data.sensor=hdl64e")
+    assert config.optim.lr == 0.001 and config.optim.epochs == 2 and config.loss.wce == 2.0  # YAML reads 1e-3 as text
+    assert config.data.sensor == "hdl64e" and config.augment is not None
+    assert TrainConfig.from_dict({**base, "augment": None}).augment is None  # augment: null turns it off
+    for override, message in [
+        ("optim.epochs=two", "optim.epochs must be an integer, got 'two'"),
+        ("run.channels_last=1", "run.channels_last must be true or false"),
+        ("augment.scaling=[1, x]", "augment.scaling must be a list of 2"),
+        ("data.train=[0]", r"data.train\[0\] must be a string or a mapping"),
+        ("data.sensor=hdl64", "data.sensor: unknown sensor profile 'hdl64'"),
+        ("data.setting=su_raw", "data.setting: unknown input setting 'su_raw'"),
+        ("model.arch2=x", r"unknown keys in model: \['arch2'\] \(model.arch2\)"),
+        ("loss.lovasz_weight=1", r"unknown keys in loss: .*; known: wce, lovasz, boundary, aux, weight_power"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            parsed(override)
+    with pytest.raises(ValueError, match="data.dataset, data.root, data.train, data.setting are required"):
+        TrainConfig.from_dict({})
+    # fmvnet train names the file as well.
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(base))
+    with pytest.raises(SystemExit, match=f"fmvnet train: {path}: training config: run.workers must be an integer"):
+        load_config(path, ["run.workers=2.5"])
+
+
 def _parameters(trainer: Trainer) -> list[torch.Tensor]:
     return [p.detach().clone() for p in trainer.model.parameters()]
 
@@ -236,8 +301,8 @@ def test_torchrun_two_cpu_ranks_end_with_identical_weights(kitti_sequence, tmp_p
 @pytest.mark.parametrize("path", sorted((REPO / "config" / "train").glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_training_configs_are_valid(path):
     config = TrainConfig.from_dict(yaml.safe_load(path.read_text()))
-    names = dataset_config(config.data["dataset"]).classes.names
-    augment = AugmentConfig.from_dict(config.augment)
+    names = dataset_config(config.data.dataset).classes.names
+    augment = config.augment or AugmentConfig()
     assert set(augment.polarmix_classes) <= set(names)
-    assert config.model["arch"] in ("fast_fmvnet", "fmvnet", "fmvnet_bn")
-    assert config.optim["batch_size"] >= 2
+    assert config.model.arch in ("fast_fmvnet", "fmvnet", "fmvnet_bn")
+    assert config.optim.batch_size >= 2

@@ -13,7 +13,9 @@ from pathlib import Path
 import torch
 import yaml
 
-from ..training.trainer import TrainConfig, Trainer, apply_overrides
+from ..config import ConfigError
+from ..training.train_config import TrainConfig, apply_overrides
+from ..training.trainer import Trainer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,7 +34,10 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
         raise SystemExit(f"fmvnet train: {path}: no such config file") from err
     if not isinstance(data, dict):
         raise SystemExit(f"fmvnet train: {path}: expected a mapping of sections")
-    return TrainConfig.from_dict(apply_overrides(data, overrides))
+    try:
+        return TrainConfig.from_dict(apply_overrides(data, overrides))
+    except ConfigError as err:
+        raise SystemExit(f"fmvnet train: {path}: {err}") from err
 
 
 def run(args: argparse.Namespace) -> int:

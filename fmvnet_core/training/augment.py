@@ -131,18 +131,6 @@ class AugmentConfig:
     lasermix: float = 0.5  # probability that a sample is LaserMix-ed with another one
     polarmix_classes: tuple[str, ...] = field(default_factory=tuple)  # class names pasted as instances
 
-    @classmethod
-    def from_dict(cls, data: dict | None) -> "AugmentConfig":
-        data = dict(data or {})
-        if "scaling" in data and data["scaling"] is not None:
-            data["scaling"] = tuple(float(v) for v in data["scaling"])
-        if "polarmix_classes" in data:
-            data["polarmix_classes"] = tuple(data["polarmix_classes"])
-        unknown = set(data) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"augment: unknown keys {sorted(unknown)}")
-        return cls(**data)
-
 
 def augment(
     scan: LabelledPoints,

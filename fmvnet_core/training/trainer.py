@@ -27,7 +27,8 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -46,79 +47,15 @@ from ..metrics import ConfusionMatrix
 from ..models import create_model
 from ..pipeline import PipelineConfig
 from ..range_image import INPUT_CHANNELS
-from .augment import AugmentConfig
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
-from .losses import LossWeights, SegmentationLoss, class_weights
-from .setting import parse_setting
-
-SECTIONS = ("model", "data", "augment", "optim", "loss", "run")
+from .losses import SegmentationLoss, class_weights
+from .train_config import SequenceEntry, TrainConfig
 
 
-# -- configuration ---------------------------------------------------------------------------
-@dataclass
-class TrainConfig:
-    """A training YAML: sections model, data, augment, optim, loss, run (see config/train/)."""
-
-    model: dict[str, Any] = field(default_factory=lambda: {"arch": "fast_fmvnet", "stem": "fmvnet"})
-    data: dict[str, Any] = field(default_factory=dict)
-    augment: dict[str, Any] | None = field(default_factory=dict)
-    optim: dict[str, Any] = field(default_factory=dict)
-    loss: dict[str, Any] = field(default_factory=dict)
-    run: dict[str, Any] = field(default_factory=dict)
-
-    OPTIM_DEFAULTS = {
-        "lr": 0.002, "weight_decay": 0.0001, "epochs": 50, "batch_size": 8,
-        "warmup_steps": 500, "min_lr_ratio": 0.01,
-    }
-    RUN_DEFAULTS = {
-        "out_dir": "runs/train", "seed": 123, "amp": "auto", "threads": None, "workers": 2,
-        "log_every": 20, "checkpoint_every": 500, "eval_every": 1, "stop_after": None, "device": "auto",
-        "channels_last": True,
-    }
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        unknown = set(data) - set(SECTIONS)
-        if unknown:
-            raise ValueError(f"training config: unknown sections {sorted(unknown)}; known: {', '.join(SECTIONS)}")
-        config = cls(**{k: v for k, v in data.items()})
-        for section, defaults in (("optim", cls.OPTIM_DEFAULTS), ("run", cls.RUN_DEFAULTS)):
-            values = getattr(config, section) or {}
-            bad = set(values) - set(defaults)
-            if bad:
-                raise ValueError(f"training config: unknown keys in {section}: {sorted(bad)}")
-            setattr(config, section, {**defaults, **values})
-        for key in ("dataset", "root", "train", "setting"):
-            if key not in config.data:
-                raise ValueError(f"training config: data.{key} is required")
-        parse_setting(config.data["setting"])
-        return config
-
-    def to_dict(self) -> dict[str, Any]:
-        return {s: getattr(self, s) for s in SECTIONS}
-
-
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """``section.key=value`` overrides (value parsed as YAML) applied to a config dict."""
-    import yaml
-
-    out = json.loads(json.dumps(data))
-    for item in overrides:
-        key, sep, text = item.partition("=")
-        if not sep or "." not in key:
-            raise ValueError(f"override {item!r}: expected section.key=value")
-        *path, last = key.split(".")
-        node = out
-        for part in path:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ValueError(f"override {item!r}: {part} is not a section")
-        node[last] = yaml.safe_load(text)
-    return out
-
-
-def open_sequences(dataset: str, root: str | Path, entries: list, where: str = "data.train") -> list[ScanSequence]:
+def open_sequences(
+    dataset: str, root: str | Path, entries: Sequence[SequenceEntry], where: str = "data.train"
+) -> list[ScanSequence]:
     """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}``, ``{split: name}``
     or ``{simulated: {seeds: "A-B", scans: K}}``; any entry may add ``repeat: R``.
 
@@ -235,25 +172,24 @@ class Trainer:
         self.config = config
         self.stream = stream
         run, optim, data = config.run, config.optim, config.data
-        self.ctx = init_distributed(run["device"])
-        if run["threads"]:
-            torch.set_num_threads(int(run["threads"]))
-        self.out_dir = Path(run["out_dir"])
-        self.seed = int(run["seed"])
+        self.ctx = init_distributed(run.device)
+        if run.threads:
+            torch.set_num_threads(run.threads)
+        self.out_dir = Path(run.out_dir)
+        self.seed = run.seed
         torch.manual_seed(self.seed)
 
-        self.dataset_name = data["dataset"]
-        augment_config = AugmentConfig.from_dict(config.augment) if config.augment is not None else None
+        self.dataset_name = data.dataset
         self.train_set = RangeImageDataset(
-            open_sequences(self.dataset_name, data["root"], data["train"]), data["setting"],
-            PipelineConfig.from_dataset(self.dataset_name, width=data.get("width")),
-            augment_config, data.get("crop_width"), data.get("cache_dir"), self.seed, int(data.get("repeat", 1)),
+            open_sequences(self.dataset_name, data.root, data.train), data.setting,
+            PipelineConfig.from_dataset(self.dataset_name, width=data.width),
+            config.augment, data.crop_width, data.cache_dir, self.seed, data.repeat,
         )
         self.classes, self.setting = self.train_set.classes, self.train_set.setting
         self.pipeline_config = self.train_set.pipeline_config
-        self.val_sequences = open_sequences(self.dataset_name, data["root"], data.get("val") or [], "data.val")
+        self.val_sequences = open_sequences(self.dataset_name, data.root, data.val, "data.val")
 
-        batch = int(optim["batch_size"])
+        batch = optim.batch_size
         if batch % self.ctx.world:
             raise ValueError(f"batch_size {batch} is not divisible by the {self.ctx.world} ranks")
         self.rank_batch = batch // self.ctx.world
@@ -268,21 +204,21 @@ class Trainer:
             raise ValueError(
                 f"{len(self.train_set)} training scans are fewer than one batch of {batch}; lower optim.batch_size"
             )
-        self.epochs = int(optim["epochs"])
+        self.epochs = optim.epochs
         self.total_steps = self.epochs * self.steps_per_epoch
 
-        model_cfg = config.model
-        self.arch, self.stem = model_cfg.get("arch", "fast_fmvnet"), model_cfg.get("stem", "fmvnet")
+        model_config = config.model
+        self.arch, self.stem = model_config.arch, model_config.stem
         model = create_model(self.arch, self.classes.num_classes, in_channels=len(INPUT_CHANNELS), stem=self.stem,
-                             drop_path_rate=model_cfg.get("drop_path_rate"))
-        if model_cfg.get("init"):  # start from another run's weights (fine-tuning), not a resume
-            init = torch.load(model_cfg["init"], map_location="cpu", weights_only=True)
+                             drop_path_rate=model_config.drop_path_rate)
+        if model_config.init:  # start from another run's weights (fine-tuning), not a resume
+            init = torch.load(model_config.init, map_location="cpu", weights_only=True)
             if (init["arch"], init["num_classes"]) != (self.arch, self.classes.num_classes):
-                raise ValueError(f"model.init {model_cfg['init']}: a {init['arch']} of {init['num_classes']} classes")
+                raise ValueError(f"model.init {model_config.init}: a {init['arch']} of {init['num_classes']} classes")
             model.load_state_dict(init["model"])
         # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
         # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
-        self.memory_format = torch.channels_last if run["channels_last"] else torch.contiguous_format
+        self.memory_format = torch.channels_last if run.channels_last else torch.contiguous_format
         model.to(self.ctx.device, memory_format=self.memory_format)  # type: ignore[call-overload]  # Module.to takes it; the stubs do not say so
         if self.ctx.distributed and self.ctx.device.type == "cuda":
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
@@ -291,11 +227,11 @@ class Trainer:
             DistributedDataParallel(model, device_ids=[self.ctx.device] if self.ctx.device.type == "cuda" else None)
             if self.ctx.distributed else model
         )
-        self.optimizer = torch.optim.AdamW(model.parameters(), lr=float(optim["lr"]), weight_decay=float(optim["weight_decay"]))
+        self.optimizer = torch.optim.AdamW(model.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
-            self.optimizer, warmup_cosine(self.total_steps, int(optim["warmup_steps"]), float(optim["min_lr_ratio"]))
+            self.optimizer, warmup_cosine(self.total_steps, optim.warmup_steps, optim.min_lr_ratio)
         )
-        self.amp_dtype = self._amp_dtype(run["amp"])
+        self.amp_dtype = self._amp_dtype(run.amp)
         self.scaler = torch.amp.GradScaler(self.ctx.device.type, enabled=self.amp_dtype == torch.float16)
 
         self.step, self.epoch = 0, 0
@@ -308,10 +244,9 @@ class Trainer:
         elif resume not in (None, "auto"):
             raise FileNotFoundError(f"--resume {resume}: no such checkpoint")
         if weights is None:
-            weights = self._class_weights(config.loss.get("weight_power", 0.5))
+            weights = self._class_weights(config.loss.weight_power)
         self.class_weights = weights
-        loss_weights = LossWeights(**{k: float(v) for k, v in config.loss.items() if k != "weight_power"})
-        self.criterion = SegmentationLoss(weights, loss_weights).to(self.ctx.device)
+        self.criterion = SegmentationLoss(weights, config.loss).to(self.ctx.device)  # a LossConfig is LossWeights
 
     def _amp_dtype(self, amp: str) -> torch.dtype | None:
         if amp == "none":
@@ -366,11 +301,11 @@ class Trainer:
             + (f" x {count}" if count > 1 else "")
             for s, count in seen.values()
         )
-        init = self.config.model.get("init")
+        init = self.config.model.init
         return (
             f"{self.dataset_name}: {len(self.train_set)} scans ({scans}); setting {self.setting.name}; "
-            f"crop width {self.config.data.get('crop_width') or 'full'}; {self.step} steps of batch "
-            f"{self.config.optim['batch_size']} ({self.step / self.steps_per_epoch:.1f} epochs)"
+            f"crop width {self.config.data.crop_width or 'full'}; {self.step} steps of batch "
+            f"{self.config.optim.batch_size} ({self.step / self.steps_per_epoch:.1f} epochs)"
             + (f", starting from the weights of {init}" if init else "")
         )
 
@@ -416,7 +351,7 @@ class Trainer:
             f"aux {parts['aux']:.3f}) lr {self.scheduler.get_last_lr()[0]:.2e} {rate:.2f} s/step"
         )
         interactive = bool(getattr(self.stream, "isatty", lambda: False)())
-        every = int(self.config.run["log_every"])
+        every = self.config.run.log_every
         if interactive:
             self.stream.write("\r" + line)
             self.stream.flush()
@@ -444,7 +379,7 @@ class Trainer:
         self.sampler.set_epoch(self.epoch)
         self.train_set.set_epoch(self.epoch)
         indices = list(self.sampler)[: self.steps_per_epoch * self.rank_batch][skip_batches * self.rank_batch :]
-        workers = int(self.config.run["workers"])
+        workers = self.config.run.workers
         return DataLoader(
             self.train_set, batch_size=self.rank_batch, sampler=indices, num_workers=workers,
             pin_memory=self.ctx.device.type == "cuda", generator=torch.Generator().manual_seed(self.seed),
@@ -453,12 +388,12 @@ class Trainer:
 
     def fit(self) -> dict[str, Any]:
         """Train to the configured epochs (or to ``run.stop_after`` steps); returns the last metrics."""
-        stop_after = self.config.run["stop_after"]
-        eval_every = int(self.config.run["eval_every"] or 0)
-        checkpoint_every = int(self.config.run["checkpoint_every"] or 0)
+        stop_after = self.config.run.stop_after
+        eval_every = self.config.run.eval_every or 0
+        checkpoint_every = self.config.run.checkpoint_every or 0
         self.log(
             f"training {self.arch} on {len(self.train_set)} scans ({self.setting.name}, "
-            f"{self.pipeline_config.height}x{self.config.data.get('crop_width') or self.pipeline_config.width}), "
+            f"{self.pipeline_config.height}x{self.config.data.crop_width or self.pipeline_config.width}), "
             f"{self.ctx.world} rank(s) on {self.ctx.device}, {self.steps_per_epoch} steps/epoch x {self.epochs} epochs"
         )
         while self.epoch < self.epochs:
@@ -473,7 +408,7 @@ class Trainer:
                 self._progress(done, start, parts)
                 if checkpoint_every and self.step % checkpoint_every == 0 and done < self.steps_per_epoch:
                     self.save()
-                if stop_after is not None and self.step >= int(stop_after):
+                if stop_after is not None and self.step >= stop_after:
                     if done < self.steps_per_epoch:
                         self.save()
                         self.log(f"stopped after step {self.step} (run.stop_after); resume with --resume")
@@ -481,7 +416,7 @@ class Trainer:
                     break
             seconds = time.perf_counter() - start
             self._end_epoch(seconds, eval_every)
-            if stop_after is not None and self.step >= int(stop_after):
+            if stop_after is not None and self.step >= stop_after:
                 self.log(f"stopped after step {self.step} (run.stop_after)")
                 break
         self.check_replicas()
