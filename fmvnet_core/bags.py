@@ -470,16 +470,6 @@ def read_raw_messages(bag: str | Path, topics: Sequence[str] | None = None) -> l
         ]
 
 
-def header_stamp_ns(data: bytes) -> int:
-    """Header stamp of a serialised message that starts with a ``std_msgs/Header`` (PointCloud2,
-    Image, ...), read from the CDR bytes without deserialising the rest."""
-    if len(data) < 12:
-        raise BagError(f"a serialised message of {len(data)} bytes has no header")
-    little = data[1] == 1  # CDR encapsulation: 0x0001 little endian, 0x0000 big endian
-    sec, nanosec = np.frombuffer(data, dtype="<i4, <u4" if little else ">i4, >u4", count=1, offset=4)[0]
-    return int(sec) * stamps.NS_PER_S + int(nanosec)
-
-
 def deserialize(data: bytes, msgtype: str):
     """A serialised ROS 2 message -> its ``rosbags`` message object."""
     return typestore().deserialize_cdr(data, msgtype)

@@ -13,7 +13,7 @@ ValueError`` still catches bad values:
   ``fmvnet_core.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
   ``fmvnet_core.engine.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
-  ``messages.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
+  ``cdr.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
   ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
   (``RuntimeError``).
 """

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Iterator
 
 from fmvnet_core import bags
+from fmvnet_core.cdr import header_stamp_ns
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.progress import Progress
 from fmvnet_core.timing import SCAN_STAGES
@@ -90,7 +91,7 @@ class Recorder:
     def _on_output(self, raw: bytes) -> None:
         now = time.perf_counter()
         with self.lock:
-            self.outputs[bags.header_stamp_ns(raw)] = (now, bytes(raw) if self.keep_outputs else b"")
+            self.outputs[header_stamp_ns(raw)] = (now, bytes(raw) if self.keep_outputs else b"")
             self.lock.notify_all()
 
     def _stage_callback(self, stage: str):
@@ -215,7 +216,7 @@ def replay_live(
             if not lockstep:
                 due = start_wall + (message.log_time_ns - first_log) * 1e-9 / rate
                 time.sleep(max(0.0, due - time.perf_counter()))
-            stamp = bags.header_stamp_ns(message.data)
+            stamp = header_stamp_ns(message.data)
             published_at[stamp] = time.perf_counter()
             recorder.publisher.publish(message.data)
             summary.published += 1
@@ -225,14 +226,14 @@ def replay_live(
             with recorder.lock:
                 progress.update(len(recorder.outputs))
         if clouds:  # the last results may still be on their way
-            last = bags.header_stamp_ns(clouds[-1].data)
+            last = header_stamp_ns(clouds[-1].data)
             recorder.wait_for(last, timeout)
         recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
         with recorder.lock:
             outputs = dict(recorder.outputs)
             summary.stage_ms = {k: list(v) for k, v in recorder.stages.items()}
 
-    log_times = {bags.header_stamp_ns(m.data): m.log_time_ns for m in clouds}
+    log_times = {header_stamp_ns(m.data): m.log_time_ns for m in clouds}
     labelled = []
     for stamp, (received, raw) in sorted(outputs.items()):
         if stamp not in published_at:

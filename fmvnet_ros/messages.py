@@ -7,7 +7,6 @@ no copy and skips rclpy's per-byte validation of other sequence types.
 from __future__ import annotations
 
 import array
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,12 +14,8 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
 from fmvnet_core import pointcloud as pc
-from fmvnet_core.errors import FmvnetError
+from fmvnet_core.cdr import CdrReader
 from fmvnet_core.stamps import sec_nanosec
-
-
-class CdrError(FmvnetError, ValueError):
-    """A serialized PointCloud2 is truncated or not little-endian CDR."""
 
 
 @dataclass(frozen=True)
@@ -31,54 +26,15 @@ class RawCloud:
     buffer: pc.CloudBuffer  # its data is a memoryview of the serialized bytes
 
 
-class _Reader:
-    """Sequential little-endian CDR reader; alignment counts from after the 4-byte encapsulation."""
-
-    def __init__(self, raw: bytes) -> None:
-        self.view = memoryview(raw)
-        self.pos = 4
-
-    def _take(self, size: int, align: int) -> int:
-        self.pos += -(self.pos - 4) % align
-        start = self.pos
-        self.pos += size
-        if self.pos > len(self.view):
-            raise CdrError(f"serialized PointCloud2 ends after {len(self.view)} bytes, needs {self.pos}")
-        return start
-
-    def u32(self) -> int:
-        return struct.unpack_from("<I", self.view, self._take(4, 4))[0]
-
-    def i32(self) -> int:
-        return struct.unpack_from("<i", self.view, self._take(4, 4))[0]
-
-    def u8(self) -> int:
-        return self.view[self._take(1, 1)]
-
-    def string(self) -> str:
-        size = self.u32()
-        start = self._take(size, 1)
-        return bytes(self.view[start:start + max(size - 1, 0)]).decode("utf-8", errors="replace")
-
-    def octets(self) -> memoryview:
-        size = self.u32()
-        start = self._take(size, 1)
-        return self.view[start:start + size]
-
-
 def parse_cloud(raw: bytes) -> RawCloud:
     """Read a serialized ``sensor_msgs/PointCloud2`` (a ``raw=True`` subscription's bytes).
 
     The point buffer is not copied: ``data`` views ``raw``. rclpy's own conversion copies it
     three times (into a bytes object, an ``array.array`` and the message).
     """
-    if len(raw) < 4 or raw[1] != 1:
-        raise CdrError("serialized PointCloud2 is not little-endian CDR (encapsulation "
-                       f"{bytes(raw[:4]).hex() if len(raw) >= 4 else 'missing'})")
-    reader = _Reader(raw)
+    reader = CdrReader(raw, "serialized PointCloud2")
     header = Header()
-    header.stamp.sec = reader.i32()
-    header.stamp.nanosec = reader.u32()
+    header.stamp.sec, header.stamp.nanosec = reader.stamp()
     header.frame_id = reader.string()
     height, width = reader.u32(), reader.u32()
     fields = []

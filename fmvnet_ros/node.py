@@ -36,11 +36,12 @@ from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
 from fmvnet_core.allocator import retain_freed_memory
+from fmvnet_core.cdr import CdrError
 from fmvnet_core.stamps import stamp_ns
 from fmvnet_core.timing import SCAN_STAGES
 from fmvnet_ros import health
 from fmvnet_ros.labeller import ScanLabeller, StartupError
-from fmvnet_ros.messages import CdrError, RawCloud, cloud_message, parse_cloud
+from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud
 from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, NodeSettings, ParameterSpec, ParameterValueError, QosSettings
 from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
 

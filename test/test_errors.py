@@ -26,7 +26,7 @@ def test_every_error_is_an_fmvnet_error_and_keeps_its_stdlib_class(error, stdlib
 
 def test_cdr_and_export_errors_too():
     from fmvnet_core.export import ExportError
-    from fmvnet_ros.messages import CdrError
+    from fmvnet_core.cdr import CdrError
 
     assert issubclass(CdrError, FmvnetError) and issubclass(CdrError, ValueError)
     assert issubclass(ExportError, FmvnetError) and issubclass(ExportError, RuntimeError)

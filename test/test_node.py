@@ -129,7 +129,8 @@ def test_runtime_path_never_imports_torch():
 def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, frame_id):
     from rclpy.serialization import serialize_message
 
-    from fmvnet_ros.messages import CdrError, parse_cloud
+    from fmvnet_core.cdr import CdrError
+    from fmvnet_ros.messages import parse_cloud
 
     points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")[:5000]
     cloud = _kitti_cloud(points, np.arange(len(points)) % 64)
