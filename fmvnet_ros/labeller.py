@@ -99,11 +99,6 @@ def resolve_sensor(settings: SensorSettings, config: PipelineConfig, dataset: st
             f"scan unfolding gives one row per ring, but the sensor has {num_rings} rings; use a model "
             f"exported for {num_rings} rows"
         )
-    if profile.width != config.width:
-        log.warning(
-            f"sensor profile {profile.name} has a {profile.width}-column image but the model was exported "
-            f"for {config.width} columns; the range image uses the model's {config.width}"
-        )
     if num_rings != trained_on.num_rings:
         log.warning(
             f"the model was trained on {trained_on.name} ({trained_on.num_rings} rings) and now sees a "
