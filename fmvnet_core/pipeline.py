@@ -20,7 +20,7 @@ from .postprocess import knn_vote, lut_pixels, nla_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from .errors import DataError, odd_window_problem
-from .rings import ring_indices
+from .rings import RingOrder, ring_indices
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
@@ -145,6 +145,7 @@ class Pipeline:
         ring_index: np.ndarray | None = None,
         labels: np.ndarray | None = None,
         azimuth: np.ndarray | None = None,
+        ring_order: RingOrder | None = None,
     ) -> Prepared:
         """(N, 4) finite float32 points (x, y, z, intensity) -> the network input.
 
@@ -153,7 +154,10 @@ class Pipeline:
         train ids, carried into ``Prepared.labels`` (and through KNNI) for training. ``azimuth``
         is ``azimuth_deg(points)`` when the caller has it already (a ``RingReport`` of these
         very points; not of points moved since, e.g. skewed), so SU++ does not compute it again.
-        ``timings_ms`` gets ``rings`` (RIG; 0 when the scan has rings), ``project`` (LUT, and
+        ``ring_order`` maps the given ``ring_index`` (a sensor's own numbering) to rows, top
+        beam in row 0 (:func:`fmvnet_core.rings.learn_ring_order`); without it the ring values
+        are the rows, as RIG's and the dataset adapters' are.
+        ``timings_ms`` gets ``rings`` (RIG or ``ring_order``; 0 when the scan has its rows), ``project`` (LUT, and
         the label image if labels are given), ``knni`` (Alg. 2 on the LUT) and ``tensor`` (the
         network input and range image, gathered from the points).
         """
@@ -162,6 +166,9 @@ class Pipeline:
         if config.projection == "su++" and ring_index is None:  # KITTI-style scans in sensor order: RIG (Alg. 1)
             rings = ring_indices(points, max_rings=config.height)
             ring_index, azimuth = rings.ring_index, rings.azimuth
+            rings_done = time.perf_counter()
+        elif ring_order is not None and ring_index is not None:
+            ring_index = ring_order.rows(ring_index)
             rings_done = time.perf_counter()
         projection = self._project(points, ring_index, azimuth)
         label_image = None if labels is None else pixel_labels(projection, labels)

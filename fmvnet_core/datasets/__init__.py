@@ -2,7 +2,10 @@
 
 An adapter knows a dataset's folder layout and file formats and nothing about training; the
 training code (``fmvnet_core.training``), ``fmvnet stats``, ``fmvnet kitti2bag`` and the
-benchmarks all read scans through these adapters.
+benchmarks all read scans through these adapters. Adapters that store rings give them as rows,
+top beam first, so every consumer projects the same image whatever the source's ring numbering:
+nuScenes numbers its rings bottom-first and goes through :func:`fmvnet_core.rings.top_first_rows`;
+SemanticPOSS's tag layout and the simulator number them top-first already.
 """
 
 from __future__ import annotations
@@ -22,7 +25,9 @@ class Scan:
 
     scan_id: str
     points: np.ndarray  # (N, 4) float32 x, y, z, intensity (the dataset's own scale)
-    ring_index: np.ndarray | None  # (N,) int32 when the dataset stores rings, else None
+    # (N,) int32 when the dataset stores rings, else None: the range-image row of each point, top
+    # beam in row 0, whatever the dataset's own numbering (see the module docstring)
+    ring_index: np.ndarray | None
     labels: np.ndarray | None  # (N,) uint32 raw labels (semantic in the low 16 bits) or None
     stamp: float | None  # seconds since the start of the sequence, where known
 

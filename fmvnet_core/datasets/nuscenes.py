@@ -1,4 +1,5 @@
-"""nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given) with uint8 labels.
+"""nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given, bottom beam first) with
+uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.rings.top_first_rows`).
 
 Two ways to open a nuScenes folder:
 
@@ -20,8 +21,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..config import dataset_config
 from ..errors import DataError
 from ..readers import read_nuscenes_scan
+from ..rings import top_first_rows
 from . import Scan, parse_scan_range
 
 
@@ -124,8 +127,9 @@ class NuScenesSequence:
     def __getitem__(self, index: int) -> Scan:
         sweep = self._sweeps[index]
         points, ring = read_nuscenes_scan(sweep.path)
+        rows = top_first_rows(points, ring, dataset_config(self.dataset).sensor.num_rings, str(sweep.path))
         labels = read_lidarseg_labels(sweep.labels, len(points)) if sweep.labels is not None else None
-        return Scan(self._scan_ids[index], points, ring, labels, sweep.stamp)
+        return Scan(self._scan_ids[index], points, rows, labels, sweep.stamp)
 
     def sweep_path(self, index: int) -> Path:
         return self._sweeps[index].path
