@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import onnxruntime as ort
 
+from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
@@ -60,6 +61,10 @@ class ModelMetadata:
     checkpoint: dict[str, Any] = field(default_factory=dict)  # epoch, step, source file
     verification: dict[str, Any] = field(default_factory=dict)  # export self-check figures
     format_version: int = METADATA_FORMAT
+    # Files written before these fields were added read as their dataset's (training_sensor,
+    # training_intensity_range): their images had the dataset sensor's geometry.
+    sensor: str | None = None  # config/sensors.yaml profile the range images were made for
+    intensity_range: tuple[float, float] | None = None  # intensities the model was trained on
 
     def __post_init__(self) -> None:
         n = self.num_classes
@@ -102,11 +107,24 @@ class ModelMetadata:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ModelError(f"model metadata has unknown keys: {', '.join(unknown)}")
-        for name in ("class_names", "raw_ids", "input_means", "input_stds", "input_channels"):
-            if name in data:
+        for name in ("class_names", "raw_ids", "input_means", "input_stds", "input_channels", "intensity_range"):
+            if data.get(name) is not None:
                 data[name] = tuple(data[name])
         data["colors"] = tuple(tuple(int(c) for c in rgb) for rgb in data["colors"])
         return cls(**data)
+
+    @property
+    def training_sensor(self) -> str:
+        """The sensor profile the model's images were made for."""
+        return self.sensor if self.sensor is not None else dataset_config(self.dataset).sensor.name
+
+    @property
+    def training_intensity_range(self) -> tuple[float, float]:
+        """The range of the intensities the model was trained on."""
+        if self.intensity_range is not None:
+            return self.intensity_range
+        low, high = dataset_config(self.dataset).intensity_range
+        return float(low), float(high)
 
     @property
     def colors_array(self) -> np.ndarray:

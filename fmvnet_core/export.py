@@ -19,7 +19,8 @@ The exported graph (see ``fmvnet_core.engine``) takes ``range_image`` (B, 6, H, 
 everything the pipeline and the node need.
 
 Export checks itself before the file appears (it is written to a temporary name and renamed
-only on success): ``onnx.checker``, then ONNX Runtime against torch on real scans
+only on success): ``onnx.checker``, then ONNX Runtime against torch on real scans (or, for a
+sensor without recordings at hand, simulated scans of its profile: :func:`simulated_tensors`)
 preprocessed by ``fmvnet_core.pipeline.Pipeline``, reporting max |dlogit| and argmax
 agreement. Thresholds (``THRESHOLDS``) -- fp32: max |dlogit| <= 1e-3 and agreement >= 99.9 %;
 fp16 (weights and activations in half precision, io fp32): max |dlogit| <= 5 % of the largest
@@ -45,9 +46,10 @@ import torch
 from torch import nn
 
 from fmvnet_core import __version__
+from fmvnet_core.datasets import parse_inclusive_range
 from fmvnet_core.datasets.registry import open_folder
-from fmvnet_core.config import dataset_config
-from fmvnet_core.errors import FmvnetError
+from fmvnet_core.config import dataset_config, sensor_profile
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.engine import (
     INPUT_NAME,
     METADATA_KEY,
@@ -159,9 +161,13 @@ def build_metadata(
     precision: str,
     dynamic_shape: bool,
     checkpoint: dict[str, Any] | None = None,
+    sensor: str | None = None,
 ) -> ModelMetadata:
+    """The metadata of a model of ``dataset``'s classes whose images ``pipeline`` makes, for the
+    sensor profile ``sensor`` (default: the dataset's own sensor)."""
     config = dataset_config(dataset)
     classes = config.classes
+    low, high = config.intensity_range
     return ModelMetadata(
         architecture=arch,
         stem=stem,
@@ -179,6 +185,8 @@ def build_metadata(
         dynamic_shape=dynamic_shape,
         fmvnet_version=__version__,
         checkpoint=dict(checkpoint or {}),
+        sensor=config.sensor.name if sensor is None else sensor,
+        intensity_range=(float(low), float(high)),
     )
 
 
@@ -193,6 +201,34 @@ def scan_tensors(
         scan = sequence[i]
         ids.append(scan.scan_id)
         tensors.append(runner.preprocess(scan.points, scan.ring_index).tensor)
+    return ids, tensors
+
+
+#: Seed of the simulated street that export verifies on when it is given no scans.
+VERIFY_SEED = 1
+
+
+def simulated_tensors(
+    sensor: str, pipeline: PipelineConfig, scans: str = "0-2", dataset: str = "semantickitti"
+) -> tuple[list[str], list[np.ndarray]]:
+    """Network inputs (6, H, W) of sweeps ``scans`` (``"A-B"``) of one simulated street seen by
+    sensor profile ``sensor``, for verifying a model of that sensor without its recordings.
+    The simulator's remissions (0..1, SemanticKITTI's) are scaled to ``dataset``'s intensity
+    range, so the images are those a model of that dataset is fed."""
+    from .simulator import SensorModel, simulate_sequence
+
+    first, last = parse_inclusive_range(scans, "--verify-range")
+    if not 0 <= first <= last:
+        raise DataError(f"--verify-range {scans!r}: expected 0 <= A <= B")
+    model = SensorModel.from_profile(sensor_profile(sensor))
+    sweeps = simulate_sequence(last + 1, VERIFY_SEED, sensor=model)[first:]
+    scale = np.float32(dataset_config(dataset).intensity_range[1])
+    runner = Pipeline(pipeline)
+    ids, tensors = [], []
+    for number, sweep in enumerate(sweeps, first):
+        points = sweep.deskewed_points * np.array([1, 1, 1, scale], dtype=np.float32)
+        ids.append(f"simulated {sensor} {number}")
+        tensors.append(runner.preprocess(points, sweep.ring_index).tensor)
     return ids, tensors
 
 
@@ -336,7 +372,7 @@ def export_model(
     ``metadata.dynamic_shape``. Raises ExportError (leaving no file) when verification fails.
     """
     if not verify_tensors:
-        raise ExportError("export verification needs at least one real scan")
+        raise ExportError("export verification needs at least one scan")
     model = model.eval()
     out_path = Path(out_path)
     height, width = int(metadata.pipeline["height"]), int(metadata.pipeline["width"])

@@ -10,12 +10,12 @@ bag replay, training and the benchmarks all build exactly the images the model w
 from __future__ import annotations
 
 import time
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, Normalization, dataset_config
+from .config import ConfigError, Normalization, SensorProfile, dataset_config, sensor_profile
 from .postprocess import knn_vote, lut_pixels, nla_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
@@ -64,19 +64,20 @@ class PipelineConfig:
             raise ConfigError("PipelineConfig: " + "; ".join(problems))
 
     @classmethod
-    def from_dataset(cls, name: str, width: int | None = None) -> "PipelineConfig":
-        """The paper's setting for a dataset: SU++ at the sensor's size, KNNI-A, NLA 7x7."""
+    def from_dataset(cls, name: str, width: int | None = None, sensor: str | None = None) -> "PipelineConfig":
+        """The paper's setting for a dataset: SU++ at the sensor's size, KNNI-A, NLA 7x7.
+
+        ``sensor`` names a profile of config/sensors.yaml whose geometry (rings, width, FOV)
+        replaces that of the dataset's own sensor; the normalisation stays the dataset's.
+        """
         dataset = dataset_config(name)
-        sensor = dataset.sensor
-        return cls(
-            projection="su++",
-            height=sensor.num_rings,
-            width=sensor.width if width is None else int(width),
-            fov_up_deg=sensor.fov_up_deg,
-            fov_down_deg=sensor.fov_down_deg,
-            knni_variant="A",
-            normalization=dataset.normalization,
-        )
+        profile = dataset.sensor if sensor is None else sensor_profile(sensor)
+        return cls(projection="su++", knni_variant="A", normalization=dataset.normalization, **_geometry(profile, width))
+
+    def with_sensor(self, profile: SensorProfile, width: int | None = None) -> "PipelineConfig":
+        """This config at a sensor's geometry: one row per ring (SU++), the profile's width
+        unless ``width`` is given, its vertical FOV (SP)."""
+        return replace(self, **_geometry(profile, width))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able values (normalisation as ``{"means": [...], "stds": [...]}``)."""
@@ -112,6 +113,16 @@ class PipelineConfig:
         for key in ("fov_up_deg", "fov_down_deg"):
             values[key] = float(values[key])
         return cls(**values)
+
+
+def _geometry(profile: SensorProfile, width: int | None) -> dict[str, Any]:
+    """The :class:`PipelineConfig` fields a sensor profile decides."""
+    return {
+        "height": profile.num_rings,
+        "width": profile.width if width is None else int(width),
+        "fov_up_deg": profile.fov_up_deg,
+        "fov_down_deg": profile.fov_down_deg,
+    }
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from typing import Callable
 
 import numpy as np
 
-from .config import ConfigError, dataset_config, sensor_profile
+from .config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from .skew import KITTI_SWEEP
 
 #: SemanticKITTI class of each material and its mean remission.
@@ -80,6 +80,15 @@ class SensorModel:
     far_dropout: float = 0.25  # extra loss probability at max range (grows with range^2)
     remission_noise: float = 0.04
     scan_period_s: float = field(default_factory=lambda: sensor_profile("hdl64e").scan_period_s)
+
+    @classmethod
+    def from_profile(cls, profile: SensorProfile) -> "SensorModel":
+        """The profile's beams (``beam_blocks_deg``, else evenly over its vertical FOV), one
+        firing per image column, and its sweep period; the return model stays the default."""
+        elevations = profile.beam_elevations_deg()
+        if elevations is None:
+            elevations = np.linspace(profile.fov_up_deg, profile.fov_down_deg, profile.num_rings)
+        return cls(elevations_deg=elevations, firings_per_ring=profile.width, scan_period_s=profile.scan_period_s)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,10 @@
-"""``fmvnet export [CHECKPOINT] OUT.onnx``: a checkpoint (or ``--random-init ARCH``) -> verified ONNX."""
+"""``fmvnet export [CHECKPOINT] OUT.onnx``: a checkpoint (or ``--random-init ARCH``) -> verified ONNX.
+
+``--dataset`` gives the class map (and normalisation), ``--sensor`` the image geometry (a profile of
+config/sensors.yaml: its rings are the height), independently: ``--sensor vlp32c`` makes a
+SemanticKITTI-class 32-row model. Verification runs on ``--verify-scans`` (recordings of that sensor)
+or, without them, on simulated scans of the sensor's profile.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +15,12 @@ from pathlib import Path
 
 import torch
 
-from fmvnet_core.config import dataset_config, dataset_names
+from fmvnet_core.config import dataset_config, dataset_names, sensor_profile, sensor_profiles
 from fmvnet_core.engine import ModelError
-from fmvnet_core.export import THRESHOLDS, build_metadata, export_model, load_checkpoint, scan_tensors
+from fmvnet_core.export import THRESHOLDS, build_metadata, export_model, load_checkpoint, scan_tensors, simulated_tensors
 from fmvnet_core.models import STEMS, create_model, model_names
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.errors import FmvnetError
+from fmvnet_core.errors import DataError, FmvnetError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,13 +32,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the --random-init weights")
     parser.add_argument("--dataset", choices=dataset_names(), default=None,
                         help="class map and image geometry (default: the checkpoint's, else semantickitti)")
-    parser.add_argument("--height", type=int, help="range-image height (default: the pipeline's)")
-    parser.add_argument("--width", type=int, help="range-image width (default: the pipeline's)")
+    parser.add_argument("--sensor", choices=sorted(sensor_profiles()), default=None,
+                        help="sensor profile of the images: its rings are the height, its width the default width "
+                             "(default: the checkpoint's, else the dataset's sensor)")
+    parser.add_argument("--height", type=int, help="range-image height (default: the pipeline's; not with --sensor)")
+    parser.add_argument("--width", type=int, help="range-image width (default: the sensor's or the pipeline's)")
     parser.add_argument("--dynamic", action="store_true", help="accept any image height and width")
     parser.add_argument("--precision", choices=sorted(THRESHOLDS), default="fp32")
-    parser.add_argument("--verify-scans", type=Path, required=True, metavar="DIR",
-                        help="sequence folder of the dataset (nuScenes: its root) to verify the export on")
-    parser.add_argument("--verify-range", default="0-2", metavar="A-B", help="scans of DIR to verify on")
+    parser.add_argument("--verify-scans", type=Path, metavar="DIR",
+                        help="sequence folder of the dataset (nuScenes: its root) recorded with the sensor, to verify "
+                             "the export on (default: simulated scans of the sensor's profile)")
+    parser.add_argument("--verify-range", default="0-2", metavar="A-B", help="scans of DIR (or simulated sweeps) to verify on")
     parser.add_argument("--calib-scans", type=Path, metavar="DIR", help="int8: sequence folder to calibrate on")
     parser.add_argument("--calib-range", default="0-31", metavar="A-B", help="int8: scans of the calibration DIR")
 
@@ -41,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.dynamic and (args.height or args.width):
         raise SystemExit("fmvnet export: --dynamic and --height/--width are exclusive")
+    if args.sensor and args.height:
+        raise SystemExit(f"fmvnet export: --sensor {args.sensor} gives the height (its rings); leave out --height")
     if args.random_init:
         if len(args.paths) != 1:
             raise SystemExit("fmvnet export: with --random-init give only OUT.onnx")
@@ -69,12 +81,23 @@ def run(args: argparse.Namespace) -> int:
         info = {k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))}
         info["source"] = checkpoint.name
         training_data = info.get("training_data") or f"{dataset} checkpoint {checkpoint.name}"
-    if args.height or args.width:
+    sensor = args.sensor or info.get("sensor") or dataset_config(dataset).sensor.name
+    if args.sensor:
+        pipeline = pipeline.with_sensor(sensor_profile(args.sensor), args.width)
+    elif args.height or args.width:
         pipeline = replace(pipeline, height=args.height or pipeline.height, width=args.width or pipeline.width)
     metadata = build_metadata(arch, stem, dataset, pipeline, trained=trained, training_data=training_data,
-                              precision=args.precision, dynamic_shape=args.dynamic, checkpoint=info)
+                              precision=args.precision, dynamic_shape=args.dynamic, checkpoint=info, sensor=sensor)
     try:
-        verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range, dataset)
+        if args.verify_scans is None:
+            verify_ids, verify_tensors = simulated_tensors(sensor, pipeline, args.verify_range, dataset)
+        else:
+            try:
+                verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range, dataset)
+            except DataError as err:
+                raise DataError(f"--verify-scans {args.verify_scans}: {err}; give scans of the {sensor} "
+                                f"({pipeline.height} rings), or leave --verify-scans out to verify on simulated "
+                                f"{sensor} scans") from err
         calibration = None
         if args.precision == "int8":
             if args.calib_scans is None:
@@ -85,6 +108,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"fmvnet export: {err}")
         return 1
     print(f"verification {result.summary()}")
-    print(f"wrote {out} ({arch}, {args.precision}, {pipeline.height}x{pipeline.width}"
+    print(f"wrote {out} ({arch}, {args.precision}, {sensor} {pipeline.height}x{pipeline.width}"
           f"{', dynamic size' if args.dynamic else ''}, {'trained' if trained else 'UNTRAINED random init'})")
     return 0
