@@ -16,8 +16,9 @@ The demo (``fmvnet demo``) simulates seed 0 by default; training configs use see
 (:data:`DEMO_SEED`, :func:`check_seeds`), so a model is never scored on a street it saw.
 
 There are no files: :meth:`source_files` is empty and :meth:`cache_identity` names what a scan
-is made from instead (seed, scan, sweeps per seed, and a hash of the simulator's source and of
-the sensor model), which the training cache keys on.
+is made from instead (seed, scan, sweeps per seed, a hash of the simulator's source and of its
+default sensor model, and the model of the ``sensor`` profile when one is simulated), which the
+training cache keys on.
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..config import sensor_profile
 from ..errors import DataError
+from ..simulator import SensorModel, simulate_sequence
 from . import Scan, parse_inclusive_range
 
 #: The seed ``fmvnet demo`` simulates by default (``fmvnet_ros/commands/demo.py``).
@@ -73,7 +76,11 @@ class SimulatedSequence:
         yaw_rate: float = 0.0,
         allow_demo_seed: bool = False,
         option: str = "simulated",
+        sensor: str | None = None,
     ):
+        """``sensor``: a profile of config/sensors.yaml to simulate (its beams, columns and sweep
+        period, :meth:`~fmvnet_core.simulator.SensorModel.from_profile`); None: the simulator's
+        HDL-64E, as SemanticKITTI's."""
         if not seeds:
             raise DataError(f"{option}: no seeds")
         if scans_per_seed < 1:
@@ -83,6 +90,9 @@ class SimulatedSequence:
         self.seeds = list(seeds)
         self.scans_per_seed = int(scans_per_seed)
         self.speed_mps, self.yaw_rate = float(speed_mps), float(yaw_rate)
+        self.sensor = sensor
+        if sensor is not None:
+            sensor_profile(sensor)  # an unknown name fails here, naming the known ones
         self._scan_ids = [f"s{seed}_{i}" for seed in self.seeds for i in range(self.scans_per_seed)]
         self._streets: dict[int, list] = {}
 
@@ -90,7 +100,9 @@ class SimulatedSequence:
     def description(self) -> str:
         """What ``training_data`` (trainer, ONNX metadata) names these scans by."""
         seeds = f"{self.seeds[0]}-{self.seeds[-1]}" if len(self.seeds) > 1 else str(self.seeds[0])
-        return f"simulator seeds {seeds} x {self.scans_per_seed} sweeps (speed {self.speed_mps} m/s, yaw rate {self.yaw_rate})"
+        sensor = f", sensor {self.sensor}" if self.sensor is not None else ""
+        return (f"simulator seeds {seeds} x {self.scans_per_seed} sweeps (speed {self.speed_mps} m/s, "
+                f"yaw rate {self.yaw_rate}{sensor})")
 
     @property
     def scan_ids(self) -> list[str]:
@@ -106,12 +118,13 @@ class SimulatedSequence:
 
     def simulated(self, index: int):
         """The :class:`fmvnet_core.simulator.SimulatedScan` of scan ``index``."""
-        from ..simulator import simulate_sequence
-
         seed, i = self._locate(index)
         if seed not in self._streets:
-            self._streets[seed] = simulate_sequence(self.scans_per_seed, seed, self.speed_mps, self.yaw_rate)
+            self._streets[seed] = simulate_sequence(self.scans_per_seed, seed, self.speed_mps, self.yaw_rate, self._model())
         return self._streets[seed][i]
+
+    def _model(self) -> SensorModel | None:
+        return None if self.sensor is None else SensorModel.from_profile(sensor_profile(self.sensor))
 
     def __getitem__(self, index: int) -> Scan:
         sim = self.simulated(index)
@@ -141,4 +154,6 @@ class SimulatedSequence:
             "scans_per_seed": self.scans_per_seed,
             "speed_mps": self.speed_mps,
             "yaw_rate": self.yaw_rate,
+            # the simulated beams and columns: a profile's values, not just its name
+            "sensor": repr(self._model()) if self.sensor is not None else None,
         }
