@@ -17,7 +17,7 @@ from .config import SensorProfile, dataset_config
 from .datasets.semantickitti import SemanticKittiSequence
 from .errors import DataError
 from .readers import read_nuscenes_scan
-from .rings import checked_ring_indices
+from .rings import checked_ring_indices, top_first_rows
 from .skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
 
 #: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.
@@ -62,10 +62,10 @@ def kitti_scans(sequence: SemanticKittiSequence, sensor: SensorProfile, time_off
 
 
 def nuscenes_scan(path: Path, sensor: SensorProfile, time_offset: float) -> BagScan:
-    """A nuScenes sweep as one :class:`BagScan`, stamped from its file name when it has one."""
-    points, ring = read_nuscenes_scan(path)
-    if ring.max() >= sensor.num_rings:
-        raise DataError(f"{path}: ring {int(ring.max())} is beyond the {sensor.num_rings} rings of {sensor.name}")
+    """A nuScenes sweep as one :class:`BagScan`, stamped from its file name when it has one;
+    its bottom-first rings become top-first rows, as the dataset adapter gives them."""
+    points, stored = read_nuscenes_scan(path)
+    ring = top_first_rows(points, stored, sensor.num_rings, str(path))
     match = _NUSCENES_STAMP.search(path.name)
     stamp_ns = int(match.group(1)) * 1000 if match else stamp_to_ns(time_offset)
     return BagScan(stamp_ns=stamp_ns, points=points, ring_index=ring, time=sweep_time(points, sensor))

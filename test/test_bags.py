@@ -204,13 +204,13 @@ def test_sqlite3_storage_and_options(kitti_sequence, tmp_path):
     assert cloud.stamp_ns == stamp_to_ns(SemanticKittiSequence(kitti_sequence).times[1])
 
 
-def test_nuscenes_sweep_keeps_its_rings(nuscenes_scan, tmp_path):
+def test_nuscenes_sweep_gets_top_first_rings(nuscenes_scan, tmp_path):
     out = tmp_path / "nusc"
     assert _convert(nuscenes_scan, out, "--nuscenes") == 0
     points, ring = read_nuscenes_scan(nuscenes_scan)
     (cloud,) = read_clouds(out)
     assert np.array_equal(cloud.cloud["x"].view(np.uint32), points[:, 0].view(np.uint32))
-    assert np.array_equal(cloud.cloud["ring"], ring)
+    assert np.array_equal(cloud.cloud["ring"], 31 - ring)  # nuScenes numbers its rings bottom-first
     assert "label" not in cloud.cloud.dtype.names
     # stamped from the file name's microseconds since the epoch
     assert cloud.stamp_ns == int(nuscenes_scan.name.split("__")[-1].split(".")[0]) * 1000
