@@ -21,6 +21,8 @@ from ..training.trainer import Trainer
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", type=Path, help="training YAML (config/train/*.yaml)")
     parser.add_argument("overrides", nargs="*", help="section.key=value overrides, e.g. optim.epochs=2")
+    parser.add_argument("--sensor", help="sensor profile of config/sensors.yaml to train for (sets data.sensor: "
+                        "range-image height = its rings, simulated scans of its beams), e.g. vlp32c")
     parser.add_argument(
         "--resume", nargs="?", const="auto", default=None,
         help="continue from a checkpoint (default: <out_dir>/checkpoints/last.pt if it exists)",
@@ -41,7 +43,7 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = load_config(args.config, args.overrides)
+    config = load_config(args.config, args.overrides + ([f"data.sensor={args.sensor}"] if args.sensor else []))
     trainer = Trainer(config, resume=args.resume)
     if trainer.ctx.main:
         trainer.out_dir.mkdir(parents=True, exist_ok=True)

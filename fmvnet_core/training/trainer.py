@@ -54,7 +54,8 @@ from .train_config import SequenceEntry, TrainConfig
 
 
 def open_sequences(
-    dataset: str, root: str | Path, entries: Sequence[SequenceEntry], where: str = "data.train"
+    dataset: str, root: str | Path, entries: Sequence[SequenceEntry], where: str = "data.train",
+    sensor: str | None = None,
 ) -> list[ScanSequence]:
     """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}``, ``{split: name}``
     or ``{simulated: {seeds: "A-B", scans: K}}``; any entry may add ``repeat: R``.
@@ -65,7 +66,7 @@ def open_sequences(
     K sweeps of each seed's simulated street (optional ``speed_mps``, ``yaw_rate``); the demo's
     seed is refused. ``repeat: R`` lists the entry's sequences R times (each copy augmented
     apart), to weigh a few real scans against many simulated ones. ``where`` names the config
-    list, for error messages.
+    list, for error messages; ``sensor`` (a profile of config/sensors.yaml) is the simulated LiDAR.
     """
     root = Path(root)
     out: list[ScanSequence] = []
@@ -85,6 +86,7 @@ def open_sequences(
             sequences: list[ScanSequence] = [SimulatedSequence(
                 parse_seed_range(sim["seeds"], f"{where}[{position}].simulated.seeds"), int(sim.get("scans", 1)),
                 float(sim.get("speed_mps", 8.0)), float(sim.get("yaw_rate", 0.0)), option=f"{where}[{position}].simulated",
+                sensor=sensor,
             )]
         elif dataset == "nuscenes":
             version = entry.get("version", "v1.0-trainval")
@@ -181,13 +183,14 @@ class Trainer:
 
         self.dataset_name = data.dataset
         self.train_set = RangeImageDataset(
-            open_sequences(self.dataset_name, data.root, data.train), data.setting,
-            PipelineConfig.from_dataset(self.dataset_name, width=data.width),
+            open_sequences(self.dataset_name, data.root, data.train, sensor=data.sensor), data.setting,
+            PipelineConfig.from_dataset(self.dataset_name, width=data.width, sensor=data.sensor),
             config.augment, data.crop_width, data.cache_dir, self.seed, data.repeat,
         )
         self.classes, self.setting = self.train_set.classes, self.train_set.setting
         self.pipeline_config = self.train_set.pipeline_config
-        self.val_sequences = open_sequences(self.dataset_name, data.root, data.val, "data.val")
+        self.val_sequences = open_sequences(self.dataset_name, data.root, data.val, "data.val", data.sensor)
+        self.sensor = data.sensor
 
         batch = optim.batch_size
         if batch % self.ctx.world:
@@ -274,6 +277,7 @@ class Trainer:
             "stem": self.stem,
             "num_classes": self.classes.num_classes,
             "dataset": self.dataset_name,
+            "sensor": self.sensor,  # None = the dataset's; export records it in the model
             "pipeline": self.pipeline_config.to_dict(),
             "setting": self.setting.name,
             "epoch": self.epoch,
