@@ -20,8 +20,10 @@ from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
-from fmvnet_core.config import ConfigError, SensorProfile, dataset_config, sensor_profile, sensor_profiles
-from fmvnet_core.engine import InferenceEngine, ModelError, ProviderUnavailable
+from fmvnet_core.config import ConfigError, SensorProfile, sensor_profile, sensor_profiles
+from fmvnet_core.engine import InferenceEngine, ModelError, ModelMetadata, ProviderUnavailable
+from fmvnet_core.errors import DataError
+from fmvnet_core.rings import RingOrder, learn_ring_order
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import NodeSettings, SensorSettings
@@ -73,10 +75,11 @@ def resolve_model_path(
     )
 
 
-def resolve_sensor(settings: SensorSettings, config: PipelineConfig, dataset: str, log: Log) -> SensorProfile:
+def resolve_sensor(settings: SensorSettings, config: PipelineConfig, meta: ModelMetadata, log: Log) -> SensorProfile:
     """The sensor from ``sensor_profile`` (else the model's training sensor), with ``num_rings``
-    and ``fov_*_deg`` applied when set, checked against the model."""
-    trained_on = dataset_config(dataset).sensor
+    and ``fov_*_deg`` applied when set, checked against the model (a fixed-size SU++ model needs
+    one row per ring; a dynamic-shape one takes the sensor's ring count as its height)."""
+    trained_on = sensor_profile(meta.training_sensor)
     if settings.profile:
         try:
             profile = sensor_profile(settings.profile)
@@ -89,15 +92,16 @@ def resolve_sensor(settings: SensorSettings, config: PipelineConfig, dataset: st
     if settings.num_rings:
         source += f", num_rings {num_rings}"
     fov = settings.fov_deg or (profile.fov_up_deg, profile.fov_down_deg)
+    height = num_rings if meta.dynamic_shape and config.projection == "su++" else config.height
     log.info(
         f"sensor: {num_rings} rings, vertical FOV {fov[0]:g}..{fov[1]:g} deg (from {source}); "
-        f"range image {config.height}x{config.width}"
+        f"range image {height}x{config.width}"
     )
-    if config.projection == "su++" and num_rings != config.height:
+    if config.projection == "su++" and num_rings != height:
         raise StartupError(
             f"parameters sensor_profile/num_rings: the model needs {config.height}-row range images and "
             f"scan unfolding gives one row per ring, but the sensor has {num_rings} rings; use a model "
-            f"exported for {num_rings} rows"
+            f"exported for this sensor (fmvnet export --sensor {profile.name} ...)"
         )
     if num_rings != trained_on.num_rings:
         log.warning(
@@ -156,7 +160,9 @@ class ScanLabeller:
         self.colors = meta.colors_array
         self.packed_colors = pc.pack_rgb(self.colors)
 
-        self.sensor = resolve_sensor(settings.sensor, config, meta.dataset, log)
+        self.sensor = resolve_sensor(settings.sensor, config, meta, log)
+        if meta.dynamic_shape and config.projection == "su++":
+            config = dataclasses.replace(config, height=self.sensor.num_rings)
         # Spherical projection, in the sensor's field of view: every cloud of a model trained on
         # SP, and clouds without rings under missing_ring: sp.
         self.sp_pipeline = Pipeline(
@@ -179,9 +185,12 @@ class ScanLabeller:
             missing_ring=given.missing_ring,
             read_rings=config.projection == "su++",
         )
-        intensity_range = dataset_config(meta.dataset).intensity_range
+        intensity_range = meta.training_intensity_range
         self._train_intensity_max = float(intensity_range[1])
         self._intensity_warned = False
+        self._ring_mode = settings.sensor.ring_order
+        self._ring_order: RingOrder | None = None
+        self._warming = False
         log.info(
             f"intensity: field '{given.intensity_field}' x intensity_scale {given.intensity_scale:g} "
             f"(the model was trained on {meta.dataset} intensities in {list(intensity_range)}); rings: field "
@@ -232,8 +241,11 @@ class ScanLabeller:
         points = scan.points if twist is None else self._skewed(scan, twist)
         convert_ms = (time.perf_counter() - start) * 1e3
         pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
+        # RIG numbers rings top-first by construction; a field's or a row's numbering is the driver's.
+        order = self._rows_by_elevation(scan) if scan.ring_source in ("field", "row") else None
         # RIG's azimuths are those of the points as received, not of skewed ones.
-        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None)
+        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None,
+                                       ring_order=order)
         return scan, pipeline, prepared, convert_ms
 
     def warm_up(self) -> float:
@@ -258,14 +270,40 @@ class ScanLabeller:
         cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
         twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
+        self._warming = True  # the synthetic scan's ring order is not the sensor's: neither logged nor kept
         try:
             result = self.label(pc.CloudBuffer.of_array(cloud), twist)
+            write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
+            if settings.missing_ring != "reject":
+                self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
         except ScanRejected as err:
             raise StartupError(f"parameter model_path: {self.model_path.name} failed on the warm-up scan: {err}") from err
-        write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
-        if settings.missing_ring != "reject":
-            self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
+        finally:
+            self._warming, self._ring_order = False, None
         return time.perf_counter() - start
+
+    def _rows_by_elevation(self, scan: InputScan) -> RingOrder | None:
+        """The ring order of ``ring_order``: learned on the first scan and re-checked on each
+        (auto), learned on every scan (by_elevation), or pinned; logged when it is (re)learned."""
+        if scan.ring_index is None or self.pipeline.config.projection != "su++":
+            return None
+        previous = self._ring_order
+        if (previous is not None and self._ring_mode in ("top_first", "bottom_first")) or (
+                previous is not None and self._ring_mode == "auto" and previous.consistent(scan.points, scan.ring_index)):
+            return previous
+        try:
+            order = learn_ring_order(scan.points, scan.ring_index, self.pipeline.config.height, self._ring_mode,
+                                     f"'{self.settings.ring_field}'" if scan.ring_source == "field" else "rows")
+        except DataError as err:
+            raise ScanRejected("ring_order", str(err)) from err
+        self._ring_order = order
+        if self._warming:
+            return order
+        if previous is None:
+            self._log.info(f"{order.describe()} (ring_order: {self._ring_mode})")
+        elif not np.array_equal(previous.lut, order.lut) and self._ring_mode == "auto":
+            self._log.warning(f"the rings' elevations changed: now {order.describe()}")
+        return order
 
     def _check_ring_count(self, scan: InputScan, rows: int) -> None:
         """Refuse a cloud whose ring count disagrees with the model's height, whatever the

@@ -26,7 +26,7 @@ import yaml
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.bags import cloud_from_message
 from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.rings import ring_indices, top_first_rows
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.parameters import PARAMETERS
 
@@ -369,6 +369,21 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
 
 
 @pytest.mark.ros
+def test_kitti_rings_renumbered_bottom_first_or_as_laser_ids_give_the_same_labels(kitti_node, kitti_model, kitti_scans):
+    node, peer = kitti_node
+    points, ring = kitti_scans[1]
+    expected, _, _ = _offline(kitti_model, points, ring)
+    shuffled = np.random.default_rng(7).permutation(64)  # laser ids in firing order, not by elevation
+    for numbering, renumbered in (("bottom-first", 63 - ring), ("interleaved", shuffled[ring])):
+        out = cloud_from_message(_exchange(peer, array_message(_kitti_cloud(points, renumbered), 12, "velodyne")))
+        assert out["ring"].tobytes() == renumbered.astype(np.uint16).tobytes()  # the input as it came
+        np.testing.assert_array_equal(out["label"], expected, err_msg=numbering)
+        assert f"now ring order: {numbering}, 64 rings" in node.stderr_text()
+    np.testing.assert_array_equal(cloud_from_message(_exchange(peer, array_message(
+        _kitti_cloud(points, ring), 13, "velodyne")))["label"], expected)
+
+
+@pytest.mark.ros
 def test_a_32_beam_cloud_into_the_64_row_model_is_refused_on_its_first_scan(kitti_node, nuscenes_scan):
     node, peer = kitti_node
     points, ring = read_nuscenes_scan(nuscenes_scan)  # 32 rings in its 'ring' field; no sensor parameters
@@ -412,9 +427,10 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         assert received, f"no labelled nuScenes cloud:\n{node.stderr_text()}"
         result = cloud_from_message(received[0])
         assert result["channel"].tobytes() == cloud["channel"].tobytes()
-        labels, _, _ = _offline(nuscenes_model, points, ring.astype(np.int32))
+        # nuScenes numbers ring 0 as the bottom beam; the node puts the top beam in row 0.
+        labels, _, _ = _offline(nuscenes_model, points, top_first_rows(points, ring.astype(np.int32), 32))
         np.testing.assert_array_equal(result["label"], labels)
-        assert "32 rings" in node.stderr_text()
+        assert "ring order: bottom-first, 32 rings, elevations -30." in node.stderr_text()
     finally:
         peer.unsubscribe(labels_topic)
         peer.node.destroy_publisher(pub)
