@@ -5,6 +5,11 @@ ValueError`` still catches bad values:
 
 * :class:`DataError` (``ValueError``): an input file, array, bag or typed-in value is malformed;
   the message names it and says how. Bad *data* is a ``DataError``.
+* :class:`OutputError` (``OSError``): an output file or folder cannot be written where it was
+  asked for (under a regular file, in ``/proc``, in a folder the user may not write); the
+  message names the path and says to choose another.
+* :class:`UsageError` (``ValueError``): options of a command that do not go together; a
+  command exits with status 2 for it, as for argparse's own usage errors.
 * A plain ``ValueError`` (not an :class:`FmvnetError`) is *caller misuse*: a function called
   with arguments its caller should not have passed (a window of 4, ``k`` out of range). A
   command turns what a user typed into a :class:`DataError` before it can get that far.
@@ -16,6 +21,10 @@ ValueError`` still catches bad values:
   ``messages.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
   ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
   (``RuntimeError``).
+
+Not an error of this hierarchy: :class:`fmvnet_core.interrupts.Interrupted`, a
+``KeyboardInterrupt`` that SIGINT and SIGTERM raise in a command, so that ``except FmvnetError``
+never swallows a signal.
 """
 
 from __future__ import annotations
@@ -27,6 +36,14 @@ class FmvnetError(Exception):
 
 class DataError(FmvnetError, ValueError):
     """An input file or array is malformed; the message names it and says how."""
+
+
+class OutputError(FmvnetError, OSError):
+    """An output path cannot be written; the message names it and says to choose another."""
+
+
+class UsageError(FmvnetError, ValueError):
+    """A command's options do not go together; the message names them (exit status 2)."""
 
 
 def odd_window_problem(window: int, minimum: int) -> str | None:

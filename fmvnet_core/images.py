@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import outputs
 from .range_image import RangeImage
 
 #: Anchor colours of the range colour map, near (t = 0) to far (t = 1): yellow, orange,
@@ -54,7 +55,6 @@ def encode_png(image: np.ndarray) -> bytes:
 
 
 def write_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write ``image`` (see :func:`encode_png`) to ``path``; returns the path."""
-    path = Path(path)
-    path.write_bytes(encode_png(image))
-    return path
+    """Write ``image`` (see :func:`encode_png`) to ``path``, whole or not at all
+    (:func:`fmvnet_core.outputs.write_bytes`); returns the path."""
+    return outputs.write_bytes(path, encode_png(image), "PNG")

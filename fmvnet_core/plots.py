@@ -8,17 +8,26 @@ node or the other commands.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from . import outputs
 from .errors import DataError
 
 #: Percentiles marked on the histogram: (percentile, legend name, colour, line style).
 MARKS = ((50, "median", "#d62728", "-"), (90, "p90", "#ff7f0e", "--"), (99, "p99", "#7b3fb5", ":"))
 BAR_COLOR = "#3c6ec8"
 DPI = 100
+
+
+def _save(figure: Any, path: Path) -> Path:
+    """``figure`` as a PNG at ``path``, whole or not at all (:func:`fmvnet_core.outputs.write_bytes`)."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return outputs.write_bytes(path, buffer.getvalue(), "chart")
 
 
 def _figure(size: tuple[int, int]) -> Any:
@@ -48,8 +57,7 @@ def latency_histogram(values_ms: Sequence[float], path: Path, title: str = "", b
     axes.set_ylabel("scans")
     axes.set_title(f"{title} ({values.size} scans)" if title else f"{values.size} scans", fontsize=9)
     axes.legend(fontsize=7, loc="upper right")
-    figure.savefig(path, format="png")
-    return Path(path)
+    return _save(figure, path)
 
 
 def stage_breakdown(stages: Mapping[str, Mapping[str, float]], path: Path, title: str = "",
@@ -77,5 +85,4 @@ def stage_breakdown(stages: Mapping[str, Mapping[str, float]], path: Path, title
     axes.set_xlabel("ms per scan (bar: median, whisker: p90)")
     axes.set_title(title, fontsize=9)
     axes.margins(x=0.15)
-    figure.savefig(path, format="png")
-    return Path(path)
+    return _save(figure, path)

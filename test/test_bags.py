@@ -175,7 +175,7 @@ def test_failed_conversion_leaves_no_bag(kitti_sequence, tmp_path, capsys):
         bag_topics(out)
 
 
-def test_interrupted_conversion_leaves_no_bag(kitti_sequence, tmp_path, monkeypatch):
+def test_interrupted_conversion_leaves_no_bag(kitti_sequence, tmp_path, monkeypatch, capsys):
     real_update = kitti2bag.Progress.update
 
     def interrupt(self, done):
@@ -184,8 +184,8 @@ def test_interrupted_conversion_leaves_no_bag(kitti_sequence, tmp_path, monkeypa
             raise KeyboardInterrupt
 
     monkeypatch.setattr(kitti2bag.Progress, "update", interrupt)
-    with pytest.raises(KeyboardInterrupt):
-        _convert(kitti_sequence, tmp_path / "bag")
+    assert _convert(kitti_sequence, tmp_path / "bag") == 130
+    assert capsys.readouterr().err == "fmvnet kitti2bag: interrupted (SIGINT)\n"
     assert list(tmp_path.iterdir()) == []
 
 

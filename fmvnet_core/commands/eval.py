@@ -23,14 +23,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from ..config import dataset_config
 from ..datasets.registry import open_folder
 from ..evaluation import default_setting, evaluate_bags, is_bag, load_model
 from ..metrics import ConfusionMatrix
-from ..errors import DataError, FmvnetError
+from ..bags import BagError
+from ..errors import DataError, UsageError
 from ..training.evaluate import evaluate_sequences
 from ..training.setting import parse_setting
 from ..engine import PRECISION_CHOICES
@@ -54,13 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_bag(args: argparse.Namespace) -> int:
     prediction_bag = args.data if args.data is not None else args.source
     if not is_bag(prediction_bag):
-        print(f"fmvnet eval: {prediction_bag} is not a bag folder (no metadata.yaml)", file=sys.stderr)
-        return 1
-    try:
-        matrix, scans = evaluate_bags(args.source, prediction_bag, args.dataset, args.truth_topic, args.prediction_topic)
-    except FmvnetError as err:
-        print(f"fmvnet eval: {err}", file=sys.stderr)
-        return 1
+        raise BagError(f"{prediction_bag} is not a bag folder (no metadata.yaml)")
+    matrix, scans = evaluate_bags(args.source, prediction_bag, args.dataset, args.truth_topic, args.prediction_topic)
     names = dataset_config(args.dataset).classes.names
     if args.json:
         print(json.dumps({"scans": scans, **matrix.scores(names)}, indent=2))
@@ -72,26 +67,21 @@ def run_bag(args: argparse.Namespace) -> int:
 
 def run_model(args: argparse.Namespace) -> int:
     if args.data is None:
-        print("fmvnet eval: a model needs a dataset folder: fmvnet eval MODEL DATA [--scans A-B]", file=sys.stderr)
-        return 2
-    try:
-        predict, config, dataset, description = load_model(args.source, args.providers, args.precision)
-        sequence = open_folder(dataset, args.data, args.scans)
-        setting = getattr(args, "setting", None) or default_setting(config, sequence)
-        parsed = parse_setting(setting)
-        if parsed.projection != config.projection or parsed.knni != (config.knni_variant != "none"):
-            raise DataError(f"--setting {setting}: the model was made for {config.projection}, KNNI {config.knni_variant}")
-        names = dataset_config(dataset).classes.names
+        raise UsageError("a model needs a dataset folder: fmvnet eval MODEL DATA [--scans A-B]")
+    predict, config, dataset, description = load_model(args.source, args.providers, args.precision)
+    sequence = open_folder(dataset, args.data, args.scans)
+    setting = getattr(args, "setting", None) or default_setting(config, sequence)
+    parsed = parse_setting(setting)
+    if parsed.projection != config.projection or parsed.knni != (config.knni_variant != "none"):
+        raise DataError(f"--setting {setting}: the model was made for {config.projection}, KNNI {config.knni_variant}")
+    names = dataset_config(dataset).classes.names
 
-        def on_scan(scan_id: str, matrix: ConfusionMatrix) -> None:
-            if not args.json:
-                print(f"scan {scan_id}: mIoU {100 * matrix.miou():.2f} % (present classes {100 * matrix.miou(True):.2f} %), "
-                      f"accuracy {100 * matrix.accuracy():.2f} %", flush=True)
+    def on_scan(scan_id: str, matrix: ConfusionMatrix) -> None:
+        if not args.json:
+            print(f"scan {scan_id}: mIoU {100 * matrix.miou():.2f} % (present classes {100 * matrix.miou(True):.2f} %), "
+                  f"accuracy {100 * matrix.accuracy():.2f} %", flush=True)
 
-        matrix = evaluate_sequences([sequence], setting, config, predict, len(names), on_scan=on_scan)
-    except FmvnetError as err:
-        print(f"fmvnet eval: {err}", file=sys.stderr)
-        return 1
+    matrix = evaluate_sequences([sequence], setting, config, predict, len(names), on_scan=on_scan)
     if args.json:
         print(json.dumps({
             "model": str(args.source), "model_run": description, "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,

@@ -13,17 +13,17 @@ SU++ (Eq. (7)) starts at azimuth 0 (forward) on the left, increasing to the righ
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..config import dataset_config
 from ..images import label_colors, range_colors, write_png
+from ..outputs import make_folder
 from ..pipeline import PipelineConfig
 from ..projection import scan_unfolding, spherical_projection
 from ..range_image import RangeImage, build_range_image, knni
-from ..errors import FmvnetError
+from ..errors import UsageError
 from ..readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
 from ..rings import checked_ring_indices
 
@@ -68,21 +68,15 @@ def render(
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        dataset, points, ring = _read(Path(args.scan), args.dataset)
-        classes = dataset_config(dataset).classes
-        labels = None
-        if args.labels:
-            labels = classes.to_train(read_kitti_labels(args.labels, len(points)))
-        images = render(points, ring, labels, dataset, args.width)
-    except FmvnetError as err:
-        print(f"fmvnet viz: {err}", file=sys.stderr)
-        return 1
     if args.row_scale < 1:
-        print("fmvnet viz: --row-scale must be >= 1", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+        raise UsageError(f"--row-scale must be >= 1, got {args.row_scale}")
+    dataset, points, ring = _read(Path(args.scan), args.dataset)
+    classes = dataset_config(dataset).classes
+    labels = None
+    if args.labels:
+        labels = classes.to_train(read_kitti_labels(args.labels, len(points)))
+    images = render(points, ring, labels, dataset, args.width)
+    out = make_folder(args.out, "the --out folder")
     panels = []
     for name, image in images.items():
         kinds = [("range", range_colors(image))]

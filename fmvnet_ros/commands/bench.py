@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +43,7 @@ from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_time
 from fmvnet_core.engine import PRECISION_CHOICES, ModelError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.plots import latency_histogram, stage_breakdown
-from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.errors import DataError
 from fmvnet_core.timing import stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
@@ -192,10 +191,6 @@ def format_report(result: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        result = run_bench(args)
-    except FmvnetError as err:
-        print(f"fmvnet bench: {err}", file=sys.stderr)
-        return 1
+    result = run_bench(args)
     print(json.dumps(result, indent=2) if args.json else format_report(result))
     return 0

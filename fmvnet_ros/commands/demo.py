@@ -35,7 +35,8 @@ from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.progress import Progress
 from fmvnet_core.projection import scan_unfolding
 from fmvnet_core.range_image import build_range_image, knni
-from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.errors import DataError
+from fmvnet_core.outputs import make_folder, write_text
 from fmvnet_core.simulator import simulate_sequence
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL, parse_overrides, print_summary, resolve_model
@@ -102,42 +103,38 @@ def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) ->
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     out: Path = args.out
-    try:
-        model = resolve_model(args.model)
-        overrides = parse_overrides(args.param)
-        if args.scans < 1:
-            raise DataError(f"--scans must be >= 1, got {args.scans}")
-        if out.exists() and any(out.iterdir()):
-            raise DataError(f"{out} exists and is not empty; remove it or choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
-        input_bag, labelled_bag = out / "input_bag", out / "labelled_bag"
-        if args.kitti is not None:
-            sequence = SemanticKittiSequence(args.kitti, f"0-{args.scans - 1}")
-            scans = kitti_scans(sequence, dataset_config(sequence.dataset).sensor, DEFAULT_EPOCH_S, skew=False)
-            count = len(sequence)
-            source = f"{count} KITTI scans from {args.kitti}"
-        else:
-            print(f"simulating {args.scans} HDL-64E scans (seed {args.seed}) ...", file=sys.stderr)
-            simulated = simulated_scans(args.scans, args.seed)
-            scans = iter(simulated)
-            count = len(simulated)
-            source = f"{count} simulated HDL-64E scans (seed {args.seed})"
-        write_scan_bag(input_bag, scans, on_scan=Progress(count, "writing bag").update)
-        domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-        summary = replay_live(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
-                              log_dir=out, overrides=overrides, timeout=120.0)
-        has_truth = "label" in (next(iter(read_clouds(input_bag))).cloud.dtype.names or ())
-        matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
-        images = write_images(input_bag, labelled_bag, out, model)
-    except FmvnetError as err:
-        print(f"fmvnet demo: {err}", file=sys.stderr)
-        return 1
+    model = resolve_model(args.model)
+    overrides = parse_overrides(args.param)
+    if args.scans < 1:
+        raise DataError(f"--scans must be >= 1, got {args.scans}")
+    if out.exists() and any(out.iterdir()):
+        raise DataError(f"{out} exists and is not empty; remove it or choose another --out")
+    make_folder(out, "the --out folder")
+    input_bag, labelled_bag = out / "input_bag", out / "labelled_bag"
+    if args.kitti is not None:
+        sequence = SemanticKittiSequence(args.kitti, f"0-{args.scans - 1}")
+        scans = kitti_scans(sequence, dataset_config(sequence.dataset).sensor, DEFAULT_EPOCH_S, skew=False)
+        count = len(sequence)
+        source = f"{count} KITTI scans from {args.kitti}"
+    else:
+        print(f"simulating {args.scans} HDL-64E scans (seed {args.seed}) ...", file=sys.stderr)
+        simulated = simulated_scans(args.scans, args.seed)
+        scans = iter(simulated)
+        count = len(simulated)
+        source = f"{count} simulated HDL-64E scans (seed {args.seed})"
+    write_scan_bag(input_bag, scans, on_scan=Progress(count, "writing bag").update)
+    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
+    summary = replay_live(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
+                          log_dir=out, overrides=overrides, timeout=120.0)
+    has_truth = "label" in (next(iter(read_clouds(input_bag))).cloud.dtype.names or ())
+    matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
+    images = write_images(input_bag, labelled_bag, out, model)
     names = dataset_config(read_metadata(model).dataset).classes.names
-    (out / "latency.json").write_text(json.dumps(summary.as_dict(), indent=2))
+    write_text(out / "latency.json", json.dumps(summary.as_dict(), indent=2), "latency table")
     print(f"\nfmvnet demo: {source} through fmvnet_node with {model}")
     print_summary(summary)
     if matrix is not None:
-        (out / "iou.txt").write_text(matrix.table(names) + "\n")
+        write_text(out / "iou.txt", matrix.table(names) + "\n", "IoU table")
         print(f"\nper-class IoU over {scored} scans (ground truth of the input bag):")
         print(matrix.table(names))
     else:

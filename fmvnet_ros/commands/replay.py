@@ -24,11 +24,9 @@ Exit status: 0 when every cloud came back labelled, 3 when some were dropped or 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from fmvnet_core import bags
-from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
 from fmvnet_ros.parameters import SHIPPED_MODEL
@@ -53,17 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else args.bag.with_name(args.bag.name + "_labelled")
-    try:
-        model = resolve_model(args.model)
-        overrides = parse_overrides(args.param)
-        if args.live:
-            summary = replay_live(args.bag, out, model, args.topic, args.rate, args.lockstep, args.params_file,
-                                  args.domain_id, args.timeout, args.storage, overrides=overrides)
-        else:
-            values = node_parameters(args.params_file, overrides)
-            summary = replay_offline(args.bag, out, model, values, args.topic, args.storage)
-    except FmvnetError as err:
-        print(f"fmvnet replay: {err}", file=sys.stderr)
-        return 1
+    model = resolve_model(args.model)
+    overrides = parse_overrides(args.param)
+    if args.live:
+        summary = replay_live(args.bag, out, model, args.topic, args.rate, args.lockstep, args.params_file,
+                              args.domain_id, args.timeout, args.storage, overrides=overrides)
+    else:
+        values = node_parameters(args.params_file, overrides)
+        summary = replay_offline(args.bag, out, model, values, args.topic, args.storage)
     print_summary(summary, args.json)
     return 0 if summary.received == summary.published else 3
