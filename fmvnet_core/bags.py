@@ -7,10 +7,13 @@ reads) in MCAP by default, so ``ros2 bag play`` and Foxglove open them.
 
 A bag is written into ``<OUT>.partial/`` and moved to ``OUT`` only once complete, so an
 interrupted or failed write never leaves a bag that looks finished (:func:`open_bag_writer`).
+A bag that cannot be read (cut short, garbage ``metadata.yaml``, storage file missing) is a
+:class:`BagError` naming the bag and what is wrong with it.
 """
 
 from __future__ import annotations
 
+import re
 import shutil
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -22,6 +25,8 @@ import numpy as np
 
 from .errors import FmvnetError
 from . import stamps
+from .interrupts import uninterrupted
+from .outputs import output_error
 from .pointcloud import CloudBuffer, Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
@@ -39,6 +44,38 @@ TF_STATIC_TOPIC = "/tf_static"
 
 class BagError(FmvnetError, ValueError):
     """A bag is missing, unreadable or lacks what was asked of it; the message says which."""
+
+
+#: Longest fully qualified ROS 2 topic name: 255 characters of a DDS topic name less the 8 that
+#: rmw keeps for its prefixes (``rt/``, ``rq/``, ...) and suffixes (rmw ``RMW_TOPIC_MAX_NAME_LENGTH``).
+TOPIC_MAX_LENGTH: Final = 255 - 8
+TOPIC_NAME_RULE: Final = ("a ROS 2 topic name is '/' then '/'-separated tokens of letters, digits and '_', "
+                          "none starting with a digit, e.g. /velodyne_points")
+_TOPIC_CHARACTER = re.compile(r"[A-Za-z0-9_/]")
+
+
+def topic_name_problem(name: str) -> str | None:
+    """What is wrong with ``name`` as the fully qualified topic name a bag records (the rule of
+    rmw's ``rmw_validate_full_topic_name``, from the ROS 2 design article "Topic and Service name
+    mapping to DDS"), ending with :data:`TOPIC_NAME_RULE`; None when it is valid."""
+    if not name:
+        return f"it is empty; {TOPIC_NAME_RULE}"
+    problems = []
+    if bad := sorted({c for c in name if not _TOPIC_CHARACTER.fullmatch(c)}):
+        problems.append("it contains " + ", ".join(repr(c) for c in bad))
+    if not name.startswith("/"):
+        problems.append("it does not start with '/' (a bag records fully qualified names)")
+    if name.endswith("/"):
+        problems.append("it ends with '/'")
+    if "//" in name:
+        problems.append("it contains '//'")
+    if any(token[:1].isdigit() for token in name.split("/")):
+        problems.append("a token starts with a digit")
+    if len(name) > TOPIC_MAX_LENGTH:
+        problems.append(f"it has {len(name)} characters, more than {TOPIC_MAX_LENGTH}")
+    if not problems:
+        return None
+    return f"{', '.join(problems)}; {TOPIC_NAME_RULE}"
 
 
 @lru_cache(maxsize=1)
@@ -213,6 +250,9 @@ class BagWriter:
 
     def _connection(self, topic: str, msgtype: str, latched: bool = False):
         if topic not in self._connections:
+            problem = topic_name_problem(topic)
+            if problem is not None:
+                raise BagError(f"topic {topic!r}: {problem}")
             self._connections[topic] = self._writer.add_connection(
                 topic,
                 msgtype,
@@ -244,8 +284,10 @@ def open_bag_writer(out: str | Path, storage: str = "mcap") -> Iterator[BagWrite
     """A :class:`BagWriter` for a new bag at ``out``, which appears only if the block succeeds.
 
     The bag is written as ``<out>.partial/<name>/`` and renamed to ``out`` after its
-    ``metadata.yaml`` is complete; on any exception (KeyboardInterrupt included) the partial
-    folder is deleted and the exception propagates. ``out`` must not exist.
+    ``metadata.yaml`` is complete; on any exception (KeyboardInterrupt and
+    :class:`~fmvnet_core.interrupts.Interrupted` included) the partial folder is deleted, with
+    signals held until it is gone, and the exception propagates. ``out`` must not exist; an
+    :class:`~fmvnet_core.errors.OutputError` when its folder cannot be made there.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -255,27 +297,32 @@ def open_bag_writer(out: str | Path, storage: str = "mcap") -> Iterator[BagWrite
     if out.exists():
         raise BagError(f"{out} exists already; remove it or choose another output path")
     partial = out.with_name(out.name + ".partial")
-    if partial.exists():
-        shutil.rmtree(partial)  # left by a process that was killed outright (SIGKILL)
-    partial.mkdir(parents=True)
-    writer = Writer(
-        partial / out.name,
-        version=METADATA_VERSION,
-        storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
-    )
-    # A non-empty custom_data map: an empty one is written as ``custom_data: null``, which
-    # yaml-cpp may refuse to read as the map rosbag2 expects.
-    writer.set_custom_data("fmvnet.writer", "fmvnet_core.bags")
     try:
+        if partial.exists():
+            shutil.rmtree(partial)  # left by a process that was killed outright (SIGKILL)
+        partial.mkdir(parents=True)
+    except OSError as err:
+        raise output_error(out, err, "the bag") from err
+    writer = None
+    try:
+        writer = Writer(
+            partial / out.name,
+            version=METADATA_VERSION,
+            storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
+        )
+        # A non-empty custom_data map: an empty one is written as ``custom_data: null``, which
+        # yaml-cpp may refuse to read as the map rosbag2 expects.
+        writer.set_custom_data("fmvnet.writer", "fmvnet_core.bags")
         writer.open()
         yield BagWriter(writer)
         writer.close()
         (partial / out.name).rename(out)
         partial.rmdir()
     except BaseException:
-        if writer.storage is not None:
-            writer.abort()
-        shutil.rmtree(partial, ignore_errors=True)
+        with uninterrupted():
+            if writer is not None and writer.storage is not None:
+                writer.abort()
+            shutil.rmtree(partial, ignore_errors=True)
         raise
 
 
@@ -290,13 +337,24 @@ class BagCloud:
     cloud: np.ndarray  # structured (N,) array, fields as in the message
 
 
+@contextmanager
 def _reader(bag: str | Path):
-    from rosbags.highlevel import AnyReader
+    """An open ``rosbags`` AnyReader of ``bag``; what it raises about the bag, on opening or
+    while reading messages, becomes a one-line :class:`BagError`."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
 
     bag = Path(bag)
     if not (bag / "metadata.yaml").is_file():
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
-    return AnyReader([bag], default_typestore=typestore())
+    try:
+        with AnyReader([bag], default_typestore=typestore()) as reader:
+            yield reader
+    except (AnyReaderError, ReaderError) as err:
+        # rosbags quotes YAML parser errors over several lines; the first says what and where.
+        reason = str(err).strip().splitlines()[0].rstrip(":.") if str(err).strip() else type(err).__name__
+        raise BagError(f"{bag}: cannot read the bag: {reason}; it is damaged or incomplete: "
+                       "copy or record it again") from err
 
 
 def bag_topics(bag: str | Path) -> dict[str, tuple[str, int]]:

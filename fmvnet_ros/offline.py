@@ -16,6 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import yaml
 
@@ -139,28 +140,36 @@ def input_topic(bag: Path, topic: str | None) -> str:
 
 
 def replay_offline(bag: Path, out: Path, model: Path, values: dict, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
+    """Label every cloud of ``bag``'s input topic as the node would and write ``out``: the bag's
+    messages plus the labelled clouds. ``out`` is opened before the first cloud is labelled, so
+    an output path that cannot be written fails at once, and an interrupted replay leaves
+    nothing (:func:`fmvnet_core.bags.open_bag_writer`)."""
     topic = input_topic(bag, topic)
     labeller = OfflineLabeller(model, values)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     summary = ReplaySummary(mode="offline", published=len(clouds), received=0, out=str(out))
-    progress = Progress(len(clouds), f"replay {bag.name}")
-    labelled: list[bags.RawMessage] = []
-    for message in clouds:
-        msg = bags.deserialize(message.data, message.msgtype)
-        try:
-            out_msg, timings = labeller.label(msg)
-        except ScanRejected as err:
-            summary.rejected[err.kind] = summary.rejected.get(err.kind, 0) + 1
-            print(f"skipped cloud at {message.log_time_ns} ns: [{err.kind}] {err}", file=sys.stderr)
-        else:
-            data = bags.typestore().serialize_cdr(out_msg, bags.CLOUD_TYPE)
-            labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, message.log_time_ns, bytes(data)))
-            summary.received += 1
-            for stage, value in timings.items():
-                summary.stage_ms.setdefault(stage, []).append(value)
-        progress.update(summary.received + sum(summary.rejected.values()))
-    bags.write_raw_bag(out, sorted(messages + labelled, key=lambda m: m.log_time_ns), storage)
+
+    def with_labels() -> Iterator[bags.RawMessage]:
+        progress = Progress(len(clouds), f"replay {bag.name}")
+        labelled: list[bags.RawMessage] = []
+        for message in clouds:
+            msg = bags.deserialize(message.data, message.msgtype)
+            try:
+                out_msg, timings = labeller.label(msg)
+            except ScanRejected as err:
+                summary.rejected[err.kind] = summary.rejected.get(err.kind, 0) + 1
+                print(f"skipped cloud at {message.log_time_ns} ns: [{err.kind}] {err}", file=sys.stderr)
+            else:
+                data = bags.typestore().serialize_cdr(out_msg, bags.CLOUD_TYPE)
+                labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, message.log_time_ns, bytes(data)))
+                summary.received += 1
+                for stage, value in timings.items():
+                    summary.stage_ms.setdefault(stage, []).append(value)
+            progress.update(summary.received + sum(summary.rejected.values()))
+        yield from sorted(messages + labelled, key=lambda m: m.log_time_ns)
+
+    bags.write_raw_bag(out, with_labels(), storage)
     return summary
 
 

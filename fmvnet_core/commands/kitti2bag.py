@@ -10,7 +10,8 @@ Unlike the usual KITTI converters, the clouds carry what ring-based methods need
 * ``label`` uint16, the raw SemanticKITTI class (low 16 bits of the .label file), when labels exist.
 
 Stamps are ``times.txt + --time-offset`` (default :data:`fmvnet_core.bags.DEFAULT_EPOCH_S`,
-2011-10-03T00:00:00Z, so stamps are not in 1970); ``/tf`` carries ``world -> FRAME`` from
+2011-10-03T00:00:00Z, so stamps are not in 1970); a sequence without ``times.txt`` is stamped
+``scan number x the sensor's scan period + --time-offset``, and the command says so. ``/tf`` carries ``world -> FRAME`` from
 ``poses.txt`` through ``Tr`` and ``/tf_static`` ``FRAME -> camera`` (cam0, from ``Tr``).
 """
 
@@ -24,11 +25,11 @@ from typing import Iterable
 import numpy as np
 
 from ..bag_scans import kitti_scans, nuscenes_scan
-from ..bags import DEFAULT_EPOCH_S, STORAGES, BagScan, write_scan_bag
+from ..bags import DEFAULT_EPOCH_S, STORAGES, BagScan, topic_name_problem, write_scan_bag
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..progress import Progress
-from ..errors import DataError, FmvnetError
+from ..errors import DataError, UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,10 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def convert(args: argparse.Namespace) -> int:
-    """Write the bag; returns the number of clouds. Raises DataError / BagError on bad input."""
+    """Write the bag; returns the number of clouds. Raises DataError / BagError on bad input,
+    OutputError when OUT cannot be written."""
+    problem = topic_name_problem(args.topic)
+    if problem is not None:
+        raise DataError(f"--topic {args.topic!r} is not a valid topic name: {problem}")
     if args.nuscenes:
         if args.skew or args.scans:
-            raise DataError("--skew and --scans apply to KITTI sequences, not to a nuScenes sweep")
+            raise UsageError("--skew and --scans apply to KITTI sequences, not to a nuScenes sweep")
         sensor = dataset_config("nuscenes").sensor
         scans: Iterable[BagScan] = [nuscenes_scan(args.source, sensor, args.time_offset)]
         static: list = []
@@ -56,6 +61,9 @@ def convert(args: argparse.Namespace) -> int:
         sequence = SemanticKittiSequence(args.source, args.scans)
         sensor = dataset_config(sequence.dataset).sensor
         scans = kitti_scans(sequence, sensor, args.time_offset, args.skew)
+        if sequence.times is None:
+            print(f"fmvnet kitti2bag: {sequence.path} has no times.txt: stamping scan N at N x {sensor.scan_period_s:g} s "
+                  f"(the {sensor.name} scan period) + --time-offset", file=sys.stderr)
         calib = sequence.calib
         # Tr maps velodyne coordinates to cam0 coordinates, so cam0's pose in the LiDAR frame is Tr^-1.
         static = [(np.linalg.inv(calib["Tr"]), args.frame, "camera")] if calib is not None else []
@@ -73,10 +81,6 @@ def convert(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        count = convert(args)
-    except FmvnetError as err:
-        print(f"fmvnet kitti2bag: {err}", file=sys.stderr)
-        return 1
+    count = convert(args)
     print(f"wrote {count} clouds to {args.out} ({args.storage})")
     return 0
