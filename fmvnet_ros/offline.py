@@ -141,16 +141,16 @@ def input_topic(bag: Path, topic: str | None) -> str:
 
 def replay_offline(bag: Path, out: Path, model: Path, values: dict, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
     """Label every cloud of ``bag``'s input topic as the node would and write ``out``: the bag's
-    messages plus the labelled clouds. ``out`` is opened before the first cloud is labelled, so
-    an output path that cannot be written fails at once, and an interrupted replay leaves
-    nothing (:func:`fmvnet_core.bags.open_bag_writer`)."""
+    messages plus the labelled clouds. ``out`` is opened before the model is loaded, so an
+    output path that cannot be written fails at once, and an interrupted replay leaves nothing
+    (:func:`fmvnet_core.bags.open_bag_writer`)."""
     topic = input_topic(bag, topic)
-    labeller = OfflineLabeller(model, values)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     summary = ReplaySummary(mode="offline", published=len(clouds), received=0, out=str(out))
 
     def with_labels() -> Iterator[bags.RawMessage]:
+        labeller = OfflineLabeller(model, values)
         progress = Progress(len(clouds), f"replay {bag.name}")
         labelled: list[bags.RawMessage] = []
         for message in clouds:

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,8 @@ from fmvnet_core.bags import DEFAULT_EPOCH_S, TOPIC_NAME_RULE, read_clouds, stam
 from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import OutputError
 from fmvnet_core.images import write_png
+from fmvnet_core.interrupts import uninterrupted
+from fmvnet_ros import cli
 from fmvnet_ros.cli import main as fmvnet
 
 REPO = Path(__file__).resolve().parent.parent
@@ -202,3 +205,53 @@ def test_a_killed_writer_is_cleaned_up_by_the_next(kitti_sequence, tmp_path, cap
     assert fmvnet(["kitti2bag", str(kitti_sequence), str(tmp_path / "bag"), "--scans", "0-0"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
     assert len(list(read_clouds(tmp_path / "bag"))) == 1
+
+
+def _command_module(monkeypatch, run) -> None:
+    """A subcommand ``fmvnet probe`` whose ``run`` is ``run``, for the error path itself."""
+    module = types.ModuleType("probe_command")
+    module.add_arguments = lambda parser: None  # type: ignore[attr-defined]
+    module.run = lambda args: run()  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "probe_command", module)
+    monkeypatch.setitem(cli.COMMANDS, "probe", ("probe_command", "probe"))
+
+
+def test_unexpected_errors_keep_their_traceback(monkeypatch):
+    def bug():
+        raise RuntimeError("a bug")
+
+    _command_module(monkeypatch, bug)
+    with pytest.raises(RuntimeError, match="a bug"):
+        fmvnet(["probe"])
+
+    def socket_trouble():
+        raise OSError("no file named")  # an OSError about no file is not an expected one
+
+    _command_module(monkeypatch, socket_trouble)
+    with pytest.raises(OSError, match="no file named"):
+        fmvnet(["probe"])
+
+
+def test_an_os_error_about_a_file_is_one_line(monkeypatch, tmp_path, capsys):
+    _command_module(monkeypatch, lambda: open(tmp_path / "missing.txt").read())
+    assert fmvnet(["probe"]) == 1
+    assert _err(capsys) == (f"fmvnet probe: error: {tmp_path / 'missing.txt'}: No such file or directory; "
+                            "check the path and its permissions\n")
+
+
+def test_a_signal_waits_for_an_uninterrupted_step(monkeypatch, capsys):
+    steps = []
+
+    def work():
+        with uninterrupted():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler would have run here
+            steps.append("finished")
+        steps.append("after")  # never: the held signal is raised as the block ends
+
+    _command_module(monkeypatch, work)
+    before = signal.getsignal(signal.SIGTERM)
+    assert fmvnet(["probe"]) == 143
+    assert steps == ["finished"]
+    assert _err(capsys) == "fmvnet probe: interrupted (SIGTERM)\n"
+    assert signal.getsignal(signal.SIGTERM) == before  # the command's handler is gone
