@@ -250,9 +250,6 @@ class BagWriter:
 
     def _connection(self, topic: str, msgtype: str, latched: bool = False):
         if topic not in self._connections:
-            problem = topic_name_problem(topic)
-            if problem is not None:
-                raise BagError(f"topic {topic!r}: {problem}")
             self._connections[topic] = self._writer.add_connection(
                 topic,
                 msgtype,
@@ -488,8 +485,12 @@ def write_scan_bag(
     parent, parent, child) go once on ``/tf_static`` (latched QoS) at the first stamp.
     ``on_scan(count)`` is called after each scan with the number of scans written so far
     (progress reporting). The bag appears at
-    ``out`` only when every scan was written (:func:`open_bag_writer`).
+    ``out`` only when every scan was written (:func:`open_bag_writer`); a :class:`BagError` before
+    anything is written when ``topic`` is not a valid topic name (:func:`topic_name_problem`).
     """
+    problem = topic_name_problem(topic)
+    if problem is not None:
+        raise BagError(f"topic {topic!r}: {problem}")
     count = 0
     with open_bag_writer(out, storage) as writer:
         for scan in scans:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import signal
 import sys
 
@@ -49,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def os_error_message(err: OSError) -> str:
     """One line for an ``OSError`` about a file: the file, the system's reason, what to check."""
-    return f"{os.fsdecode(err.filename)}: {err.strerror or err}; check the path and its permissions"
+    return f"{err.filename}: {err.strerror or err}; check the path and its permissions"
 
 
 def run_command(name: str, argv: list[str]) -> int:

@@ -17,7 +17,15 @@ import pytest
 
 from bag_helpers import tiny_scan_bag
 from fmvnet_core import outputs
-from fmvnet_core.bags import DEFAULT_EPOCH_S, TOPIC_NAME_RULE, read_clouds, stamp_to_ns, topic_name_problem
+from fmvnet_core.bags import (
+    DEFAULT_EPOCH_S,
+    TOPIC_NAME_RULE,
+    BagError,
+    read_clouds,
+    stamp_to_ns,
+    topic_name_problem,
+    write_scan_bag,
+)
 from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import OutputError
 from fmvnet_core.images import write_png
@@ -255,3 +263,9 @@ def test_a_signal_waits_for_an_uninterrupted_step(monkeypatch, capsys):
     assert steps == ["finished"]
     assert _err(capsys) == "fmvnet probe: interrupted (SIGTERM)\n"
     assert signal.getsignal(signal.SIGTERM) == before  # the command's handler is gone
+
+
+def test_the_bag_writer_refuses_an_invalid_topic_before_writing(tmp_path):
+    with pytest.raises(BagError, match=r"^topic 'points': it does not start with '/'"):
+        write_scan_bag(tmp_path / "bag", [], topic="points")
+    assert list(tmp_path.iterdir()) == []
