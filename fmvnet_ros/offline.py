@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import yaml
 
@@ -47,8 +48,13 @@ def node_parameters(path: Path | None = None, overrides: dict | None = None,
     values: dict[str, object] = {}
     file = params_file(path)
     if file.is_file():
-        data = yaml.safe_load(file.read_text()) or {}
-        section = data.get(NODE_NAME, data.get("/**", {})).get("ros__parameters", {})
+        try:
+            data = yaml.safe_load(file.read_text()) or {}
+            section = data.get(NODE_NAME, data.get("/**", {})).get("ros__parameters", {})
+        except (yaml.YAMLError, AttributeError) as err:  # AttributeError: not the mapping a ROS parameter file is
+            raise DataError(
+                f"{file}: not a ROS 2 parameter file ({NODE_NAME}: ros__parameters: NAME: VALUE): {err}"
+            ) from err
 
         def flatten(prefix: str, tree: dict) -> None:
             for key, value in tree.items():
@@ -143,28 +149,36 @@ def input_topic(bag: Path, topic: str | None) -> str:
 
 
 def replay_offline(bag: Path, out: Path, model: Path, settings: NodeSettings, topic: str | None = None, storage: str = "mcap") -> ReplaySummary:
+    """Label every cloud of ``bag``'s input topic as the node would and write ``out``: the bag's
+    messages plus the labelled clouds. ``out`` is opened before the model is loaded, so an
+    output path that cannot be written fails at once, and an interrupted replay leaves nothing
+    (:func:`fmvnet_core.bags.open_bag_writer`)."""
     topic = input_topic(bag, topic)
-    labeller = OfflineLabeller(model, settings)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]
     summary = ReplaySummary(mode="offline", published=len(clouds), received=0, out=str(out))
-    progress = Progress(len(clouds), f"replay {bag.name}")
-    labelled: list[bags.RawMessage] = []
-    for message in clouds:
-        msg = bags.deserialize(message.data, message.msgtype)
-        try:
-            out_msg, timings = labeller.label(msg)
-        except ScanRejected as err:
-            summary.rejected[err.kind] = summary.rejected.get(err.kind, 0) + 1
-            print(f"skipped cloud at {message.log_time_ns} ns: [{err.kind}] {err}", file=sys.stderr)
-        else:
-            data = bags.typestore().serialize_cdr(out_msg, bags.CLOUD_TYPE)
-            labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, message.log_time_ns, bytes(data)))
-            summary.received += 1
-            for stage, value in timings.items():
-                summary.stage_ms.setdefault(stage, []).append(value)
-        progress.update(summary.received + sum(summary.rejected.values()))
-    bags.write_raw_bag(out, sorted(messages + labelled, key=lambda m: m.log_time_ns), storage)
+
+    def with_labels() -> Iterator[bags.RawMessage]:
+        labeller = OfflineLabeller(model, settings)
+        progress = Progress(len(clouds), f"replay {bag.name}")
+        labelled: list[bags.RawMessage] = []
+        for message in clouds:
+            msg = bags.deserialize(message.data, message.msgtype)
+            try:
+                out_msg, timings = labeller.label(msg)
+            except ScanRejected as err:
+                summary.rejected[err.kind] = summary.rejected.get(err.kind, 0) + 1
+                print(f"skipped cloud at {message.log_time_ns} ns: [{err.kind}] {err}", file=sys.stderr)
+            else:
+                data = bags.typestore().serialize_cdr(out_msg, bags.CLOUD_TYPE)
+                labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, message.log_time_ns, bytes(data)))
+                summary.received += 1
+                for stage, value in timings.items():
+                    summary.stage_ms.setdefault(stage, []).append(value)
+            progress.update(summary.received + sum(summary.rejected.values()))
+        yield from sorted(messages + labelled, key=lambda m: m.log_time_ns)
+
+    bags.write_raw_bag(out, with_labels(), storage)
     return summary
 
 

@@ -73,3 +73,13 @@ def test_offline_replay_validates_parameters_with_the_node_code(tmp_path):
     assert run.returncode == 1, run.stderr
     assert "parameter threads: -3 is outside [0, 256]" in run.stderr and "model_path" not in run.stderr
     assert "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("text", ["fmvnet_node: [1, 2", "just a string", "fmvnet_node: 3"])
+def test_a_garbage_parameter_file_is_one_error_naming_it(tmp_path, text):
+    from fmvnet_core.errors import DataError
+
+    file = tmp_path / "params.yaml"
+    file.write_text(text)
+    with pytest.raises(DataError, match=f"{file}: not a ROS 2 parameter file"):
+        node_parameters(file)
