@@ -75,9 +75,30 @@ class SweepConvention:
     reference_fraction: float
 
 
+#: How a driver numbers rings (config/drivers.yaml ``ring_numbering``).
+RING_NUMBERINGS = ("top_first", "bottom_first", "laser_id")
+#: The intensity types drivers publish (config/drivers.yaml ``intensity_dtype``).
+INTENSITY_DTYPES = ("uint8", "uint16", "float32")
+#: What drivers do with a ray that returned nothing (config/drivers.yaml ``missing_returns``).
+MISSING_RETURNS = ("nan", "dropped", "zeros")
+
+
+def _require(ok: bool, where: str, key: str, what: str, value: object) -> None:
+    if not ok:
+        raise ConfigError(f"{where}: {key} must be {what}, got {value!r}")
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class SensorProfile:
-    """Range-image geometry of one LiDAR model."""
+    """Range-image geometry of one LiDAR model, its beams and the drivers that publish it."""
 
     name: str
     num_rings: int
@@ -88,12 +109,66 @@ class SensorProfile:
     scan_period_s: float
     #: beam elevations as blocks of evenly spaced values (first, last, count), highest first
     beam_blocks_deg: tuple[tuple[float, float, int], ...] | None = None
+    #: one elevation per laser, in laser-id order (the sensor's calibration table)
+    laser_elevations_deg: tuple[float, ...] | None = None
+    #: names in config/drivers.yaml, the vendor's driver first
+    drivers: tuple[str, ...] = ()
 
-    def beam_elevations_deg(self) -> np.ndarray | None:
-        """(num_rings,) beam elevations, highest first, from ``beam_blocks_deg`` (None without it)."""
-        if self.beam_blocks_deg is None:
-            return None
-        return np.concatenate([np.linspace(first, last, int(count)) for first, last, count in self.beam_blocks_deg])
+    def __post_init__(self) -> None:
+        where = f"sensor {self.name!r}"
+        for key in ("num_rings", "width", "max_ring_points"):
+            value = getattr(self, key)
+            _require(_is_int(value) and value >= 1, where, key, "an integer >= 1", value)
+        for key in ("fov_up_deg", "fov_down_deg", "scan_period_s"):
+            _require(_is_number(getattr(self, key)), where, key, "a number", getattr(self, key))
+        _require(self.scan_period_s > 0, where, "scan_period_s", "positive", self.scan_period_s)
+        _require(self.fov_up_deg > self.fov_down_deg, where, "fov_up_deg",
+                 f"above fov_down_deg {self.fov_down_deg}", self.fov_up_deg)
+
+    def beam_elevations_deg(self) -> np.ndarray:
+        """(beams,) beam elevations, highest first: the laser table sorted, else the blocks,
+        else ``num_rings`` beams evenly spread over the vertical FOV."""
+        if self.laser_elevations_deg is not None:
+            return np.sort(np.asarray(self.laser_elevations_deg, dtype=np.float64))[::-1]
+        if self.beam_blocks_deg is not None:
+            return np.concatenate([np.linspace(first, last, int(count)) for first, last, count in self.beam_blocks_deg])
+        return np.linspace(self.fov_up_deg, self.fov_down_deg, self.num_rings)
+
+    def laser_rows(self) -> np.ndarray:
+        """(beams,) int64 beam row (0 = highest) of each laser id; without a laser table the
+        lasers are numbered from the top, so laser id = row."""
+        if self.laser_elevations_deg is None:
+            return np.arange(len(self.beam_elevations_deg()))
+        rows = np.empty(len(self.laser_elevations_deg), dtype=np.int64)
+        rows[np.argsort(-np.asarray(self.laser_elevations_deg), kind="stable")] = np.arange(rows.size)
+        return rows
+
+
+@dataclass(frozen=True)
+class DriverFacts:
+    """How one ROS 2 driver lays out the clouds it publishes (config/drivers.yaml)."""
+
+    name: str
+    package: str
+    layout: str
+    ring_field: str
+    ring_numbering: str
+    intensity_dtype: str
+    intensity_max: float
+    organized: bool
+    missing_returns: str
+
+    def __post_init__(self) -> None:
+        where = f"driver {self.name!r}"
+        for key in ("package", "layout", "ring_field"):
+            _require(isinstance(getattr(self, key), str) and bool(getattr(self, key)), where, key,
+                     "a non-empty string", getattr(self, key))
+        for key, choices in (("ring_numbering", RING_NUMBERINGS), ("intensity_dtype", INTENSITY_DTYPES),
+                             ("missing_returns", MISSING_RETURNS)):
+            _require(getattr(self, key) in choices, where, key, f"one of {', '.join(choices)}", getattr(self, key))
+        _require(_is_number(self.intensity_max) and self.intensity_max > 0, where, "intensity_max",
+                 "a positive number", self.intensity_max)
+        _require(isinstance(self.organized, bool), where, "organized", "true or false", self.organized)
 
 
 @dataclass(frozen=True)
@@ -159,17 +234,78 @@ class DatasetConfig:
 
 
 @lru_cache(maxsize=None)
+def driver_facts() -> dict[str, DriverFacts]:
+    """Every driver in config/drivers.yaml, by name."""
+    path = config_dir() / "drivers.yaml"
+    drivers = {}
+    for name, fields in _load_yaml(path).items():
+        if not isinstance(fields, dict):
+            raise ConfigError(f"{path}: driver {name!r}: expected a mapping of its facts, got {fields!r}")
+        try:
+            drivers[name] = DriverFacts(name=name, **fields)
+        except TypeError as err:
+            raise ConfigError(f"{path}: driver {name!r}: {err}") from err
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from err
+    return drivers
+
+
+def driver(name: str) -> DriverFacts:
+    drivers = driver_facts()
+    if name not in drivers:
+        raise ConfigError(f"unknown driver {name!r}; known (config/drivers.yaml): {', '.join(sorted(drivers))}")
+    return drivers[name]
+
+
+def _sensor_profile(name: str, fields: dict) -> SensorProfile:
+    """One profile from its mapping, the beam table and drivers checked against the rest."""
+    fields = dict(fields)
+    if "beam_blocks_deg" in fields:
+        fields["beam_blocks_deg"] = tuple(tuple(block) for block in fields["beam_blocks_deg"])
+    if "laser_elevations_deg" in fields:
+        fields["laser_elevations_deg"] = tuple(float(e) for e in fields["laser_elevations_deg"])
+    fields["drivers"] = tuple(fields.get("drivers", ()))
+    profile = SensorProfile(name=name, **fields)
+    where = f"sensor {name!r}"
+    if profile.laser_elevations_deg is not None and profile.beam_blocks_deg is not None:
+        raise ConfigError(f"{where}: give laser_elevations_deg or beam_blocks_deg, not both")
+    beams = len(profile.beam_elevations_deg())
+    if beams != profile.num_rings:
+        key = "laser_elevations_deg" if profile.laser_elevations_deg is not None else "beam_blocks_deg"
+        raise ConfigError(f"{where}: {key} gives {beams} beams but num_rings is {profile.num_rings}")
+    known = driver_facts()
+    unknown = [d for d in profile.drivers if d not in known]
+    if unknown:
+        raise ConfigError(f"{where}: drivers {unknown} are not in config/drivers.yaml (known: {', '.join(sorted(known))})")
+    return profile
+
+
+@lru_cache(maxsize=None)
 def sensor_profiles() -> dict[str, SensorProfile]:
+    """Every profile in config/sensors.yaml by name, aliases included (they map to the profile
+    they name); keys starting with ``_`` hold shared values, not profiles."""
     path = config_dir() / "sensors.yaml"
     data = _load_yaml(path)
-    profiles = {}
+    profiles: dict[str, SensorProfile] = {}
+    aliases = {}
     for name, fields in data.items():
+        if name.startswith("_"):
+            continue
+        if isinstance(fields, str):
+            aliases[name] = fields
+            continue
+        if not isinstance(fields, dict):
+            raise ConfigError(f"{path}: sensor {name!r}: expected a mapping or the name of another sensor, got {fields!r}")
         try:
-            if "beam_blocks_deg" in fields:
-                fields = {**fields, "beam_blocks_deg": tuple(tuple(block) for block in fields["beam_blocks_deg"])}
-            profiles[name] = SensorProfile(name=name, **fields)
+            profiles[name] = _sensor_profile(name, fields)
         except TypeError as err:
             raise ConfigError(f"{path}: sensor {name!r}: {err}") from err
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from err
+    for alias, target in aliases.items():
+        if target not in profiles:
+            raise ConfigError(f"{path}: sensor {alias!r} is an alias of {target!r}, which is not a profile")
+        profiles[alias] = profiles[target]
     return profiles
 
 
