@@ -1,4 +1,5 @@
-"""A seeded LiDAR simulator: an HDL-64E S2 driving through a procedural street.
+"""A seeded LiDAR simulator: an HDL-64E S2 (or any profile in config/sensors.yaml) driving
+through a procedural street.
 
 It produces what SemanticKITTI cannot: the *raw* (skewed) scan, its exact deskewed twin, the
 true per-point firing times and ring indices, LiDAR-frame poses and per-point SemanticKITTI
@@ -14,11 +15,11 @@ tree crowns and bushes ellipsoids. Every ray is intersected analytically with th
 with the primitives inside its azimuth window (vectorised over rays; the only loop is over
 primitives).
 
-Sensor: the 64 beams of the HDL-64E S2 nominal layout (``beam_blocks_deg`` in
+Sensor: by default the 64 beams of the HDL-64E S2 nominal layout (``beam_blocks_deg`` in
 config/sensors.yaml: +2.0 .. -8.33 deg in 1/3 deg steps, -8.83 .. -24.8 deg in ~0.515 deg
-steps); ``firings_per_ring`` firings per
-sweep, clockwise from the back, with a random phase per sweep; range noise, range-dependent
-dropouts, a minimum and maximum range; remission per material plus noise.
+steps), :meth:`SensorModel.from_profile` any other profile's beams; ``firings_per_ring``
+firings per sweep, clockwise from the back, with a random phase per sweep; range noise,
+range-dependent dropouts, a minimum and maximum range; remission per material plus noise.
 
 Time convention: that of SemanticKITTI as established in :mod:`fmvnet_core.skew`
 (:data:`~fmvnet_core.skew.KITTI_SWEEP`): the sweep starts behind the car, turns clockwise and
@@ -34,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from .config import ConfigError, dataset_config, sensor_profile
+from .config import ConfigError, SensorProfile, dataset_config, sensor_profile
 from .skew import KITTI_SWEEP
 
 #: SemanticKITTI class of each material and its mean remission.
@@ -60,10 +61,7 @@ _MATERIAL_CODE = {name: i for i, name in enumerate(MATERIALS)}
 def hdl64e_s2_elevations_deg() -> np.ndarray:
     """(64,) nominal HDL-64E S2 beam elevations, highest first (ring 0 = +2 deg): the
     ``beam_blocks_deg`` of ``hdl64e`` in config/sensors.yaml."""
-    elevations = sensor_profile("hdl64e").beam_elevations_deg()
-    if elevations is None:
-        raise ConfigError("config/sensors.yaml: hdl64e has no beam_blocks_deg (the simulator's beams)")
-    return elevations
+    return sensor_profile("hdl64e").beam_elevations_deg()
 
 
 @dataclass(frozen=True)
@@ -81,6 +79,16 @@ class SensorModel:
     remission_noise: float = 0.04
     scan_period_s: float = field(default_factory=lambda: sensor_profile("hdl64e").scan_period_s)
 
+    @classmethod
+    def from_profile(cls, profile: SensorProfile) -> SensorModel:
+        """The sensor of a profile: its beams (highest first), ``width`` firings per ring and its
+        scan period, mounted at the default height (KITTI's: the street is scaled for a car)."""
+        return cls(
+            elevations_deg=profile.beam_elevations_deg(),
+            firings_per_ring=profile.width,
+            scan_period_s=profile.scan_period_s,
+        )
+
 
 @dataclass(frozen=True)
 class SimulatedScan:
@@ -89,6 +97,8 @@ class SimulatedScan:
     raw_points: np.ndarray  # (N, 4) float32 x, y, z in the sensor frame at firing time, remission
     deskewed_points: np.ndarray  # (N, 4) float32 the same points in the frame of ``pose``
     ring_index: np.ndarray  # (N,) int32, 0 = highest beam
+    firing_index: np.ndarray  # (N,) int32 firing (column) of the sweep, 0 = first fired
+    firing_time: np.ndarray  # (F,) float64 seconds of each firing from the reference instant
     rel_time: np.ndarray  # (N,) float64 seconds from the reference instant (mid-sweep)
     labels_raw: np.ndarray  # (N,) uint32 SemanticKITTI raw id | instance << 16
     pose: np.ndarray  # (4, 4) LiDAR frame at the reference instant -> world
@@ -491,6 +501,8 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: _Scene, sensor: 
         raw_points=np.concatenate([raw_xyz.astype(np.float32), remission_kept], axis=1),
         deskewed_points=np.concatenate([deskewed_xyz.astype(np.float32), remission_kept], axis=1),
         ring_index=np.ascontiguousarray(ring_index),
+        firing_index=col.astype(np.int32),
+        firing_time=rel_time,
         rel_time=rel_time[col],
         labels_raw=labels[:, order][keep],
         pose=pose,
