@@ -11,6 +11,7 @@ import sys
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
+from typing import Callable, TypeVar
 
 import numpy as np
 import yaml
@@ -18,6 +19,7 @@ import yaml
 from .errors import FmvnetError
 
 CONFIG_ENV = "FMVNET_CONFIG_DIR"
+T = TypeVar("T")
 
 
 class ConfigError(FmvnetError, ValueError):
@@ -233,6 +235,22 @@ class DatasetConfig:
     sweep: SweepConvention | None = None
 
 
+def _entry(path: Path, kind: str, name: str, make: Callable[[], T]) -> T:
+    """``make()``, one entry of a config file, its errors prefixed by the file and the entry."""
+    try:
+        return make()
+    except TypeError as err:  # a key the entry does not have, or one missing
+        raise ConfigError(f"{path}: {kind} {name!r}: {err}") from err
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from err
+
+
+def _named(entries: dict[str, T], kind: str, name: str) -> T:
+    if name not in entries:
+        raise ConfigError(f"unknown {kind} {name!r}; known: {', '.join(sorted(entries))}")
+    return entries[name]
+
+
 @lru_cache(maxsize=None)
 def driver_facts() -> dict[str, DriverFacts]:
     """Every driver in config/drivers.yaml, by name."""
@@ -241,20 +259,12 @@ def driver_facts() -> dict[str, DriverFacts]:
     for name, fields in _load_yaml(path).items():
         if not isinstance(fields, dict):
             raise ConfigError(f"{path}: driver {name!r}: expected a mapping of its facts, got {fields!r}")
-        try:
-            drivers[name] = DriverFacts(name=name, **fields)
-        except TypeError as err:
-            raise ConfigError(f"{path}: driver {name!r}: {err}") from err
-        except ConfigError as err:
-            raise ConfigError(f"{path}: {err}") from err
+        drivers[name] = _entry(path, "driver", name, lambda: DriverFacts(name=name, **fields))
     return drivers
 
 
 def driver(name: str) -> DriverFacts:
-    drivers = driver_facts()
-    if name not in drivers:
-        raise ConfigError(f"unknown driver {name!r}; known (config/drivers.yaml): {', '.join(sorted(drivers))}")
-    return drivers[name]
+    return _named(driver_facts(), "driver", name)
 
 
 def _sensor_profile(name: str, fields: dict) -> SensorProfile:
@@ -296,12 +306,7 @@ def sensor_profiles() -> dict[str, SensorProfile]:
             continue
         if not isinstance(fields, dict):
             raise ConfigError(f"{path}: sensor {name!r}: expected a mapping or the name of another sensor, got {fields!r}")
-        try:
-            profiles[name] = _sensor_profile(name, fields)
-        except TypeError as err:
-            raise ConfigError(f"{path}: sensor {name!r}: {err}") from err
-        except ConfigError as err:
-            raise ConfigError(f"{path}: {err}") from err
+        profiles[name] = _entry(path, "sensor", name, lambda: _sensor_profile(name, fields))
     for alias, target in aliases.items():
         if target not in profiles:
             raise ConfigError(f"{path}: sensor {alias!r} is an alias of {target!r}, which is not a profile")
@@ -310,10 +315,7 @@ def sensor_profiles() -> dict[str, SensorProfile]:
 
 
 def sensor_profile(name: str) -> SensorProfile:
-    profiles = sensor_profiles()
-    if name not in profiles:
-        raise ConfigError(f"unknown sensor profile {name!r}; known: {', '.join(sorted(profiles))}")
-    return profiles[name]
+    return _named(sensor_profiles(), "sensor profile", name)
 
 
 def dataset_names() -> list[str]:
