@@ -43,10 +43,11 @@ nebula_velodyne:
   # (PointXYZIRCAEDT), src/nebula_velodyne/nebula_velodyne_decoders/src/decoders/vlp32_decoder.cpp
   # (channel = corrections.laser_ring, numbered by increasing elevation in
   # nebula_velodyne_common/src/velodyne_calibration_decoder.cpp; nebula's VLP-16 reference
-  # cloud in ../shared/data has channel 1 at -13 deg ... 15 at +15 deg), time_stamp in ns from
-  # the cloud's stamp.
+  # cloud in ../shared/data has channel 1 at -13 deg ... 15 at +15 deg; vlp16_decoder.cpp fills
+  # azimuth clockwise from +x and elevation with its sine), time_stamp in ns from the cloud's
+  # stamp.
   package: nebula_velodyne (Autoware)
-  layout: nebula_xyzircaedt
+  layout: nebula_velodyne_xyzircaedt
   ring_field: channel
   ring_numbering: bottom_first
   intensity_dtype: uint8
