@@ -69,7 +69,6 @@ class _Cells:
 
     xyz: np.ndarray  # (M, 3) float32, NaN or 0 where the ray returned nothing
     hit: np.ndarray  # (M,) bool
-    ring: np.ndarray  # (M,) ring value as the driver numbers it
     time_s: np.ndarray  # (M,) float64 seconds from the sweep's first firing
     stamp_s: float  # absolute time of the first firing
     intensity: np.ndarray  # (M,) in the requested dtype and scale, 0 where nothing returned
@@ -195,6 +194,20 @@ def _scaled_intensity(remission: np.ndarray, dtype: np.dtype, scale: float) -> n
     return value.astype(dtype)
 
 
+def _cell_order(layout: Layout, organised: bool, ring_of_row: np.ndarray, laser_rows: np.ndarray,
+                num_firings: int) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """(beam row, firing) of every cell of the rings x firings grid in the driver's buffer order,
+    and the organised shape: rows by ring value (Ouster), or firing by firing with the ring as
+    the column (Velodyne organised) or the lasers in laser-id order (packet order)."""
+    num_rings = len(ring_of_row)
+    row_of_ring = np.argsort(ring_of_row)
+    firings = np.arange(num_firings)
+    if layout.rings_as_rows:
+        return np.repeat(row_of_ring, num_firings), np.tile(firings, num_rings), (num_rings, num_firings)
+    per_firing = row_of_ring if organised else laser_rows
+    return np.tile(per_firing, num_firings), np.repeat(firings, num_rings), (num_firings, num_rings)
+
+
 def driver_cloud(
     scan: SimulatedScan,
     profile: SensorProfile,
@@ -227,15 +240,7 @@ def driver_cloud(
                          f"{num_rings} rings; simulate it with SensorModel.from_profile({profile.name!r})")
 
     ring_of_row = ring_values(profile, numbering)
-    row_of_ring = np.argsort(ring_of_row)
-    firings = np.arange(num_firings)
-    if layout.rings_as_rows:
-        beam_row, firing = np.repeat(row_of_ring, num_firings), np.tile(firings, num_rings)
-        shape = (num_rings, num_firings)
-    else:
-        per_firing = row_of_ring if organised else profile.laser_rows()
-        beam_row, firing = np.tile(per_firing, num_firings), np.repeat(firings, num_rings)
-        shape = (num_firings, num_rings)
+    beam_row, firing, shape = _cell_order(layout, organised, ring_of_row, profile.laser_rows(), num_firings)
     grid = np.full((num_rings, num_firings), -1, dtype=np.int64)
     grid[scan.ring_index, scan.firing_index] = np.arange(len(scan.ring_index))
     point = grid[beam_row, firing]
@@ -252,13 +257,13 @@ def driver_cloud(
     remission[hit] = scan.raw_points[point[hit], 3]
     intensity = _scaled_intensity(remission, layout.dtype["intensity"], scale)
     first = float(scan.firing_time[0])
-    cells = _Cells(xyz=xyz, hit=hit, ring=ring_of_row[beam_row], time_s=scan.firing_time[firing] - first,
+    cells = _Cells(xyz=xyz, hit=hit, time_s=scan.firing_time[firing] - first,
                    stamp_s=sequence_start_s + scan.stamp + first, intensity=intensity, remission=remission)
 
     out = np.zeros(len(point), dtype=layout.dtype)
     out["x"], out["y"], out["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     out["intensity"] = intensity
-    out[facts.ring_field] = cells.ring
+    out[facts.ring_field] = ring_of_row[beam_row]
     layout.fill(out, cells)
     return DriverCloud(points=out, height=shape[0], width=shape[1], is_dense=bool(hit.all()),
                        stamp_ns=int(round(cells.stamp_s * 1e9)), ring_field=facts.ring_field)
