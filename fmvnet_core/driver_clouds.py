@@ -168,6 +168,17 @@ def ring_values(profile: SensorProfile, numbering: str) -> np.ndarray:
     raise ValueError(f"ring_numbering must be one of {', '.join(RING_NUMBERINGS)}, got {numbering!r}")
 
 
+def ring_order(profile: SensorProfile, numbering: str) -> str:
+    """How rings numbered ``numbering`` run by elevation: ``top_first``, ``bottom_first`` or
+    ``interleaved`` (laser ids not sorted by elevation, as on the VLP-16/32C and HDL-32E)."""
+    values = ring_values(profile, numbering)
+    if (values == np.arange(profile.num_rings)).all():
+        return "top_first"
+    if (values == np.arange(profile.num_rings)[::-1]).all():
+        return "bottom_first"
+    return "interleaved"
+
+
 def _layout(facts: DriverFacts, intensity_dtype: str) -> Layout:
     """The driver's layout with its intensity field of ``intensity_dtype`` at the same offset."""
     layout = LAYOUTS.get(facts.layout)

@@ -7,7 +7,7 @@ import pytest
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.config import driver, sensor_profile, sensor_profiles
-from fmvnet_core.driver_clouds import LAYOUTS, SEQUENCE_START_S, driver_cloud, ring_values
+from fmvnet_core.driver_clouds import LAYOUTS, SEQUENCE_START_S, driver_cloud, ring_order, ring_values
 from fmvnet_core.simulator import SensorModel, SimulatedScan, simulate_sequence
 
 F32, U8, U16, U32, F64 = pc.FLOAT32, pc.UINT8, pc.UINT16, pc.UINT32, pc.FLOAT64
@@ -143,6 +143,7 @@ def test_ring_numbering(numbering):
                 "laser_id": np.asarray(profile.laser_elevations_deg)}[numbering]
     np.testing.assert_allclose(medians, expected, atol=1e-3)
     assert sorted(ring_values(profile, numbering)) == list(range(32))
+    assert ring_order(profile, numbering) == {"laser_id": "interleaved"}.get(numbering, numbering)
 
 
 def test_drivers_number_rings_as_their_sources_say():
@@ -157,6 +158,8 @@ def test_drivers_number_rings_as_their_sources_say():
         elevation, ring = elevation_deg(points), points[cloud.ring_field]
         medians = np.array([np.median(elevation[ring == r]) for r in np.unique(ring)])
         assert ((np.diff(medians) < 0) if top_first else (np.diff(medians) > 0)).all(), (name, driver_name)
+        numbering = driver(driver_name).ring_numbering
+        assert ring_order(sensor_profile(name), numbering) == ("top_first" if top_first else "bottom_first")
 
 
 @pytest.mark.parametrize("dtype, scale", [("uint8", 255.0), ("uint16", 65535.0), ("float32", 1.0)])
