@@ -187,6 +187,7 @@ def test_intensity_that_does_not_fit_the_layout_is_refused():
 def test_every_profile_produces_a_cloud_from_each_of_its_drivers():
     for name, profile in sensor_profiles().items():
         scan = simulated(name)
+        expected = np.sort(np.ascontiguousarray(scan.raw_points[:, :3]).view("V12").ravel())  # the points as a set
         for driver_name in profile.drivers:
             for organised in (False, True):
                 cloud = driver_cloud(scan, profile, driver_name, organized=organised)
@@ -196,5 +197,5 @@ def test_every_profile_produces_a_cloud_from_each_of_its_drivers():
                 assert returned.sum() == len(scan.raw_points), (name, driver_name)
                 rings = points[driver(driver_name).ring_field]
                 assert rings.max() < profile.num_rings
-                xyz = np.stack([points[k][returned] for k in "xyz"], axis=1)
-                np.testing.assert_array_equal(np.unique(xyz, axis=0), np.unique(scan.raw_points[:, :3], axis=0))
+                xyz = np.ascontiguousarray(np.stack([points[k][returned] for k in "xyz"], axis=1))
+                np.testing.assert_array_equal(np.sort(xyz.view("V12").ravel()), expected)
