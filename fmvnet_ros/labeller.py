@@ -312,12 +312,15 @@ class ScanLabeller:
         if scan.ring_index is None or scan.ring_index.size == 0:
             return
         height = self.pipeline.config.height
-        rings = rows if rows > 1 else int(scan.ring_index.max()) + 1
+        rings = rows if scan.ring_source == "row" else int(scan.ring_index.max()) + 1
         if rings == height:
             return
-        how = f"{rows} rows" if rows > 1 else f"'{self.settings.ring_field}' values 0..{rings - 1}"
-        if scan.ring_source == "rig":
-            how = f"{rings} rings found by RIG"
+        # Beams into an open sky return nothing, so with the top beam numbered last the highest
+        # ring value seen falls short of the sensor's; a quarter of them empty is allowed.
+        if scan.ring_source == "field" and 4 * rings >= 3 * height:
+            return
+        how = {"row": f"{rows} rows", "rig": "found by RIG"}.get(
+            scan.ring_source, f"'{self.settings.ring_field}' values 0..{rings - 1}")
         matching = [name for name, profile in sensor_profiles().items() if profile.num_rings == rings]
         raise ScanRejected(
             "ring_count",
