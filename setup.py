@@ -29,7 +29,7 @@ setup(
     # Linux and Windows only) runs Fast FMVNet several times faster than ONNX Runtime's own CPU
     # kernels (bf16 on CPUs that have it), so it comes by default where it exists.
     install_requires=[
-        "numpy", "numba", "onnxruntime>=1.23", "pyyaml", "mcap", "mcap-ros2-support", "rosbags",
+        "numpy", "numba", "onnxruntime>=1.23", "pyyaml", "mcap", "mcap-ros2-support", "rosbags>=0.11",
         # tqdm (progress bars) and Pillow (PNG images) for the commands; the node imports neither.
         "tqdm", "Pillow",
         "onnxruntime-ep-openvino; platform_machine == 'x86_64' and sys_platform == 'linux'",

@@ -21,8 +21,8 @@ fmvnet_node:
     # Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default. Range: 0 ..
     # 256.
     threads: 0
-    # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os128, pandora40); empty
-    # = the sensor of the model's training data.
+    # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os0-32 ... os2-128,
+    # pandar-xt32, pandar-qt64, pandora40); empty = the sensor the model was trained for.
     sensor_profile: ""
     # Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the model's
     # training sensor). With scan unfolding (SU++) it must equal the model's height. Range: 0 .. 1024.

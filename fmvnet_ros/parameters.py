@@ -62,8 +62,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "sensor_profile",
         "",
-        "Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os128, pandora40); "
-        "empty = the sensor of the model's training data.",
+        "Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os0-32 ... os2-128, "
+        "pandar-xt32, pandar-qt64, pandora40); empty = the sensor the model was trained for.",
     ),
     ParameterSpec(
         "num_rings",
