@@ -6,12 +6,15 @@
   its stderr captured to a file, stopped with SIGINT;
 - :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
   collects what it publishes;
-- :func:`wait_until`: the one polling loop, for conditions nobody notifies.
+- :func:`wait_until`: the one polling loop, for conditions nobody notifies;
+- :func:`offline_engine`, :func:`offline_labels`: what the node should publish, from the same
+  model run offline (``Pipeline`` + ``InferenceEngine``) with the node's threading.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import signal
 import subprocess
@@ -29,6 +32,7 @@ from fmvnet_ros.labeller import NODE_NAME
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
+THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, period: float = 0.1) -> bool:
@@ -69,6 +73,23 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
     )
     export_model(model, metadata, path, tensors, [f"scan{i}" for i in range(len(tensors))])
     return path
+
+
+@functools.lru_cache(maxsize=4)
+def offline_engine(model: Path):
+    from fmvnet_core.engine import InferenceEngine
+
+    engine = InferenceEngine(model, threads=THREADS)
+    return engine, Pipeline(engine.pipeline_config)
+
+
+def offline_labels(model: Path, points: np.ndarray, ring: np.ndarray | None):
+    """(labels, confidence, colours of the classes) of (N, 4) ``points`` through ``model``."""
+    engine, pipeline = offline_engine(model)
+    prepared = pipeline.preprocess(points, ring)
+    label_image, confidence_image = engine.run(prepared.tensor)
+    labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
+    return labels, confidence, engine.metadata.colors_array
 
 
 class NodeProcess:

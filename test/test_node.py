@@ -9,7 +9,6 @@ SemanticKITTI / nuScenes scans and compares what comes back with the offline pip
 from __future__ import annotations
 
 import ast
-import functools
 import re
 import shutil
 import signal
@@ -31,9 +30,10 @@ from fmvnet_ros.messages import array_message
 from fmvnet_ros.parameters import PARAMETERS
 
 from helpers import structured_cloud
-from ros_helpers import NODE_NAME, PARAM_FILE, REPO, NodeProcess, Peer, export_random_model, wait_until
+from ros_helpers import NODE_NAME, PARAM_FILE, REPO, THREADS, NodeProcess, Peer, export_random_model, wait_until
+from ros_helpers import offline_engine as _engine
+from ros_helpers import offline_labels as _offline
 
-THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
 LABELS = f"/{NODE_NAME}/output/labels"
 FILTERED = f"/{NODE_NAME}/output/filtered"
 RANGE_IMAGE = f"/{NODE_NAME}/debug/range_image"
@@ -165,23 +165,6 @@ def test_cloud_message_keeps_the_buffer_it_is_given():
 
 def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return structured_cloud(points, KITTI_DTYPE, ring=ring)
-
-
-@functools.lru_cache(maxsize=4)
-def _engine(model: Path):
-    from fmvnet_core.engine import InferenceEngine
-    from fmvnet_core.pipeline import Pipeline
-
-    engine = InferenceEngine(model, threads=THREADS)
-    return engine, Pipeline(engine.pipeline_config)
-
-
-def _offline(model: Path, points: np.ndarray, ring: np.ndarray | None):
-    engine, pipeline = _engine(model)
-    prepared = pipeline.preprocess(points, ring)
-    label_image, confidence_image = engine.run(prepared.tensor)
-    labels, confidence = pipeline.postprocess(prepared, label_image, confidence_image)
-    return labels, confidence, engine.metadata.colors_array
 
 
 @pytest.fixture(scope="module")
