@@ -6,8 +6,9 @@
   the public packet format (VLP-16 user manual, "Data Packet Format" and "Dual Return Mode"),
   cut into scans as nebula cuts them, so the last scan can be checked against nebula's
   reference PCD of it (:func:`read_nebula_pcd`).
-- :func:`ouster_ros_original`, :func:`velodyne_xyzirt`, :func:`nebula_xyzircaedt`: the decoded
-  points laid out as the official ROS 2 drivers publish them (fields, dtypes, offsets,
+- :func:`ouster_ros_original`, :func:`velodyne_xyzirt`, :func:`nebula_xyzircaedt` (plain arrays
+  in; :func:`ouster_ros_cloud`, :func:`velodyne_cloud`, :func:`nebula_cloud` for the decodes
+  here): points laid out as the official ROS 2 drivers publish them (fields, dtypes, offsets,
   point_step as in ouster-ros ``os_point.h``, ros-drivers ``velodyne_pointcloud``
   ``pointcloudXYZIRT.cpp``, nebula ``point_types.hpp``).
 """
@@ -22,6 +23,12 @@ import numpy as np
 
 from fmvnet_core.errors import DataError
 
+# The recordings, relative to the shared data folder (../shared/data/SOURCES.md says where from).
+OUSTER_PCAP = "ouster/pcaps/OS-2-128-U1_v2.3.0_1024x10"  # .pcap + .json
+OUSTER_BAG = "ouster/bags/512x10_raw.bag"
+VLP16_BAG = "velodyne_nebula/vlp16/1673400471837873222"
+VLP16_REFERENCE = "velodyne_nebula/vlp16/1673400472138016708.pcd"  # nebula's decode of its last scan
+
 # --- Ouster ---------------------------------------------------------------------------------
 
 
@@ -30,7 +37,9 @@ class OusterFrame:
     """One complete Ouster frame as ouster-ros organises it: row = beam (row 0 the top beam,
     ouster-ros's ``ring``), columns destaggered (one azimuth per column); every image ``(H, W)``.
 
-    ``xyz`` is in the sensor frame in metres (ouster-sdk's XYZ look-up table); pixels with no
+    ``xyz`` is in the sensor frame in metres (ouster-sdk's XYZ look-up table), as ouster-ros
+    publishes with ``point_cloud_frame: os_sensor``; its default ``os_lidar`` differs by the
+    metadata's lidar_to_sensor_transform (a half turn about z and a z offset). Pixels with no
     return (``range_mm == 0``) hold the table's beam-origin offset there, not a point. Channels
     the lidar profile does not send are zeros, as ouster-ros fills them."""
 
@@ -123,6 +132,12 @@ def ouster_ros_original(xyz: np.ndarray, range_mm: np.ndarray, signal: np.ndarra
     return cloud
 
 
+def ouster_ros_cloud(frame: OusterFrame) -> np.ndarray:
+    """``frame`` as ouster-ros publishes it by default (:func:`ouster_ros_original`)."""
+    return ouster_ros_original(frame.xyz, frame.range_mm, frame.signal, frame.reflectivity, frame.near_ir,
+                               frame.timestamp_ns)
+
+
 # --- Velodyne VLP-16 -----------------------------------------------------------------------
 
 VELODYNE_SCAN_TOPIC = "/velodyne_packets"
@@ -134,6 +149,7 @@ VELODYNE_MSG_DEFINITIONS = {
 
 PACKET_BYTES = 1206
 BLOCKS = 12
+BLOCK_BYTES = 100  # flag, azimuth, 32 x (distance, reflectivity)
 BLOCK_FLAG = 0xEEFF  # bytes FF EE, little-endian
 CHANNELS = 16
 FIRINGS = 2  # firing sequences per block
@@ -199,8 +215,22 @@ def read_velodyne_packets(bag: Path, topic: str = VELODYNE_SCAN_TOPIC) -> Velody
                            np.array(message_stamps, np.int64))
 
 
+def read_vlp16_scans(bag: Path) -> tuple[VelodynePackets, np.ndarray, list[np.ndarray]]:
+    """(packets, their returns (:func:`decode_vlp16`), nebula's scans of them (:func:`nebula_scans`))."""
+    packets = read_velodyne_packets(bag)
+    points = decode_vlp16(packets.data, packets.stamp_ns)
+    return packets, points, nebula_scans(points, packets.data, packets.stamp_ns)
+
+
+def xyz_of(points: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 x, y, z of decoded returns."""
+    return np.stack([points["x"], points["y"], points["z"]], axis=-1)
+
+
 def packet_return_mode(data: np.ndarray) -> str:
     """The return mode the factory bytes of VLP-16 packets ``(P, 1206)`` state (one for all)."""
+    if data.ndim != 2 or data.shape[1] != PACKET_BYTES:
+        raise DataError(f"VLP-16 packets of shape {data.shape}: each packet must be {PACKET_BYTES} bytes")
     products, modes = np.unique(data[:, PRODUCT_BYTE]), np.unique(data[:, RETURN_MODE_BYTE])
     if products.tolist() != [VLP16_PRODUCT_ID]:
         raise DataError(f"product id bytes {products.tolist()}: not VLP-16 packets ({VLP16_PRODUCT_ID})")
@@ -236,7 +266,7 @@ def decode_vlp16(data: np.ndarray, stamp_ns: np.ndarray) -> np.ndarray:
     x, y, z are in the ROS frame (x forward, y left): the sensor's azimuth turns clockwise."""
     mode = packet_return_mode(data)
     dual = mode == "dual"
-    blocks = data[:, : BLOCKS * 100].reshape(len(data), BLOCKS, 100)
+    blocks = data[:, : BLOCKS * BLOCK_BYTES].reshape(len(data), BLOCKS, BLOCK_BYTES)
     flags = blocks[:, :, 0].astype(np.uint16) | blocks[:, :, 1].astype(np.uint16) << 8
     if (flags != BLOCK_FLAG).any():
         bad = np.argwhere(flags != BLOCK_FLAG)[0]
@@ -253,9 +283,9 @@ def decode_vlp16(data: np.ndarray, stamp_ns: np.ndarray) -> np.ndarray:
     laser, firing = slot % CHANNELS, slot // CHANNELS
     # float32 throughout, in nebula's order of operations, so that rounding lands on the same
     # centidegree (its sin/cos tables are indexed by it).
-    fraction = (laser * np.float32(CHANNEL_US) + firing * np.float32(FIRING_US)).astype(np.float32)
+    fired_after_us = (laser * np.float32(CHANNEL_US) + firing * np.float32(FIRING_US)).astype(np.float32)
     azimuth_f = base[..., None].astype(np.float32) + (
-        diff[..., None].astype(np.float32) * fraction / np.float32(BLOCK_US))
+        diff[..., None].astype(np.float32) * fired_after_us / np.float32(BLOCK_US))
     azimuth = (np.floor(azimuth_f.astype(np.float64) + 0.5).astype(np.int64) % 36000)
     distance = raw.astype(np.float32) * np.float32(DISTANCE_UNIT_M)
 
@@ -313,8 +343,9 @@ def nebula_scans(points: np.ndarray, data: np.ndarray, stamp_ns: np.ndarray) -> 
     one outside it move on to the next scan ("overflow"), unless the next packet comes more than
     50 ms after them, timed on the packets' whole seconds (nebula's decoder test passes only
     ``stamp.sec``), so a second ticking over between the two drops the overflow."""
+    last_block = (BLOCKS - 1) * BLOCK_BYTES
     first = (data[:, 2].astype(np.int64) | data[:, 3].astype(np.int64) << 8) % 36000
-    last = (data[:, 1102].astype(np.int64) | data[:, 1103].astype(np.int64) << 8) % 36000
+    last = (data[:, last_block + 2].astype(np.int64) | data[:, last_block + 3].astype(np.int64) << 8) % 36000
     whole_second = stamp_ns // 1_000_000_000
     offset_s = points["time_s"] - stamp_ns[points["packet"]] * 1e-9
     bounds = np.searchsorted(points["packet"], np.arange(len(data) + 1))
@@ -404,3 +435,15 @@ def nebula_xyzircaedt(xyz: np.ndarray, intensity: np.ndarray, return_type: np.nd
     cloud["distance"] = distance
     cloud["time_stamp"] = np.round((time_s - time_s.min()) * 1e9)
     return cloud
+
+
+def velodyne_cloud(scan: np.ndarray) -> np.ndarray:
+    """Decoded VLP-16 returns as velodyne_pointcloud publishes them (:func:`velodyne_xyzirt`)."""
+    return velodyne_xyzirt(xyz_of(scan), scan["intensity"], scan["ring"], scan["time_s"])
+
+
+def nebula_cloud(scan: np.ndarray) -> np.ndarray:
+    """Decoded VLP-16 returns as nebula publishes them (:func:`nebula_xyzircaedt`)."""
+    return nebula_xyzircaedt(xyz_of(scan), scan["intensity"], scan["return_type"], scan["ring"],
+                             np.radians(scan["azimuth_cdeg"] * 0.01),
+                             np.radians(VLP16_ELEVATION_DEG[scan["laser_id"]]), scan["distance"], scan["time_s"])

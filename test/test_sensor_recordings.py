@@ -14,27 +14,23 @@ import numpy as np
 import pytest
 from sensor_recordings import (
     NEBULA_XYZIRCAEDT,
+    OUSTER_BAG,
+    OUSTER_PCAP,
     OUSTER_ROS_ORIGINAL,
     VELODYNE_XYZIRT,
+    VLP16_BAG,
     VLP16_ELEVATION_DEG,
+    VLP16_REFERENCE,
     OusterFrame,
-    decode_vlp16,
-    nebula_scans,
-    nebula_xyzircaedt,
-    ouster_ros_original,
+    nebula_cloud,
+    ouster_ros_cloud,
     read_nebula_pcd,
     read_ouster_frame,
-    read_velodyne_packets,
-    velodyne_xyzirt,
+    read_vlp16_scans,
+    velodyne_cloud,
 )
 
 from fmvnet_core.pointcloud import CloudBuffer, cloud_to_array
-
-OUSTER_PCAP = "ouster/pcaps/OS-2-128-U1_v2.3.0_1024x10"
-OUSTER_BAG = "ouster/bags/512x10_raw.bag"
-VLP16_BAG = "velodyne_nebula/vlp16/1673400471837873222"
-VLP16_REFERENCE = "velodyne_nebula/vlp16/1673400472138016708.pcd"
-
 
 def _recording(shared_data: Path, relative: str) -> Path:
     path = shared_data / relative
@@ -114,8 +110,7 @@ def test_ouster_frame_matches_the_documented_geometry_top_beam_first(ouster):
 
 def test_ouster_ros_original_layout_is_organised_with_nan_for_missing_returns(ouster):
     frame, _, _ = ouster
-    cloud = ouster_ros_original(frame.xyz, frame.range_mm, frame.signal, frame.reflectivity, frame.near_ir,
-                                frame.timestamp_ns)
+    cloud = ouster_ros_cloud(frame)
     assert _layout(OUSTER_ROS_ORIGINAL) == (48, [0, 4, 8, 16, 20, 24, 26, 28, 32])
     assert cloud.shape == frame.shape
     np.testing.assert_array_equal(np.isnan(cloud["x"]), frame.missing)
@@ -130,9 +125,7 @@ def test_ouster_ros_original_layout_is_organised_with_nan_for_missing_returns(ou
 @pytest.fixture(scope="module")
 def vlp16(shared_data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(decoded returns, nebula's last scan of them, nebula's reference PCD of that scan)."""
-    packets = read_velodyne_packets(_recording(shared_data, VLP16_BAG))
-    points = decode_vlp16(packets.data, packets.stamp_ns)
-    scans = nebula_scans(points, packets.data, packets.stamp_ns)
+    packets, points, scans = read_vlp16_scans(_recording(shared_data, VLP16_BAG))
     last = points[scans[-1]]
     # nebula's test names the PCD after the bag message in which the scan completed: the last.
     assert packets.message[last["packet"].max()] == len(packets.message_stamp_ns) - 1
@@ -169,11 +162,7 @@ def test_vlp16_laser_ids_interleave_and_rings_count_from_the_bottom(vlp16):
 
 def test_vlp16_driver_layouts(vlp16):
     _, scan, reference = vlp16
-    xyz = np.stack([scan["x"], scan["y"], scan["z"]], axis=-1)
-    azimuth = np.radians(scan["azimuth_cdeg"] * 0.01)
-    elevation = np.radians(VLP16_ELEVATION_DEG[scan["laser_id"]])
-    nebula = nebula_xyzircaedt(xyz, scan["intensity"], scan["return_type"], scan["ring"], azimuth, elevation,
-                               scan["distance"], scan["time_s"])
+    nebula = nebula_cloud(scan)
     assert _layout(NEBULA_XYZIRCAEDT) == (32, [0, 4, 8, 12, 13, 14, 16, 20, 24, 28])
     for name in ("intensity", "return_type", "channel", "distance"):
         np.testing.assert_array_equal(nebula[name], reference[name])
@@ -182,7 +171,7 @@ def test_vlp16_driver_layouts(vlp16):
     # nebula's own stamps count from its packets' whole seconds; these from the packets' stamps.
     assert nebula["time_stamp"].min() == 0 and nebula["time_stamp"].max() < 0.11e9
 
-    velodyne = velodyne_xyzirt(xyz, scan["intensity"], scan["ring"], scan["time_s"])
+    velodyne = velodyne_cloud(scan)
     assert _layout(VELODYNE_XYZIRT) == (22, [0, 4, 8, 12, 16, 18])
     assert velodyne["intensity"].dtype == np.float32 and velodyne["ring"].dtype == np.uint16
     np.testing.assert_array_equal(velodyne["ring"], reference["channel"])
