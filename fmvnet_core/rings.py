@@ -155,6 +155,12 @@ MIN_POPULATED_FRACTION = 0.5
 #: points per ring suffice for a median. Primes, because unorganised Velodyne and Hesai clouds
 #: store each firing's lasers in turn: a stride sharing a factor with the ring count (8 of 32)
 #: would see a few lasers only.
+#: |Spearman rank correlation| of ring value and median elevation above which ``auto`` takes the
+#: numbering as exactly top-first or bottom-first. Real top-first rings are not strictly sorted:
+#: near an Ouster, the beams' offset from the sensor origin swaps neighbouring rings' medians
+#: (the OS-0-128 frame in ../shared/data: -0.9996, not strict); laser ids correlate far less
+#: (VLP-16, VLP-32C and HDL-32E tables: 0.50 to 0.59).
+MONOTONIC_RANK_CORRELATION = 0.9
 LEARN_STRIDE = 7
 CHECK_STRIDE = 13
 #: Elevations lie in [-90, 90] deg; ``ring * _RING_KEY_SPAN + elevation`` sorts by ring, then
@@ -238,7 +244,8 @@ class RingOrder:
         return f"ring order: {self.kind}, {self.num_rings} rings, elevations {span}"
 
     def consistent(self, points: np.ndarray, ring_index: np.ndarray, stride: int = CHECK_STRIDE) -> bool:
-        """Whether this order still sorts the rings of a scan by elevation (top row highest),
+        """Whether this order still sorts the rings of a scan by elevation, top row highest (rank
+        correlation of row and median elevation <= -:data:`MONOTONIC_RANK_CORRELATION`),
         measured on every ``stride``-th point; rings without points there are not judged.
         False as well for a ring value that has no row."""
         ring_index = np.asarray(ring_index)
@@ -246,8 +253,16 @@ class RingOrder:
             return False
         by_row = np.empty(self.num_rings)
         by_row[self.lut] = ring_elevations_deg(points, ring_index, self.num_rings, stride)
-        measured = by_row[np.isfinite(by_row)]
-        return bool(np.all(np.diff(measured) < 0))
+        populated = np.isfinite(by_row)
+        return bool(_rank_correlation(np.flatnonzero(populated), by_row[populated]) <= -MONOTONIC_RANK_CORRELATION)
+
+
+def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman's rank correlation of two equally long sequences (1 for one value or none)."""
+    if a.size < 2:
+        return 1.0
+    ranks_a, ranks_b = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    return float(np.corrcoef(ranks_a, ranks_b)[0, 1])
 
 
 def _rows_by_elevation(elevations: np.ndarray) -> np.ndarray:
@@ -281,9 +296,10 @@ def learn_ring_order(
     * ``by_elevation``: rows by the median elevation of each ring value's points, highest in
       row 0; ring values without points take the top rows, in ring-value order.
     * ``auto``: ``by_elevation``, except that when the medians of the rings with points fall
-      strictly with the ring value it is exactly ``top_first``, and when they rise strictly
-      exactly ``bottom_first``: then a ring without points keeps the row its number says
-      instead of moving to the top.
+      with the ring value (rank correlation <= -:data:`MONOTONIC_RANK_CORRELATION`) it is
+      exactly ``top_first``, and when they rise so, exactly ``bottom_first``: then a ring
+      without points keeps the row its number says instead of moving to the top, and
+      neighbouring rings whose medians swap (parallax near the sensor) keep their rows.
 
     The learned modes need at least :data:`MIN_POPULATED_FRACTION` of the rings (and two) to
     have points, else a DataError says to pin the order.
@@ -310,10 +326,10 @@ def learn_ring_order(
                 f"by elevation (ring_order: {mode}); give scans with returns on most rings, or pin the order "
                 f"with ring_order: top_first (ring 0 is the top beam) or bottom_first (ring 0 is the bottom beam)"
             )
-        steps = np.diff(measured)
-        if mode == "auto" and np.all(steps < 0):
+        trend = _rank_correlation(np.flatnonzero(np.isfinite(elevations)), measured)
+        if mode == "auto" and trend <= -MONOTONIC_RANK_CORRELATION:
             lut = rows
-        elif mode == "auto" and np.all(steps > 0):
+        elif mode == "auto" and trend >= MONOTONIC_RANK_CORRELATION:
             lut = rows[::-1].copy()
         else:
             lut = _rows_by_elevation(elevations)

@@ -26,6 +26,7 @@ from sensor_recordings import (
 )
 
 from fmvnet_core.bags import cloud_from_message
+from fmvnet_core.rings import top_first_rows
 from fmvnet_ros.messages import array_message
 from bag_helpers import TEST_WIDTH
 from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, export_random_model, offline_labels
@@ -111,11 +112,13 @@ def vlp16_scan(shared_data) -> np.ndarray:
 def test_velodyne_and_nebula_clouds_of_the_vlp16_recording_are_labelled(tmp_path, vlp16_scan):
     scan = vlp16_scan
     points, ring = _points(xyz_of(scan), scan["intensity"]), scan["ring"].astype(np.int32)
-    model = export_random_model(tmp_path / "vlp16_16.onnx", "semantickitti", 16, TEST_WIDTH, [points], [ring])
+    rows = top_first_rows(points, ring, 16)  # both drivers number the VLP-16's rings bottom-first
+    np.testing.assert_array_equal(rows, 15 - ring)
+    model = export_random_model(tmp_path / "vlp16_16.onnx", "semantickitti", 16, TEST_WIDTH, [points], [rows])
     no_missing = np.zeros(len(scan), bool)  # both drivers drop missing returns from these clouds
     for name, cloud, parameters in (
         ("velodyne", velodyne_cloud(scan), {"sensor_profile": "vlp16"}),
         ("nebula", nebula_cloud(scan), {"sensor_profile": "vlp16", "ring_field": "channel"}),
     ):
         (message,) = _through_node(tmp_path / f"{name}.log", model, parameters, [(cloud, 1, "velodyne")])
-        _check_labelled(message, cloud, 1, model, points, ring, no_missing)
+        _check_labelled(message, cloud, 1, model, points, rows, no_missing)
