@@ -161,7 +161,8 @@ def test_export_refuses_scans_of_another_sensor(tmp_path, kitti_sequence, capsys
     out = tmp_path / "vlp32c.onnx"
     assert fmvnet(["export", "--random-init", "fast_fmvnet", "--sensor", "vlp32c", "--width", "512",
                    "--verify-scans", str(kitti_sequence), "--verify-range", "0-0", str(out)]) == 1
-    printed = capsys.readouterr().out
+    printed = capsys.readouterr().err  # the command's one error line
+    assert printed.startswith("fmvnet export: error: --verify-scans ")
     assert "ring index 63 does not fit a range image of height 32" in printed
     assert "give scans of the vlp32c (32 rings), or leave --verify-scans out" in printed and not out.exists()
 

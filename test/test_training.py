@@ -18,7 +18,7 @@ import yaml
 
 from fmvnet_core.commands.eval import run_model
 from fmvnet_core.commands.train import load_config
-from fmvnet_core.config import dataset_config
+from fmvnet_core.config import ConfigError, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.training.augment import (
@@ -229,7 +229,7 @@ def test_config_overrides_are_type_checked_and_errors_name_the_key(tmp_path):
     # fmvnet train names the file as well.
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(base))
-    with pytest.raises(SystemExit, match=f"fmvnet train: {path}: training config: run.workers must be an integer"):
+    with pytest.raises(ConfigError, match=f"{path}: training config: run.workers must be an integer"):
         load_config(path, ["run.workers=2.5"])
 
 

@@ -16,11 +16,10 @@ from pathlib import Path
 import torch
 
 from fmvnet_core.config import dataset_config, dataset_names, sensor_profile, sensor_profiles
-from fmvnet_core.engine import ModelError
 from fmvnet_core.export import THRESHOLDS, build_metadata, export_model, load_checkpoint, scan_tensors, simulated_tensors
 from fmvnet_core.models import STEMS, create_model, model_names
 from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.errors import DataError, UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,12 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.dynamic and (args.height or args.width):
-        raise SystemExit("fmvnet export: --dynamic and --height/--width are exclusive")
+        raise UsageError("--dynamic and --height/--width are exclusive")
     if args.sensor and args.height:
-        raise SystemExit(f"fmvnet export: --sensor {args.sensor} gives the height (its rings); leave out --height")
+        raise UsageError(f"--sensor {args.sensor} gives the height (its rings); leave out --height")
     if args.random_init:
         if len(args.paths) != 1:
-            raise SystemExit("fmvnet export: with --random-init give only OUT.onnx")
+            raise UsageError("with --random-init give only OUT.onnx")
         out = Path(args.paths[0])
         dataset = args.dataset or "semantickitti"
         pipeline = PipelineConfig.from_dataset(dataset)
@@ -66,12 +65,9 @@ def run(args: argparse.Namespace) -> int:
         training_data = f"untrained: random initialisation (seed {args.seed}); for tests and benchmarks only"
     else:
         if len(args.paths) != 2:
-            raise SystemExit("fmvnet export: give CHECKPOINT and OUT.onnx (or --random-init ARCH OUT.onnx)")
+            raise UsageError("give CHECKPOINT and OUT.onnx (or --random-init ARCH OUT.onnx)")
         checkpoint, out = Path(args.paths[0]), Path(args.paths[1])
-        try:
-            model, info = load_checkpoint(checkpoint)
-        except ModelError as err:
-            raise SystemExit(f"fmvnet export: {err}") from err
+        model, info = load_checkpoint(checkpoint)
         dataset = args.dataset or info["dataset"]
         if "pipeline" in info:
             pipeline = PipelineConfig.from_dict(info["pipeline"])
@@ -88,25 +84,21 @@ def run(args: argparse.Namespace) -> int:
         pipeline = replace(pipeline, height=args.height or pipeline.height, width=args.width or pipeline.width)
     metadata = build_metadata(arch, stem, dataset, pipeline, trained=trained, training_data=training_data,
                               precision=args.precision, dynamic_shape=args.dynamic, checkpoint=info, sensor=sensor)
-    try:
-        if args.verify_scans is None:
-            verify_ids, verify_tensors = simulated_tensors(sensor, pipeline, args.verify_range, dataset)
-        else:
-            try:
-                verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range, dataset)
-            except DataError as err:
-                raise DataError(f"--verify-scans {args.verify_scans}: {err}; give scans of the {sensor} "
-                                f"({pipeline.height} rings), or leave --verify-scans out to verify on simulated "
-                                f"{sensor} scans") from err
-        calibration = None
-        if args.precision == "int8":
-            if args.calib_scans is None:
-                raise SystemExit("fmvnet export: --precision int8 needs --calib-scans DIR")
-            calibration = scan_tensors(args.calib_scans, pipeline, args.calib_range, dataset)[1]
-        result = export_model(model, metadata, out, verify_tensors, verify_ids, calibration)
-    except FmvnetError as err:
-        print(f"fmvnet export: {err}")
-        return 1
+    if args.verify_scans is None:
+        verify_ids, verify_tensors = simulated_tensors(sensor, pipeline, args.verify_range, dataset)
+    else:
+        try:
+            verify_ids, verify_tensors = scan_tensors(args.verify_scans, pipeline, args.verify_range, dataset)
+        except DataError as err:
+            raise DataError(f"--verify-scans {args.verify_scans}: {err}; give scans of the {sensor} "
+                            f"({pipeline.height} rings), or leave --verify-scans out to verify on simulated "
+                            f"{sensor} scans") from err
+    calibration = None
+    if args.precision == "int8":
+        if args.calib_scans is None:
+            raise UsageError("--precision int8 needs --calib-scans DIR")
+        calibration = scan_tensors(args.calib_scans, pipeline, args.calib_range, dataset)[1]
+    result = export_model(model, metadata, out, verify_tensors, verify_ids, calibration)
     print(f"verification {result.summary()}")
     print(f"wrote {out} ({arch}, {args.precision}, {sensor} {pipeline.height}x{pipeline.width}"
           f"{', dynamic size' if args.dynamic else ''}, {'trained' if trained else 'UNTRAINED random init'})")

@@ -33,13 +33,15 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
     try:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError as err:
-        raise SystemExit(f"fmvnet train: {path}: no such config file") from err
+        raise ConfigError(f"{path}: no such config file") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not YAML: {err}") from err
     if not isinstance(data, dict):
-        raise SystemExit(f"fmvnet train: {path}: expected a mapping of sections")
+        raise ConfigError(f"{path}: expected a mapping of sections")
     try:
         return TrainConfig.from_dict(apply_overrides(data, overrides))
     except ConfigError as err:
-        raise SystemExit(f"fmvnet train: {path}: {err}") from err
+        raise ConfigError(f"{path}: {err}") from err
 
 
 def run(args: argparse.Namespace) -> int:
