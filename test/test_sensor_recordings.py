@@ -1,20 +1,21 @@
 """The real Ouster and Velodyne recordings decode to what their references say.
 
-Ouster: ouster-sdk's frame against the geometry Ouster documents ("Lidar Range to XYZ", the
-firmware user manual) computed here from the metadata json alone; VLP-16: the decoder in
-``sensor_recordings`` against nebula's own decoded cloud of the same packets."""
+Ouster: the packet decoder in ``sensor_recordings`` against what the recordings fix (one frame,
+every column valid), the geometry Ouster documents ("Lidar Range to XYZ", the firmware user
+manual) computed here from the metadata json alone, and a fingerprint of Ouster's own decode;
+VLP-16: the decoder in ``sensor_recordings`` against nebula's own decoded cloud of the same packets."""
 
 from __future__ import annotations
 
-import json
+import hashlib
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 from sensor_recordings import (
     NEBULA_XYZIRCAEDT,
     OUSTER_BAG,
+    OUSTER_COLUMN_VALID,
     OUSTER_PCAP,
     OUSTER_ROS_ORIGINAL,
     VELODYNE_XYZIRT,
@@ -22,15 +23,32 @@ from sensor_recordings import (
     VLP16_ELEVATION_DEG,
     VLP16_REFERENCE,
     OusterFrame,
+    complete_ouster_frames,
+    decode_ouster_packets,
     nebula_cloud,
     ouster_ros_cloud,
+    ouster_section,
     read_nebula_pcd,
     read_ouster_frame,
+    read_ouster_packets,
     read_vlp16_scans,
     velodyne_cloud,
 )
 
+from fmvnet_core.errors import DataError
 from fmvnet_core.pointcloud import CloudBuffer, cloud_to_array
+
+# SHA-256 of the destaggered range image (uint32, C order) of each recording's frame as
+# ouster-sdk 1.0.1 (Ouster's own decoder, open_source + destagger) decoded it, computed once by
+# a cross-check outside the tests that found this decoder's range, signal, reflectivity, near-IR,
+# timestamps and XYZ byte-identical to it.
+OUSTER_SDK_RANGE_SHA256 = {
+    "OS-2-128": "85661cf3f65cfa694761e3d961194c8c009e759f5ffae4701a88e1807d940ca9",
+    "OS-0-128": "89269581714b45c732861ec2321fe200ebbf9a70af1a571308d049c3f41d645c",
+}
+# The channels each recording's lidar profile sends (RNG15_RFL8_NIR8 sends no signal).
+OUSTER_CHANNELS_SENT = {"OS-2-128": {"range", "reflectivity", "signal", "near_ir"},
+                        "OS-0-128": {"range", "reflectivity", "near_ir"}}
 
 def _recording(shared_data: Path, relative: str) -> Path:
     path = shared_data / relative
@@ -39,30 +57,60 @@ def _recording(shared_data: Path, relative: str) -> Path:
     return path
 
 
-def _bag_metadata(bag: Path) -> dict:
-    """The sensor-info json ouster-ros records on its metadata topic (std_msgs/String)."""
-    from rosbags.highlevel import AnyReader
-
-    with AnyReader([bag]) as reader:
-        strings = [c for c in reader.connections if c.msgtype == "std_msgs/msg/String"]
-        message: Any = next(reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(strings))
-        return json.loads(message.data)
-
-
 def _layout(dtype: np.dtype) -> tuple[int, list[int]]:
     """(point_step, offsets in field order) of a point dtype."""
     return dtype.itemsize, [offset for _, offset, *_ in (dtype.fields or {}).values()]
 
 
 @pytest.fixture(scope="module", params=["pcap", "bag"])
-def ouster(request, shared_data) -> tuple[OusterFrame, dict, str]:
-    """(frame, its sensor-info json, which recording)."""
+def ouster_recording(request, shared_data) -> tuple[Path, Path | None, str]:
+    """(recording, its sensor-info json file (the bag carries its own), which sensor)."""
     if request.param == "pcap":
         pcap = _recording(shared_data, OUSTER_PCAP + ".pcap")
-        metadata = pcap.with_suffix(".json")
-        return read_ouster_frame(pcap, metadata), json.loads(metadata.read_text()), "OS-2-128"
-    bag = _recording(shared_data, OUSTER_BAG)
-    return read_ouster_frame(bag), _bag_metadata(bag), "OS-0-128"
+        return pcap, pcap.with_suffix(".json"), "OS-2-128"
+    return _recording(shared_data, OUSTER_BAG), None, "OS-0-128"
+
+
+@pytest.fixture(scope="module")
+def ouster(ouster_recording) -> tuple[OusterFrame, dict, str]:
+    """(frame, its sensor-info json, which sensor)."""
+    recording, metadata, sensor = ouster_recording
+    return read_ouster_frame(recording, metadata), read_ouster_packets(recording, metadata)[1], sensor
+
+
+def test_ouster_recording_is_every_column_of_one_frame_all_valid(ouster_recording):
+    recording, metadata_path, sensor = ouster_recording
+    packets, metadata = read_ouster_packets(recording, metadata_path)
+    data_format = ouster_section(metadata, "lidar_data_format")
+    width = data_format["columns_per_frame"]
+    assert len(packets) == width // data_format["columns_per_packet"]
+    columns = decode_ouster_packets(packets, data_format)
+    assert set(columns.channels) == OUSTER_CHANNELS_SENT[sensor]
+    # One frame id, the measurement ids 0..W-1 in packet order, every column's status valid.
+    assert len(np.unique(columns.frame_id)) == 1
+    np.testing.assert_array_equal(columns.header["measurement_id"], np.arange(width))
+    assert np.all(columns.header["status"] & OUSTER_COLUMN_VALID)
+    assert complete_ouster_frames(columns, data_format) == [int(columns.frame_id[0])]
+    # Column times step at the lidar mode's rate (10 Hz, W columns), to within its clock's drift.
+    step = np.diff(columns.header["timestamp_ns"].astype(np.int64))
+    assert np.all(step > 0)
+    assert np.median(step) == pytest.approx(1e9 / (10 * width), rel=0.05)
+
+
+def test_ouster_range_image_is_the_one_ouster_decodes(ouster):
+    frame, _, sensor = ouster
+    digest = hashlib.sha256(np.ascontiguousarray(frame.range_mm, np.uint32).tobytes()).hexdigest()
+    assert digest == OUSTER_SDK_RANGE_SHA256[sensor]
+
+
+def test_ouster_decoder_refuses_a_profile_or_packet_size_it_does_not_decode(ouster_recording):
+    recording, metadata_path, _ = ouster_recording
+    packets, metadata = read_ouster_packets(recording, metadata_path)
+    data_format = ouster_section(metadata, "lidar_data_format")
+    with pytest.raises(DataError, match="udp_profile_lidar 'LEGACY' is not decoded here"):
+        decode_ouster_packets(packets, {**data_format, "udp_profile_lidar": "LEGACY"})
+    with pytest.raises(DataError, match=rf"Ouster lidar packets of shape \({len(packets)}, {packets.shape[1]}\)"):
+        decode_ouster_packets(packets, {**data_format, "columns_per_packet": data_format["columns_per_packet"] - 1})
 
 
 def _documented_xyz(metadata: dict, range_mm: np.ndarray) -> np.ndarray:
