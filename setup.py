@@ -41,10 +41,9 @@ setup(
         "plots": ["matplotlib"],
         # colcon: the tests build the package in a fresh colcon workspace, as a robot does;
         # ruff and mypy (with the PyYAML and tqdm stubs) are the static checks of .ci/run; matplotlib
-        # for the tests of `fmvnet bench --png`; ouster-sdk, Ouster's own decoder, reads the real
-        # Ouster recordings the tests check the node on (test/sensor_recordings.py).
+        # for the tests of `fmvnet bench --png`.
         "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML", "types-tqdm",
-                 "matplotlib", "ouster-sdk"],
+                 "matplotlib"],
     },
     zip_safe=True,
     entry_points={
