@@ -276,7 +276,7 @@ class ScanLabeller:
             write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
             if settings.missing_ring != "reject":
                 self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
-        except ScanRejected as err:
+        except (ScanRejected, ModelError) as err:  # a graph whose size disagrees with its metadata, NaN weights
             raise StartupError(f"parameter model_path: {self.model_path.name} failed on the warm-up scan: {err}") from err
         finally:
             self._warming, self._ring_order = False, None

@@ -18,7 +18,7 @@ from fmvnet_core.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline
 from fmvnet_ros.offline import node_parameters
-from fmvnet_ros.labeller import ScanLabeller
+from fmvnet_ros.labeller import ScanLabeller, StartupError
 from ros_helpers import export_random_model
 
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
@@ -157,3 +157,6 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
         labeller.label(_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32))))
     assert err.value.kind == "non_finite_output"
     assert "non-finite or impossible confidences" in str(err.value) and "labels not published" in str(err.value)
+    # The node finds out before its first scan: its warm-up stops it, naming the parameter.
+    with pytest.raises(StartupError, match=r"parameter model_path: m.onnx failed on the warm-up scan: "):
+        labeller.warm_up()
