@@ -26,7 +26,7 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.rings import RingOrder, learn_ring_order
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
-from fmvnet_ros.parameters import NodeSettings, SensorSettings
+from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
 from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
@@ -111,6 +111,53 @@ def resolve_sensor(settings: SensorSettings, config: PipelineConfig, meta: Model
     return dataclasses.replace(profile, num_rings=num_rings, fov_up_deg=fov[0], fov_down_deg=fov[1])
 
 
+def open_engine(model_path: Path, settings: ModelSettings, log: Log) -> InferenceEngine:
+    """The model on the first execution provider that runs it, each failure a StartupError
+    naming the parameter to change; what was chosen and skipped is logged."""
+    try:
+        engine = InferenceEngine(model_path, list(settings.providers), settings.threads or None, settings.precision)
+    except ValueError as err:
+        raise StartupError(f"parameter providers: {err}") from err
+    except ProviderUnavailable as err:
+        raise StartupError(f"parameters providers/precision: {err}") from err
+    except ModelError as err:
+        raise StartupError(f"parameter model_path: {err}") from err
+    meta, config = engine.metadata, engine.pipeline_config
+    log.info(
+        f"model {model_path} ({meta.architecture}, {meta.precision}, "
+        f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
+        f"on {engine.provider} in {engine.precision}; {meta.num_classes} classes from {meta.dataset}; "
+        f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
+        f"{config.postprocess} {config.nla_window}x{config.nla_window}"
+    )
+    for reason in engine.skipped:
+        log.info(f"execution provider skipped: {reason}")
+    if engine.passed_over:
+        log.info(f"precision auto passed over {'; '.join(engine.passed_over)}")
+    if not meta.trained:
+        log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
+    return engine
+
+
+def input_settings(settings: NodeSettings, sensor: SensorProfile, read_rings: bool) -> InputSettings:
+    """How :func:`scan_io.read_scan` reads the clouds: the input parameters and the sensor's
+    bounds (``max_points`` 0 = twice the points the sensor can give)."""
+    given = settings.input
+    return InputSettings(
+        ring_field=given.ring_field,
+        intensity_field=given.intensity_field,
+        intensity_scale=given.intensity_scale,
+        time_field=settings.skew.time_field if settings.skew.odometry_topic else "",
+        time_scale=settings.skew.time_scale,
+        num_rings=sensor.num_rings,
+        max_ring_points=sensor.max_ring_points,
+        min_points=given.min_points,
+        max_points=given.max_points or 2 * sensor.num_rings * sensor.max_ring_points,
+        missing_ring=given.missing_ring,
+        read_rings=read_rings,
+    )
+
+
 @dataclass(frozen=True)
 class LabelledScan:
     """One scan after the model: the accepted input, per-point and per-pixel predictions."""
@@ -130,30 +177,9 @@ class ScanLabeller:
         self.node_settings = settings
         self._log = log
         model_path = resolve_model_path(settings.model.path)
-        try:
-            self.engine = InferenceEngine(model_path, list(settings.model.providers), settings.model.threads or None,
-                                          settings.model.precision)
-        except ValueError as err:
-            raise StartupError(f"parameter providers: {err}") from err
-        except ProviderUnavailable as err:
-            raise StartupError(f"parameters providers/precision: {err}") from err
-        except ModelError as err:
-            raise StartupError(f"parameter model_path: {err}") from err
+        self.engine = open_engine(model_path, settings.model, log)
         meta = self.engine.metadata
         config = self.engine.pipeline_config
-        log.info(
-            f"model {model_path} ({meta.architecture}, {meta.precision}, "
-            f"{'trained: ' + meta.training_data if meta.trained else 'UNTRAINED (random weights)'}) "
-            f"on {self.engine.provider} in {self.engine.precision}; {meta.num_classes} classes from {meta.dataset}; "
-            f"pipeline {config.projection} {config.height}x{config.width}, KNNI {config.knni_variant}, "
-            f"{config.postprocess} {config.nla_window}x{config.nla_window}"
-        )
-        for reason in self.engine.skipped:
-            log.info(f"execution provider skipped: {reason}")
-        if self.engine.passed_over:
-            log.info(f"precision auto passed over {'; '.join(self.engine.passed_over)}")
-        if not meta.trained:
-            log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
         self.model_path = model_path
         self._min_confidence = np.float32(0.9 / meta.num_classes)  # margin for bf16 rounding
         self.class_names = meta.class_names
@@ -170,21 +196,8 @@ class ScanLabeller:
                                 fov_down_deg=self.sensor.fov_down_deg)
         )
         self.pipeline = self.sp_pipeline if config.projection == "sp" else Pipeline(config)
-        skewing_on = self._skewing_on = bool(settings.skew.odometry_topic)
-        given = settings.input
-        self.settings = InputSettings(
-            ring_field=given.ring_field,
-            intensity_field=given.intensity_field,
-            intensity_scale=given.intensity_scale,
-            time_field=settings.skew.time_field if skewing_on else "",
-            time_scale=settings.skew.time_scale,
-            num_rings=self.sensor.num_rings,
-            max_ring_points=self.sensor.max_ring_points,
-            min_points=given.min_points,
-            max_points=given.max_points or 2 * self.sensor.num_rings * self.sensor.max_ring_points,
-            missing_ring=given.missing_ring,
-            read_rings=config.projection == "su++",
-        )
+        self._skewing_on = bool(settings.skew.odometry_topic)
+        self.settings = input_settings(settings, self.sensor, read_rings=config.projection == "su++")
         intensity_range = meta.training_intensity_range
         self._train_intensity_max = float(intensity_range[1])
         self._intensity_warned = False
@@ -192,10 +205,10 @@ class ScanLabeller:
         self._ring_order: RingOrder | None = None
         self._warming = False
         log.info(
-            f"intensity: field '{given.intensity_field}' x intensity_scale {given.intensity_scale:g} "
+            f"intensity: field '{self.settings.intensity_field}' x intensity_scale {self.settings.intensity_scale:g} "
             f"(the model was trained on {meta.dataset} intensities in {list(intensity_range)}); rings: field "
-            f"'{given.ring_field}', else the row of organised clouds, else missing_ring: "
-            f"{given.missing_ring}; points per scan {given.min_points}..{self.settings.max_points}"
+            f"'{self.settings.ring_field}', else the row of organised clouds, else missing_ring: "
+            f"{self.settings.missing_ring}; points per scan {self.settings.min_points}..{self.settings.max_points}"
         )
 
     def label(self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None = None) -> LabelledScan:
