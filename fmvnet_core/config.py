@@ -175,16 +175,33 @@ class DriverFacts:
 
 @dataclass(frozen=True)
 class Normalization:
-    """Per-channel means and stds of (range, x, y, z, intensity); the mask is not normalised."""
+    """Per-channel means and stds of (range, x, y, z, intensity); the mask is not normalised.
+
+    ``limits`` are the (low, high) values of each channel the model can have been trained on
+    (:func:`input_limits`); the network input is clamped to them before normalising, since a
+    value far outside (an intensity of FLT_MAX, a point at 1e20 m) drives the network to
+    arbitrary labels or NaN. None: not known, nothing is clamped.
+    """
 
     means: tuple[float, float, float, float, float]
     stds: tuple[float, float, float, float, float]
+    limits: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         if len(self.means) != 5 or len(self.stds) != 5:
             raise ConfigError(f"normalization needs 5 means and 5 stds, got {len(self.means)} and {len(self.stds)}")
         if min(self.stds) <= 0:
             raise ConfigError(f"normalization stds must be positive, got {list(self.stds)}")
+        if self.limits is not None and (
+            len(self.limits) != 5 or any(len(pair) != 2 or not pair[0] < pair[1] for pair in self.limits)
+        ):
+            raise ConfigError(f"normalization limits need 5 (low, high) pairs with low < high, got {self.limits}")
+
+
+def input_limits(max_range_m: float, intensity_range: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+    """(low, high) of (range, x, y, z, intensity) for returns within ``max_range_m``."""
+    reach = (-float(max_range_m), float(max_range_m))
+    return ((0.0, float(max_range_m)), reach, reach, reach, (float(intensity_range[0]), float(intensity_range[1])))
 
 
 @dataclass(frozen=True)
@@ -339,7 +356,9 @@ def dataset_config(name: str) -> DatasetConfig:
             raw_ids=tuple(int(c["raw_id"]) for c in classes),
         )
         try:
-            normalization = Normalization(tuple(norm["means"]), tuple(norm["stds"]))
+            normalization = Normalization(
+                tuple(norm["means"]), tuple(norm["stds"]), input_limits(data["max_range_m"], data["intensity_range"])
+            )
         except ConfigError as err:
             raise ConfigError(f"{path}: {err}") from err
         config = DatasetConfig(

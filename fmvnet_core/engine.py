@@ -15,7 +15,7 @@ import importlib
 import json
 import logging
 import os
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -427,7 +427,12 @@ class InferenceEngine:
 
     @property
     def pipeline_config(self) -> PipelineConfig:
-        return PipelineConfig.from_dict(self.metadata.pipeline)
+        """The model's pipeline; a model exported before input limits existed gets its dataset's."""
+        config = PipelineConfig.from_dict(self.metadata.pipeline)
+        if config.normalization.limits is not None:
+            return config
+        limits = dataset_config(self.metadata.dataset).normalization.limits
+        return replace(config, normalization=replace(config.normalization, limits=limits))
 
     def run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(6, H, W) float32 network input -> (label_image (H, W) uint16, confidence (H, W) float32)."""

@@ -80,12 +80,14 @@ class PipelineConfig:
         return replace(self, **_geometry(profile, width))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-able values (normalisation as ``{"means": [...], "stds": [...]}``)."""
+        """Plain JSON-able values (normalisation as ``{"means": [...], "stds": [...], "limits": [[low, high], ...]}``)."""
         data = asdict(self)
         data["normalization"] = {
             "means": [float(m) for m in self.normalization.means],
             "stds": [float(s) for s in self.normalization.stds],
         }
+        if self.normalization.limits is not None:
+            data["normalization"]["limits"] = [[float(v) for v in pair] for pair in self.normalization.limits]
         return data
 
     @classmethod
@@ -102,8 +104,10 @@ class PipelineConfig:
         values = dict(data)
         norm = values["normalization"]
         try:
+            limits = norm.get("limits")  # models exported before limits existed have none
             values["normalization"] = Normalization(  # which checks that there is one per channel
-                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"])  # type: ignore[arg-type]
+                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"]),  # type: ignore[arg-type]
+                None if limits is None else tuple((float(low), float(high)) for low, high in limits),
             )
         except (KeyError, TypeError) as err:
             raise ConfigError(f"PipelineConfig.from_dict: normalization {norm!r} is not {{means, stds}}") from err

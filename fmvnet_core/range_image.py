@@ -51,6 +51,8 @@ def _gather(
     source: np.ndarray,
     shift: np.ndarray,
     scale: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
     range_image: np.ndarray,
     channels: np.ndarray,
 ) -> None:
@@ -58,8 +60,8 @@ def _gather(
     none, the owner of the pixel KNNI chose (``source[p]``, if ``source`` is not empty).
 
     ``range_image[p]`` = that point's range; ``channels`` (6, H*W), the INPUT_CHANNELS:
-    ``(value - shift[c]) * scale[c]`` of its (range, x, y, z, intensity), then 1 (the mask);
-    all 0 where p shows no point.
+    ``(min(max(value, low[c]), high[c]) - shift[c]) * scale[c]`` of its (range, x, y, z,
+    intensity), then 1 (the mask); all 0 where p shows no point.
     """
     has_source = source.shape[0] > 0
     # One 1-D view per channel and the factors as scalars: 2-D indexing, and array reads that
@@ -69,6 +71,8 @@ def _gather(
     )
     shift_r, shift_x, shift_y, shift_z, shift_i = shift[0], shift[1], shift[2], shift[3], shift[4]
     scale_r, scale_x, scale_y, scale_z, scale_i = scale[0], scale[1], scale[2], scale[3], scale[4]
+    low_r, low_x, low_y, low_z, low_i = low[0], low[1], low[2], low[3], low[4]
+    high_r, high_x, high_y, high_z, high_i = high[0], high[1], high[2], high[3], high[4]
     for pixel in range(pixel_point.shape[0]):
         point = pixel_point[pixel]
         if point == EMPTY and has_source:
@@ -82,15 +86,24 @@ def _gather(
             continue
         distance = point_range[point]
         range_image[pixel] = distance
-        range_out[pixel] = (distance - shift_r) * scale_r
-        x_out[pixel] = (points[point, 0] - shift_x) * scale_x
-        y_out[pixel] = (points[point, 1] - shift_y) * scale_y
-        z_out[pixel] = (points[point, 2] - shift_z) * scale_z
-        intensity_out[pixel] = (points[point, 3] - shift_i) * scale_i
+        range_out[pixel] = (min(max(distance, low_r), high_r) - shift_r) * scale_r
+        x_out[pixel] = (min(max(points[point, 0], low_x), high_x) - shift_x) * scale_x
+        y_out[pixel] = (min(max(points[point, 1], low_y), high_y) - shift_y) * scale_y
+        z_out[pixel] = (min(max(points[point, 2], low_z), high_z) - shift_z) * scale_z
+        intensity_out[pixel] = (min(max(points[point, 3], low_i), high_i) - shift_i) * scale_i
         mask_out[pixel] = 1.0
 
 
 _NO_SOURCE = np.zeros(0, dtype=np.int32)
+
+
+def _channel_limits(limits: tuple[tuple[float, float], ...] | None) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 (5,) of the five value channels; unbounded without limits."""
+    if limits is None:
+        unbounded = np.full(5, np.inf, dtype=np.float32)
+        return -unbounded, unbounded
+    low, high = np.asarray(limits, dtype=np.float32).T
+    return np.ascontiguousarray(low), np.ascontiguousarray(high)
 
 
 def _checked_points(points: np.ndarray, projection: Projection, who: str) -> np.ndarray:
@@ -133,7 +146,7 @@ def build_range_image(
     # The raw values are the network's channels unshifted and unscaled; the 6th is the mask.
     channels = np.empty((len(INPUT_CHANNELS), height * width), dtype=np.float32)
     _gather(points, projection.point_range, projection.pixel_point.reshape(-1), _NO_SOURCE,
-            np.zeros(5, np.float32), np.ones(5, np.float32), channels[0], channels)
+            np.zeros(5, np.float32), np.ones(5, np.float32), *_channel_limits(None), channels[0], channels)
     return RangeImage(
         values=channels[:5].reshape(5, height, width),
         mask=channels[5].reshape(height, width) != 0,
@@ -321,8 +334,9 @@ def network_input(
 
     Each pixel shows its owning point or, where :func:`knni_fill` filled it (``fill`` given),
     its source pixel's point (variant B: the mean of its candidates, :meth:`KnniFill.average`). The 5 channels are ``(value - mean) / std`` of
-    that point's (range, x, y, z, intensity), 0 where the pixel shows none; then the mask as
-    0 / 1. No 5-channel image of raw values is made on the way (it would cost as much again).
+    that point's (range, x, y, z, intensity), each first clamped to ``normalization.limits``
+    (the training range, so that no input drives the network beyond what it learnt), 0 where
+    the pixel shows none; then the mask as 0 / 1. No 5-channel image of raw values is made on the way (it would cost as much again).
     """
     points = _checked_points(points, projection, "network_input")
     height, width = projection.height, projection.width
@@ -338,6 +352,7 @@ def network_input(
         flat_source,
         np.asarray(normalization.means, dtype=np.float32),
         (1.0 / np.asarray(normalization.stds, dtype=np.float64)).astype(np.float32),
+        *_channel_limits(normalization.limits),
         range_image,
         tensor,
     )

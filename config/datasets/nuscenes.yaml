@@ -3,6 +3,9 @@
 name: nuscenes
 sensor: hdl32e
 intensity_range: [0.0, 255.0]
+# Farthest return the model can have been trained on: the HDL-32E is rated to 100 m and the
+# LIDAR_TOP samples reach 103 m. With intensity_range it bounds the network input.
+max_range_m: 120.0
 splits:
   train: [train]
   val: [val]

@@ -4,6 +4,9 @@ name: semantickitti
 sensor: hdl64e
 # Remission in the .bin files lies in [0, 1].
 intensity_range: [0.0, 1.0]
+# Farthest return the model can have been trained on: the HDL-64E's rated range (the scans'
+# returns end near 80 m). With intensity_range it bounds the network input (Normalization.limits).
+max_range_m: 120.0
 # When each azimuth of a sweep fired, relative to the pose a (deskewed) scan is expressed in
 # (fmvnet_core.config.SweepConvention): the HDL-64E spins clockwise seen from above, the sweep
 # starts and ends behind the car, and the scans are deskewed to the mid-sweep pose, when the

@@ -3,6 +3,9 @@
 name: semanticposs
 sensor: pandora40
 intensity_range: [0.0, 1.0]
+# Farthest return the model can have been trained on: the Pandora's 40-beam LiDAR (Pandar40)
+# is rated to 200 m. With intensity_range it bounds the network input.
+max_range_m: 200.0
 splits:
   train: ["00", "01", "03", "04", "05"]
   val: ["02"]
