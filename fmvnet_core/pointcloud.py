@@ -53,6 +53,8 @@ _DATATYPE_TO_NUMPY: dict[int, str] = {
 _NUMPY_TO_DATATYPE: dict[tuple[str, int], int] = {
     (code[0], int(code[1])): datatype for datatype, code in _DATATYPE_TO_NUMPY.items()
 }
+#: numpy keeps a dtype's itemsize in a C int; no real point comes near it.
+MAX_POINT_STEP = 2**31 - 1
 # RViz and PCL read a packed colour from a FLOAT32 field holding the bytes of 0x00RRGGBB.
 PACKED_COLOUR_FIELDS = ("rgb", "rgba")
 
@@ -91,8 +93,8 @@ def fields_to_dtype(fields: Sequence[Field], point_step: int, is_bigendian: bool
     Raises :class:`CloudError` for an unknown datatype, a count below 1, a duplicated or empty
     name, a field reaching past ``point_step`` or two fields sharing bytes.
     """
-    if point_step <= 0:
-        raise CloudError(f"point_step is {point_step}; it must be positive", "size")
+    if not 0 < point_step <= MAX_POINT_STEP:
+        raise CloudError(f"point_step is {point_step}; it must be in 1..{MAX_POINT_STEP}", "size")
     if not fields:
         raise CloudError("the cloud declares no fields")
     order = ">" if is_bigendian else "<"
@@ -205,8 +207,11 @@ def cloud_to_array(cloud: CloudBuffer) -> np.ndarray:
         return np.empty(0, dtype=dtype)
     if row_step == width * point_step:
         return buffer.view(dtype)
-    rows = np.ndarray((height, width), dtype=dtype, buffer=buffer, strides=(row_step, point_step))
-    return np.ascontiguousarray(rows).reshape(-1)
+    # Compacted as opaque records: a structured copy would copy the fields only, and lose the
+    # bytes between them that the labelled output promises to keep.
+    record = np.dtype((np.void, point_step))
+    rows = np.ndarray((height, width), dtype=record, buffer=buffer, strides=(row_step, point_step))
+    return np.ascontiguousarray(rows).reshape(-1).view(dtype)
 
 
 def writable_cloud(dtype: np.dtype, num_points: int) -> tuple[array.array, np.ndarray]:

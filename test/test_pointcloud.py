@@ -83,7 +83,8 @@ def test_cloud_buffer_is_rclpy_array_and_writable():
 
 def test_organised_cloud_with_row_padding_is_compacted():
     width, height, point_step, row_step = 3, 2, 32, 100  # 4 padding bytes after each row
-    data = bytearray(row_step * height)
+    data = bytearray(range(256)) * 2  # the bytes between fields are kept too (write_labelled copies them)
+    del data[row_step * height:]
     for r in range(height):
         for c in range(width):
             struct.pack_into("<fff", data, r * row_step + c * point_step, r, c, r * 10 + c)
@@ -92,6 +93,8 @@ def test_organised_cloud_with_row_padding_is_compacted():
     assert cloud.shape == (6,)
     np.testing.assert_array_equal(cloud["z"], [0, 1, 2, 10, 11, 12])
     np.testing.assert_array_equal(cloud["ring"], [0, 0, 0, 1, 1, 1])
+    points = [data[r * row_step + c * point_step:][:point_step] for r in range(height) for c in range(width)]
+    assert cloud.tobytes() == b"".join(points)
 
 
 def test_big_endian_buffer_is_read_with_big_endian_fields():
@@ -121,6 +124,8 @@ def test_count_greater_than_one_is_a_subarray():
         ([pc.Field("x", 0, pc.FLOAT32, 0)], 4, 1, 4, 4, "field 'x' has count 0"),
         ([], 4, 1, 4, 4, "declares no fields"),
         (XYZIR, 0, 1, 0, 0, "point_step is 0"),
+        # numpy keeps itemsize in a C int: "integer won't fit into a C int" before the bound.
+        (XYZIR, 2**31, 0, 0, 0, "point_step is 2147483648; it must be in 1..2147483647"),
     ],
 )
 def test_malformed_layouts_are_named(fields, point_step, width, row_step, data_len, message):
