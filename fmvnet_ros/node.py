@@ -36,7 +36,7 @@ from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
 from fmvnet_core.allocator import retain_freed_memory
-from fmvnet_core.cdr import CdrError
+from fmvnet_core.cdr import CdrError, header_stamp_ns
 from fmvnet_core.stamps import stamp_ns
 from fmvnet_core.timing import SCAN_STAGES
 from fmvnet_ros import health
@@ -95,7 +95,8 @@ class FmvnetNode(Node):
             }
             self._timing_pubs["latency"] = self.create_publisher(Float64, "~/debug/pipeline_latency_ms", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio)
+        self._health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio,
+                                            self._labeller.sensor.scan_period_s)
         self._logged_kinds: set[str] = set()
         self._renamed_logged = False
 
@@ -166,7 +167,10 @@ class FmvnetNode(Node):
 
     def _on_cloud(self, raw: bytes) -> None:
         """Keep the newest serialized scan; the worker parses it (a view of these bytes, no copy)."""
-        self._health.received()
+        try:
+            self._health.received(header_stamp_ns(raw))
+        except CdrError:  # the worker rejects it as kind cdr
+            self._health.received(None)
         if not any(pub.get_subscription_count() for pub in self._outputs):
             self._health.idle()
             return

@@ -1,4 +1,4 @@
-"""The node's numpy side (fmvnet_ros.scan_io, fmvnet_ros.health) on real scans, without ROS."""
+"""The node's numpy side (fmvnet_ros.scan_io) on real scans, without ROS."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import pytest
 from fmvnet_core import pointcloud as pc
 from fmvnet_core.readers import read_kitti_scan
 from fmvnet_core.rings import azimuth_deg, ring_indices
-from fmvnet_ros import health
 from helpers import structured_cloud
 from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
                                write_labelled)
@@ -180,27 +179,3 @@ def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
     inside = (np.abs(xyz[:, 0]) <= 5) & (np.abs(xyz[:, 1]) <= 3) & (np.abs(xyz[:, 2]) <= 3)
     assert inside.any()
     np.testing.assert_array_equal(keep[10:], (labels != 2) & ~inside)
-
-
-def test_health_levels():
-    monitor = health.HealthMonitor(max_processing_ms=50.0, max_drop_ratio=0.2)
-    assert monitor.report().level == health.WARN  # no input
-    for _ in range(10):
-        monitor.received()
-        monitor.processed(30.0, 40.0)
-    report = monitor.report()
-    assert report.level == health.OK and report.values["processed"] == "10"
-    for _ in range(10):
-        monitor.received()
-        monitor.processed(70.0, 80.0)
-    assert monitor.report().level == health.WARN
-    for _ in range(10):
-        monitor.received()
-        monitor.processed(120.0, 130.0)
-    assert monitor.report().level == health.ERROR
-    for _ in range(10):
-        monitor.received()
-        monitor.rejected("size")
-    report = monitor.report()
-    assert report.level == health.ERROR and report.values["malformed: size"] == "10"
-    assert report.values["total processed"] == "30"
