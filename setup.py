@@ -41,8 +41,10 @@ setup(
         "plots": ["matplotlib"],
         # colcon: the tests build the package in a fresh colcon workspace, as a robot does;
         # ruff and mypy (with the PyYAML and tqdm stubs) are the static checks of .ci/run; matplotlib
-        # for the tests of `fmvnet bench --png`.
-        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML", "types-tqdm", "matplotlib"],
+        # for the tests of `fmvnet bench --png`; hypothesis generates the malformed clouds of the
+        # fuzz suite (test/test_fuzz_cloud.py) and shrinks a failing one to its smallest form.
+        "test": ["pytest", "colcon-common-extensions", "ruff>=0.17", "mypy>=2.4", "types-PyYAML", "types-tqdm", "matplotlib",
+                 "hypothesis"],
     },
     zip_safe=True,
     entry_points={
