@@ -32,7 +32,7 @@ from fmvnet_core.bag_scans import kitti_clouds
 from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.timing import SCAN_STAGES
-from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node
+from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node, record_diagnostics, wait_for_totals
 from fmvnet_ros.messages import array_message
 
 #: Seconds to wait for each labelled cloud.
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             with live_node(args.model.resolve(), None, overrides, domain, node_log, "fmvnet_bench_node",
                            keep_outputs=False) as (recorder, _):
                 _wait_for_stage_topics(recorder, 10.0)
-                _record_diagnostics(recorder, diagnostics)
+                record_diagnostics(recorder, diagnostics)
                 start = time.perf_counter()
                 for _ in range(args.repeats):
                     for cloud in clouds:
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
                 if args.rate:  # the last scan's result
                     recorder.wait_for(stamp, 5.0)
                     recorder.wait_for_stages(STAGE_WAIT_S)
-                _wait_for_totals(recorder, diagnostics, sent)  # a /diagnostics report that counts every scan
+                wait_for_totals(recorder, diagnostics, sent)  # a /diagnostics report that counts every scan
                 with recorder.lock:
                     stage_ms = {stage: list(recorder.stages.get(stage, ())) for stage in SCAN_STAGES}
                     labelled = len(recorder.outputs)
@@ -129,28 +129,6 @@ def main(argv: list[str] | None = None) -> int:
               f"{diagnostics.get('total dropped', 0)} (newer scan first); processed / received "
               f"{processed / max(received, 1):.3f}; labelled clouds back {labelled}")
     return 0
-
-
-def _record_diagnostics(recorder, into: dict[str, str]) -> None:
-    """Keep the latest values of the node's /diagnostics status in ``into``."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    def record(msg) -> None:
-        for status in msg.status:
-            if status.name.startswith("fmvnet_node"):
-                with recorder.lock:
-                    into.update({kv.key: kv.value for kv in status.values})
-                    recorder.lock.notify_all()
-
-    recorder.node.create_subscription(DiagnosticArray, "/diagnostics", record, 10)
-
-
-def _wait_for_totals(recorder, diagnostics: dict[str, str], sent: int, timeout: float = 5.0) -> None:
-    """Until the node's /diagnostics totals account for every scan sent (or ``timeout``)."""
-    deadline = time.perf_counter() + timeout
-    with recorder.lock:
-        while int(diagnostics.get("total received", 0)) < sent and time.perf_counter() < deadline:
-            recorder.lock.wait(0.1)
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ from fmvnet_core.cdr import header_stamp_ns
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.progress import Progress
 from fmvnet_core.timing import SCAN_STAGES
+from fmvnet_ros import health
 from fmvnet_ros.parameters import NODE_NAME
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
 
@@ -124,6 +125,30 @@ class Recorder:
                     return False
                 self.lock.wait(left)
         return True
+
+
+def record_diagnostics(recorder: Recorder, into: dict[str, str]) -> None:
+    """Keep the latest values of the node's /diagnostics status in ``into`` (under ``recorder.lock``)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    def record(msg) -> None:
+        for status in msg.status:
+            if status.name.startswith(NODE_NAME):
+                with recorder.lock:
+                    into.update({kv.key: kv.value for kv in status.values})
+                    recorder.lock.notify_all()
+
+    recorder.node.create_subscription(DiagnosticArray, "/diagnostics", record, 10)
+
+
+def wait_for_totals(recorder: Recorder, diagnostics: dict[str, str], sent: int, timeout: float = 5.0) -> None:
+    """Until the node's /diagnostics totals account for every scan sent, as received or lost in
+    transit (or ``timeout``)."""
+    deadline = time.perf_counter() + timeout
+    keys = (health.total_key(health.RECEIVED), health.total_key(health.LOST))
+    with recorder.lock:
+        while sum(int(diagnostics.get(key, 0)) for key in keys) < sent and time.perf_counter() < deadline:
+            recorder.lock.wait(0.1)
 
 
 @contextmanager
