@@ -247,6 +247,7 @@ class DatasetConfig:
     classes: ClassMap
     normalization: Normalization
     intensity_range: tuple[float, float]
+    max_range_m: float  # farthest return the training scans can hold
     splits: dict[str, tuple[str, ...]]
     #: when the scans' azimuths were fired, where the dataset documents or shows it (``sweep:``)
     sweep: SweepConvention | None = None
@@ -367,6 +368,7 @@ def dataset_config(name: str) -> DatasetConfig:
             classes=class_map,
             normalization=normalization,
             intensity_range=tuple(data["intensity_range"]),
+            max_range_m=float(data["max_range_m"]),
             splits={k: tuple(v) for k, v in data["splits"].items()},
             sweep=SweepConvention(**data["sweep"]) if "sweep" in data else None,
         )

@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import onnxruntime as ort
 
-from fmvnet_core.config import dataset_config
+from fmvnet_core.config import dataset_config, input_limits
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
@@ -427,11 +427,12 @@ class InferenceEngine:
 
     @property
     def pipeline_config(self) -> PipelineConfig:
-        """The model's pipeline; a model exported before input limits existed gets its dataset's."""
+        """The model's pipeline; a model exported before input limits existed gets its dataset's
+        range and its training intensity range."""
         config = PipelineConfig.from_dict(self.metadata.pipeline)
         if config.normalization.limits is not None:
             return config
-        limits = dataset_config(self.metadata.dataset).normalization.limits
+        limits = input_limits(dataset_config(self.metadata.dataset).max_range_m, self.metadata.training_intensity_range)
         return replace(config, normalization=replace(config.normalization, limits=limits))
 
     def run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

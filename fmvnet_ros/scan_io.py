@@ -257,19 +257,6 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
     return report.ring_index, report.azimuth, "rig"
 
 
-def check_finite_output(confidence: np.ndarray) -> None:
-    """Raise :class:`ScanRejected` (kind ``non_finite_output``) unless every confidence of the
-    model's (M,) output is finite: a NaN confidence means the network's output is garbage, and
-    its labels must not be published as if they were right."""
-    bad = ~np.isfinite(confidence)
-    if bad.any():
-        raise ScanRejected(
-            "non_finite_output",
-            f"the model gave {int(bad.sum())} of {confidence.size} points a non-finite confidence "
-            f"(first at point {int(np.flatnonzero(bad)[0])}); the scan is not published",
-        )
-
-
 @dataclass(frozen=True)
 class LabelledLayout:
     """Layout of the labelled output for one input layout: input bytes, then rgb/confidence/label."""

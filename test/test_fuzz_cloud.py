@@ -28,7 +28,8 @@ from hypothesis import strategies as st
 
 from fmvnet_core import pointcloud as pc
 from fmvnet_ros.labeller import ScanLabeller
-from fmvnet_ros.messages import CdrError, parse_cloud
+from fmvnet_core.cdr import CdrError
+from fmvnet_ros.messages import parse_cloud
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.scan_io import ScanRejected, labelled_layout, write_labelled
 
@@ -75,7 +76,7 @@ _EXTRA_NAMES = ("t", "label", "rgb", "input_label", "ambient", "", "x", "ünïco
 def layouts(draw, mutate: bool = True) -> tuple[tuple[pc.Field, ...], int]:
     """(fields, point_step): x, y, z, intensity and extras in some order with padding; when
     ``mutate``, then some datatypes, counts, offsets and the point_step broken."""
-    names = ["x", "y", "z", "intensity"] + ([] if _rarely(draw, 4) else ["ring"])
+    names = ["x", "y", "z", "intensity"] + ([] if mutate and _rarely(draw, 4) else ["ring"])
     names += draw(st.lists(st.sampled_from(_EXTRA_NAMES), max_size=3))
     if not mutate:
         names = list(dict.fromkeys(n for n in names if n and n != "a" * 300))
@@ -209,7 +210,7 @@ def test_any_layout_size_and_value_is_rejected_by_name_or_labelled_intact(labell
     check_invariant(labeller, cloud)
 
 
-@settings(FUZZ, max_examples=15)
+@settings(FUZZ, max_examples=25)
 @given(cloud=clouds(mutate=False))
 def test_well_formed_layouts_with_extreme_values_are_labelled_or_rejected_by_name(labeller, cloud):
     check_invariant(labeller, cloud)

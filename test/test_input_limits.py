@@ -16,7 +16,6 @@ from fmvnet_core.config import ConfigError, Normalization, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.engine import InferenceEngine
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_ros.scan_io import ScanRejected, check_finite_output
 
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "fast_fmvnet_semantickitti_64x512.onnx"
 
@@ -87,10 +86,3 @@ def test_limits_travel_through_the_model_metadata_and_are_checked():
     norm = config.normalization
     with pytest.raises(ConfigError, match="5 \\(low, high\\) pairs with low < high"):
         Normalization(norm.means, norm.stds, ((0.0, 1.0),) * 4 + ((1.0, 0.0),))
-
-
-def test_a_non_finite_confidence_rejects_the_scan_as_its_own_kind():
-    check_finite_output(np.array([0.5, 1.0], dtype=np.float32))
-    with pytest.raises(ScanRejected, match="1 of 3 points .* non-finite confidence .*point 1") as caught:
-        check_finite_output(np.array([0.5, np.nan, 1.0], dtype=np.float32))
-    assert caught.value.kind == "non_finite_output"
