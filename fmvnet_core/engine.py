@@ -15,14 +15,14 @@ import importlib
 import json
 import logging
 import os
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import numpy as np
 import onnxruntime as ort
 
-from fmvnet_core.config import dataset_config
+from fmvnet_core.config import dataset_config, input_limits
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import PipelineConfig
 from fmvnet_core.range_image import INPUT_CHANNELS
@@ -427,7 +427,13 @@ class InferenceEngine:
 
     @property
     def pipeline_config(self) -> PipelineConfig:
-        return PipelineConfig.from_dict(self.metadata.pipeline)
+        """The model's pipeline; a model exported before input limits existed gets its dataset's
+        range and its training intensity range."""
+        config = PipelineConfig.from_dict(self.metadata.pipeline)
+        if config.normalization.limits is not None:
+            return config
+        limits = input_limits(dataset_config(self.metadata.dataset).max_range_m, self.metadata.training_intensity_range)
+        return replace(config, normalization=replace(config.normalization, limits=limits))
 
     def run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(6, H, W) float32 network input -> (label_image (H, W) uint16, confidence (H, W) float32)."""
