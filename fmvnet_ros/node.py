@@ -28,6 +28,7 @@ from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -116,7 +117,10 @@ class FmvnetNode(Node):
         self._pending: bytes | None = None
         self._running = True
         self._subscription = self.create_subscription(
-            PointCloud2, "~/input/points", self._on_cloud, _qos(settings.input_qos), raw=True
+            PointCloud2, "~/input/points", self._on_cloud, _qos(settings.input_qos), raw=True,
+            # Scans DDS dropped before the callback (e.g. a best-effort cloud lost in fragments):
+            # counted as lost in transit, beside the stamp gaps the health monitor sees.
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
         )
         self.create_timer(settings.diagnostics.period_s, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
@@ -164,6 +168,10 @@ class FmvnetNode(Node):
             np.array([twist.angular.x, twist.angular.y, twist.angular.z]),
             np.array([twist.linear.x, twist.linear.y, twist.linear.z]),
         )
+
+    def _on_message_lost(self, info: Any) -> None:
+        """rclpy's message-lost event; ``info`` is a QoSMessageLostInfo (its stub lacks the fields)."""
+        self._health.lost_in_transit(int(info.total_count_change))
 
     def _on_cloud(self, raw: bytes) -> None:
         """Keep the newest serialized scan; the worker parses it (a view of these bytes, no copy)."""

@@ -42,7 +42,7 @@ from fmvnet_ros.messages import array_message
 from fmvnet_ros.offline import INPUT_TOPIC, resolve_model
 
 #: Seconds between two samples of the node's resident memory.
-RSS_PERIOD_S = 2.0
+RSS_PERIOD_S = 0.5  # reading /proc/PID/status costs microseconds
 #: Memory growth before this many seconds (or half the run, if shorter) is warm-up, not a leak.
 WARM_UP_S = 60.0
 #: The node's /diagnostics period during a soak.
