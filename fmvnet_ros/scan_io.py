@@ -19,6 +19,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 
 from fmvnet_core import pointcloud as pc
+from fmvnet_core.config import driver_facts
 from fmvnet_core.compiled import kernel
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.rings import checked_ring_indices
@@ -243,18 +244,32 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
             )
         row = np.repeat(np.arange(height, dtype=np.int32), width)
         return select(row), None, "row"
+    hint = _ring_field_hint(cloud.dtype.names)
     if settings.missing_ring == "reject":
         raise ScanRejected(
             "missing_ring",
-            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject",
+            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject{hint}",
         )
     if settings.missing_ring == "sp":
         return None, None, "none"
     try:
         report = checked_ring_indices(valid_points, rings, settings.max_ring_points, "no ring field (missing_ring: rig)")
     except DataError as err:
-        raise ScanRejected("rig_failed", str(err)) from err
+        raise ScanRejected("rig_failed", f"{err}{hint}") from err
     return report.ring_index, report.azimuth, "rig"
+
+
+def _ring_field_hint(names: tuple[str, ...]) -> str:
+    """'; the cloud has ... set ring_field:=channel' when a field of a known driver's ring name
+    (config/drivers.yaml) is there under another name than ring_field, else ''."""
+    known: dict[str, list[str]] = {}
+    for name, facts in driver_facts().items():
+        known.setdefault(facts.ring_field, []).append(name)
+    present = [field for field in known if field in names]
+    if not present:
+        return ""
+    return (f"; the cloud has a field '{present[0]}', the ring field of {', '.join(known[present[0]])}: "
+            f"set ring_field:={present[0]}")
 
 
 @dataclass(frozen=True)

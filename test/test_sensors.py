@@ -102,3 +102,18 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
     finally:
         peer.close()
         assert node.stop() == 0
+
+
+def test_a_cloud_whose_ring_field_has_another_name_is_refused_naming_it(dynamic_model):
+    from fmvnet_ros.scan_io import ScanRejected
+
+    profile = sensor_profiles()["vlp32c"]
+    scan = simulate_sequence(1, seed=13, sensor=SensorModel.from_profile(profile))[0]
+    cloud = driver_cloud(scan, profile, "nebula_velodyne")  # its rings are in 'channel'
+    labeller = ScanLabeller(node_parameters(None, {"model_path": str(dynamic_model), "sensor_profile": "vlp32c",
+                                                   "intensity_scale": 1 / 255}), logging.getLogger("test_sensors"))
+    with pytest.raises(ScanRejected) as err:
+        labeller.label(cloud.buffer())
+    assert err.value.kind == "rig_failed"
+    assert str(err.value).endswith(
+        "; the cloud has a field 'channel', the ring field of nebula_velodyne, nebula_hesai: set ring_field:=channel")
