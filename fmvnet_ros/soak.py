@@ -10,8 +10,8 @@ the node's default input QoS, best effort, and publishes best effort as a LiDAR 
 real SemanticKITTI scans in the ``fmvnet kitti2bag`` layout, repeated; their header stamps
 advance by the sensor's scan period per scan sent, as a sensor's do, so the node's stamp-gap
 estimate of scans lost in transit holds at any ``--rate``. Meanwhile it records the labelled
-clouds, the node's ``/diagnostics`` and the node's resident memory (``VmRSS``) every few
-seconds, and prints:
+clouds, the node's ``/diagnostics`` and the node's resident memory (``VmRSS``) every
+:data:`RSS_PERIOD_S`, and prints:
 
 - sent, and the node's four counters (received, processed, dropped, lost in transit) with
   whether received + lost add up to sent, and processed + dropped + rejected + idle to received;
@@ -41,7 +41,8 @@ from fmvnet_ros.live import NodeProcessError, live_node, record_diagnostics
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.offline import INPUT_TOPIC, resolve_model
 
-#: Seconds between two samples of the node's resident memory.
+#: Seconds between two samples of the node's resident memory (a tenth of shorter runs, so that
+#: they too have samples to fit after warm-up).
 RSS_PERIOD_S = 2.0
 #: Memory growth before this many seconds (or half the run, if shorter) is warm-up, not a leak.
 WARM_UP_S = 60.0
@@ -183,7 +184,7 @@ def soak(sequence_dir: Path, model: Path, minutes: float, rate_hz: float, reliab
                 rss = vm_rss_mib(process.pid)
                 if rss is not None:
                     result.rss.append((time.perf_counter() - start, rss))
-                done.wait(RSS_PERIOD_S)
+                done.wait(min(RSS_PERIOD_S, result.seconds / 10))
 
         sampler = threading.Thread(target=sample_rss, daemon=True)
         sampler.start()
