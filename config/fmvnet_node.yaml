@@ -92,8 +92,9 @@ fmvnet_node:
       # Processing-time budget per scan; /diagnostics warns above it and errors above twice it.
       # Range: 0.1 .. 100000.
       max_processing_ms: 100.0
-      # /diagnostics warns when more than this fraction of the scans received in a period were
-      # dropped (a newer scan arrived first) or malformed. Range: 0 .. 1.
+      # /diagnostics warns when more than this fraction of the scans of a period (received or lost
+      # in transit) were dropped (a newer scan arrived first), malformed or lost in transit.
+      # Range: 0 .. 1.
       max_drop_ratio: 0.2
       # Period of /diagnostics messages. Range: 0.1 .. 60.
       period_s: 1.0

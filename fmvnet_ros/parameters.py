@@ -175,8 +175,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "diagnostics.max_drop_ratio",
         0.2,
-        "/diagnostics warns when more than this fraction of the scans received in a period were "
-        "dropped (a newer scan arrived first) or malformed.",
+        "/diagnostics warns when more than this fraction of the scans of a period (received or lost "
+        "in transit) were dropped (a newer scan arrived first), malformed or lost in transit.",
         (0.0, 1.0),
     ),
     ParameterSpec("diagnostics.period_s", 1.0, "Period of /diagnostics messages.", (0.1, 60.0)),
