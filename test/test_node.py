@@ -440,14 +440,19 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
     ],
 )
 def test_invalid_parameters_fail_at_startup_naming_them(tmp_path, kitti_model, parameters, message):
-    node = NodeProcess(tmp_path / "node.log", {"model_path": kitti_model, **parameters})
+    returncode, text = _start_that_fails(tmp_path, {"model_path": kitti_model, **parameters})
+    assert returncode == 1, text
+    assert message in text and "Traceback" not in text, text
+
+
+def _start_that_fails(tmp_path, parameters: dict) -> tuple[int, str]:
+    """(exit code, log) of a node started with ``parameters`` that is expected to stop by itself."""
+    node = NodeProcess(tmp_path / "node.log", parameters)
     try:
         node.process.wait(60)
     finally:
         node.stop()
-    text = node.stderr_text()
-    assert node.process.returncode == 1, text
-    assert message in text and "Traceback" not in text, text
+    return node.process.returncode, node.stderr_text()
 
 
 @pytest.mark.ros
@@ -475,13 +480,8 @@ def test_a_signal_during_a_scan_finishes_it_and_exits_0_cleanly(tmp_path, kitti_
 
 @pytest.mark.ros
 def test_unparsable_ros_arguments_exit_2_with_one_line(tmp_path):
-    node = NodeProcess(tmp_path / "node.log", {"model_path": ""})  # "-p model_path:=", nothing after it
-    try:
-        node.process.wait(60)
-    finally:
-        node.stop()
-    text = node.stderr_text()
-    assert node.process.returncode == 2, text
+    returncode, text = _start_that_fails(tmp_path, {"model_path": ""})  # "-p model_path:=", nothing after it
+    assert returncode == 2, text
     assert "fmvnet_node: invalid ROS arguments: " in text and "'-p model_path:='" in text, text
     assert "Traceback" not in text, text
 
