@@ -98,10 +98,6 @@ fmvnet_node:
       max_drop_ratio: 0.2
       # Period of /diagnostics messages. Range: 0.1 .. 60.
       period_s: 1.0
-      # Also count the scans DDS reports lost (the subscription's message-lost QoS event) into lost
-      # in transit; header-stamp gaps count them either way. Off by default: with rmw_fastrtps_cpp
-      # on Jazzy each event leaks about 1.7 KB of the node's memory (docs/measurements.md).
-      dds_lost_events: false
 
     debug:
       # Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.

@@ -118,10 +118,9 @@ class FmvnetNode(Node):
         self._running = True
         self._subscription = self.create_subscription(
             PointCloud2, "~/input/points", self._on_cloud, _qos(settings.input_qos), raw=True,
-            # Scans DDS dropped before the callback (e.g. a best-effort cloud lost in fragments),
-            # beside the stamp gaps the health monitor sees; opt-in, as the event leaks memory.
-            event_callbacks=SubscriptionEventCallbacks(
-                message_lost=self._on_message_lost if settings.diagnostics.dds_lost_events else None),
+            # Scans DDS dropped before the callback (e.g. a best-effort cloud lost in fragments):
+            # counted as lost in transit, beside the stamp gaps the health monitor sees.
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
         )
         self.create_timer(settings.diagnostics.period_s, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)

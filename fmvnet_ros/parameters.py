@@ -181,13 +181,6 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec("diagnostics.period_s", 1.0, "Period of /diagnostics messages.", (0.1, 60.0)),
     ParameterSpec(
-        "diagnostics.dds_lost_events",
-        False,
-        "Also count the scans DDS reports lost (the subscription's message-lost QoS event) into lost "
-        "in transit; header-stamp gaps count them either way. Off by default: with rmw_fastrtps_cpp "
-        "on Jazzy each event leaks about 1.7 KB of the node's memory (docs/measurements.md).",
-    ),
-    ParameterSpec(
         "debug.publish_timings",
         True,
         "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.",
@@ -307,7 +300,6 @@ class DiagnosticsSettings:
     max_processing_ms: float
     max_drop_ratio: float
     period_s: float
-    dds_lost_events: bool
 
 
 @dataclass(frozen=True)
@@ -365,7 +357,7 @@ class NodeSettings:
             input_qos=QosSettings(v["qos.input.reliability"], v["qos.input.depth"]),
             output_qos=QosSettings(v["qos.output.reliability"], v["qos.output.depth"]),
             diagnostics=DiagnosticsSettings(v["diagnostics.max_processing_ms"], v["diagnostics.max_drop_ratio"],
-                                            v["diagnostics.period_s"], v["diagnostics.dds_lost_events"]),
+                                            v["diagnostics.period_s"]),
             publish_timings=v["debug.publish_timings"],
             strict_parameters=v["strict_parameters"],
         )
