@@ -149,6 +149,11 @@ def report(result: SoakResult) -> str:
     lines.append(memory + "; slope after the first " + (
         f"{warm_up:g} s: {slope[0]:+.3f} MiB/min (least squares over {slope[1]} samples)" if slope
         else f"{warm_up:g} s: too few samples"))
+    if rss:
+        # Whether growth levels off shows in the RSS at each minute's end, which one slope hides.
+        by_minute = {int(seconds // 60): mib for seconds, mib in result.rss}
+        lines.append("node RSS at the end of each minute: " + ", ".join(
+            f"min {minute + 1}: {mib:.1f} MiB" for minute, mib in sorted(by_minute.items())))
     return "\n".join(lines)
 
 
