@@ -235,6 +235,8 @@ class RingOrder:
         value that has no row."""
         ring_index = np.asarray(ring_index)
         _check_ring_values(ring_index, self.num_rings, source)
+        if self.kind == "top-first":  # the values are the rows: no gather on every scan
+            return ring_index.astype(np.int32, copy=False)
         return self.lut[ring_index]
 
     def describe(self) -> str:

@@ -22,9 +22,8 @@ from fmvnet_core import pointcloud as pc
 from fmvnet_core import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, sensor_profile, sensor_profiles
 from fmvnet_core.engine import InferenceEngine, ModelError, ModelMetadata, ProviderUnavailable
-from fmvnet_core.errors import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.rings import RingOrder, learn_ring_order
-from fmvnet_core.errors import FmvnetError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
 from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled
@@ -174,7 +173,6 @@ class ScanLabeller:
     """Model, sensor, pipelines and input settings built once from the node's parameter values."""
 
     def __init__(self, settings: NodeSettings, log: Log) -> None:
-        self.node_settings = settings
         self._log = log
         model_path = resolve_model_path(settings.model.path)
         self.engine = open_engine(model_path, settings.model, log)
@@ -301,8 +299,9 @@ class ScanLabeller:
         if scan.ring_index is None or self.pipeline.config.projection != "su++":
             return None
         previous = self._ring_order
-        if (previous is not None and self._ring_mode in ("top_first", "bottom_first")) or (
-                previous is not None and self._ring_mode == "auto" and previous.consistent(scan.points, scan.ring_index)):
+        pinned = self._ring_mode in ("top_first", "bottom_first")
+        if previous is not None and (pinned or (self._ring_mode == "auto"
+                                                and previous.consistent(scan.points, scan.ring_index))):
             return previous
         try:
             order = learn_ring_order(scan.points, scan.ring_index, self.pipeline.config.height, self._ring_mode,

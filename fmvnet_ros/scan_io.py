@@ -244,27 +244,35 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
             )
         row = np.repeat(np.arange(height, dtype=np.int32), width)
         return select(row), None, "row"
-    hint = _ring_field_hint(cloud.dtype.names)
     if settings.missing_ring == "reject":
         raise ScanRejected(
             "missing_ring",
-            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject{hint}",
+            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject"
+            + _ring_field_hint(cloud.dtype.names),
         )
     if settings.missing_ring == "sp":
         return None, None, "none"
     try:
         report = checked_ring_indices(valid_points, rings, settings.max_ring_points, "no ring field (missing_ring: rig)")
     except DataError as err:
-        raise ScanRejected("rig_failed", f"{err}{hint}") from err
+        raise ScanRejected("rig_failed", f"{err}{_ring_field_hint(cloud.dtype.names)}") from err
     return report.ring_index, report.azimuth, "rig"
+
+
+@lru_cache(maxsize=None)
+def _driver_ring_fields() -> dict[str, tuple[str, ...]]:
+    """Ring field name -> the drivers (config/drivers.yaml) that publish it; read once, since a
+    stream of rejected scans asks for it on every scan."""
+    fields: dict[str, tuple[str, ...]] = {}
+    for name, facts in driver_facts().items():
+        fields[facts.ring_field] = (*fields.get(facts.ring_field, ()), name)
+    return fields
 
 
 def _ring_field_hint(names: tuple[str, ...]) -> str:
     """'; the cloud has ... set ring_field:=channel' when a field of a known driver's ring name
-    (config/drivers.yaml) is there under another name than ring_field, else ''."""
-    known: dict[str, list[str]] = {}
-    for name, facts in driver_facts().items():
-        known.setdefault(facts.ring_field, []).append(name)
+    is there under another name than ring_field, else ''."""
+    known = _driver_ring_fields()
     present = [field for field in known if field in names]
     if not present:
         return ""
