@@ -17,7 +17,7 @@ import logging
 import os
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 import onnxruntime as ort
@@ -239,23 +239,60 @@ def resolve_providers(requested: list[str] | tuple[str, ...] | None) -> list[Pro
     return chosen
 
 
+#: Plugin libraries this process has registered with ONNX Runtime (its registry is per process
+#: and refuses a second registration), by provider name.
+_REGISTERED_PLUGINS: dict[str, str] = {}
+
+
+def _register_plugin(spec: Provider) -> None:
+    """Register ``spec``'s plugin library with ONNX Runtime, once per process."""
+    if spec.name in _REGISTERED_PLUGINS:
+        return
+    try:
+        library = importlib.import_module(str(spec.plugin)).get_library_path()
+    except ImportError as err:
+        raise ProviderUnavailable(f"not installed (pip install {spec.install})") from err
+    try:
+        ort.register_execution_provider_library(spec.name, library)
+    except Exception as err:  # an onnxruntime too old for the plugin, or a broken library
+        raise ProviderUnavailable(f"its plugin library {library} did not load: {err}") from err
+    _REGISTERED_PLUGINS[spec.name] = library
+
+
+def plugin_cpu_devices(spec: Provider, devices: Sequence[Any]) -> list[Any]:
+    """The CPU device ``spec``'s plugin offers among ONNX Runtime's ``devices``
+    (``ort.get_ep_devices()``); ProviderUnavailable names why there is none.
+
+    A plugin lists only the devices its own discovery accepts: the OpenVINO plugin keeps
+    Intel devices (PCI vendor id 0x8086), so on an AMD CPU it lists none although OpenVINO
+    itself would run there.
+    """
+    own = [d for d in devices if d.ep_name == spec.name and d.device.type == ort.OrtHardwareDeviceType.CPU]
+    if own:
+        return own[:1]
+    cpus = {f"{d.device.vendor} (vendor id {d.device.vendor_id:#06x})" for d in devices
+            if d.device.type == ort.OrtHardwareDeviceType.CPU}
+    cpu = ", ".join(sorted(cpus)) or "of unknown vendor"
+    intel_only = " (its device discovery accepts Intel CPUs only)" if spec.short == "openvino" else ""
+    raise ProviderUnavailable(f"its plugin lists no device for this CPU, {cpu}{intel_only}")
+
+
 def _plugin_devices(spec: Provider) -> list[Any]:
-    """The CPU devices of a plugin provider, registering its library on first use in the process."""
-    devices = [d for d in ort.get_ep_devices() if d.ep_name == spec.name]
-    if not devices:
-        try:
-            library = importlib.import_module(str(spec.plugin)).get_library_path()
-        except ImportError as err:
-            raise ProviderUnavailable(f"not installed (pip install {spec.install})") from err
-        try:
-            ort.register_execution_provider_library(spec.name, library)
-        except Exception as err:  # an onnxruntime too old for the plugin, or a broken library
-            raise ProviderUnavailable(f"its plugin library {library} did not load: {err}") from err
-        devices = [d for d in ort.get_ep_devices() if d.ep_name == spec.name]
-    cpu = [d for d in devices if d.device.type == ort.OrtHardwareDeviceType.CPU]
-    if not cpu:
-        raise ProviderUnavailable("its plugin lists no CPU device")
-    return cpu[:1]
+    """The CPU device of a plugin provider on this machine, registering its library on first use."""
+    _register_plugin(spec)
+    return plugin_cpu_devices(spec, ort.get_ep_devices())
+
+
+def provider_problem(spec: Provider) -> str | None:
+    """Why ``spec`` cannot run on this machine, as far as can be told without a model, or None."""
+    try:
+        if spec.plugin and spec.name not in _classic_providers():
+            _plugin_devices(spec)
+        elif spec.name not in ort.get_available_providers():
+            return f"not in this onnxruntime build (install {spec.install})"
+    except ProviderUnavailable as err:
+        return str(err)
+    return None
 
 
 def precision_problem(spec: Provider, precision: str) -> str | None:
@@ -263,10 +300,12 @@ def precision_problem(spec: Provider, precision: str) -> str | None:
     if precision not in spec.precisions:
         return f"runs fp32 files in {', '.join(spec.precisions)} only, not {precision}"
     if spec.short == "openvino" and precision == "bf16":
+        if spec.name in _classic_providers():
+            return None  # the classic onnxruntime-openvino build: no device list to ask
         try:
             capabilities = str(_plugin_devices(spec)[0].ep_metadata.get("OPTIMIZATION_CAPABILITIES", ""))
-        except ProviderUnavailable:
-            return None  # the classic onnxruntime-openvino build: no device list to ask
+        except ProviderUnavailable as err:
+            return str(err)
         if "BF16" not in capabilities.split():
             return "this CPU has no bf16 support (OpenVINO capabilities: " + capabilities + ")"
     return None
@@ -294,12 +333,18 @@ def recorded_agreement(metadata: ModelMetadata, provider_name: str, precision: s
     return None
 
 
-def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) -> tuple[str, list[str]]:
+def choose_precision(
+    spec: Provider,
+    requested: str,
+    metadata: ModelMetadata,
+    capability: Callable[[Provider, str], str | None] = precision_problem,
+) -> tuple[str, list[str]]:
     """The precision to run ``metadata``'s model on ``spec`` in, and why faster ones were passed over.
 
     A file exported in fp16 or int8 runs as exported. For an fp32 file, an explicit precision
     must be one the provider offers; ``auto`` takes the first of the provider's precisions that
     is fp32 or whose recorded agreement with fp32 reaches :data:`MIN_RUNTIME_AGREEMENT`.
+    ``capability`` says why this machine cannot run a precision (:func:`precision_problem`).
     """
     if requested not in PRECISION_CHOICES:
         raise ValueError(f"precision must be one of {', '.join(PRECISION_CHOICES)}, got {requested!r}")
@@ -309,7 +354,7 @@ def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) ->
                              "to fp32 files only (use precision: auto)")
         return metadata.precision, []
     if requested != "auto":
-        problem = precision_problem(spec, requested)
+        problem = capability(spec, requested)
         if problem:
             raise ProviderUnavailable(problem)
         return requested, []
@@ -317,7 +362,7 @@ def choose_precision(spec: Provider, requested: str, metadata: ModelMetadata) ->
     for precision in spec.precisions:
         if precision == "fp32":
             return precision, passed_over
-        problem = precision_problem(spec, precision)
+        problem = capability(spec, precision)
         agreement = recorded_agreement(metadata, spec.name, precision)
         if problem is None:
             if agreement is None:
@@ -360,7 +405,7 @@ def create_session(
 
 def _classic_providers() -> set[str]:
     """Providers built into this onnxruntime (a plugin's registered name is listed too: not counted)."""
-    registered = {d.ep_name for d in ort.get_ep_devices()}
+    registered = {d.ep_name for d in ort.get_ep_devices()} | set(_REGISTERED_PLUGINS)
     return {p for p in ort.get_available_providers() if p not in registered or p == "CPUExecutionProvider"}
 
 

@@ -10,9 +10,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import re
+from types import SimpleNamespace
 
 import numpy as np
 import onnx
+import onnxruntime as ort
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
@@ -26,7 +29,10 @@ from fmvnet_core.engine import (
     ModelMetadata,
     read_metadata,
     choose_precision,
+    plugin_cpu_devices,
+    precision_problem,
     provider,
+    provider_problem,
     resolve_providers,
 )
 from fmvnet_core.pipeline import PipelineConfig
@@ -125,20 +131,59 @@ def test_run_gives_argmax_labels_and_max_softmax(model_path, weights, providers)
         assert engine.providers == ["CPUExecutionProvider"]
 
 
-def test_auto_takes_openvino_where_its_plugin_is_installed(model_path, caplog):
-    pytest.importorskip("onnxruntime_ep_openvino", reason="the OpenVINO plugin is installed on x86-64 Linux only")
+GPU_SKIPS = [
+    "TensorrtExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu with TensorRT)",
+    "CUDAExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu)",
+]
+
+
+def test_auto_takes_openvino_where_its_plugin_lists_a_device(model_path, caplog):
+    problem = provider_problem(provider("openvino"))
+    if problem:
+        pytest.skip(f"OpenVINO cannot run on this machine: {problem}")
     with caplog.at_level(logging.INFO, logger="fmvnet_core.engine"):
         engine = InferenceEngine(model_path)
     assert engine.provider == "OpenVINOExecutionProvider"
     assert engine.providers[0] == "OpenVINOExecutionProvider"
-    assert engine.skipped == [
-        "TensorrtExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu with TensorRT)",
-        "CUDAExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu)",
-    ]
+    assert engine.skipped == GPU_SKIPS
     assert engine.passed_over == ["bf16: not verified on real scans at export (re-export with this provider installed)"]
     messages = [r.getMessage() for r in caplog.records]
     assert any("on OpenVINOExecutionProvider in fp32" in m for m in messages)
     assert sum("execution provider skipped" in m for m in messages) == 2
+
+
+def test_auto_falls_back_to_the_cpu_naming_why_openvino_cannot_run(model_path):
+    problem = provider_problem(provider("openvino"))
+    if problem is None:
+        pytest.skip("OpenVINO runs on this machine: nothing to fall back from")
+    # Twice in one process: the plugin library is registered once, and the second engine gives
+    # the same reason (it used to say the library was registered already).
+    for _ in range(2):
+        engine = InferenceEngine(model_path)
+        assert engine.provider == "CPUExecutionProvider"
+        assert engine.skipped == [*GPU_SKIPS, f"OpenVINOExecutionProvider: {problem}"]
+    assert "already registered" not in problem
+
+
+def _device(ep_name: str, vendor: str, vendor_id: int, kind=ort.OrtHardwareDeviceType.CPU):
+    return SimpleNamespace(ep_name=ep_name, device=SimpleNamespace(type=kind, vendor=vendor, vendor_id=vendor_id))
+
+
+def test_plugin_device_choice_follows_the_device_list():
+    # The device lists ONNX Runtime gives with the OpenVINO plugin registered, as data: on an
+    # Intel CPU the plugin adds its own CPU device; on an AMD CPU only ONNX Runtime's own is listed.
+    openvino = provider("openvino")
+    intel_cpu = _device("CPUExecutionProvider", "Intel", 0x8086)
+    intel_ov = _device("OpenVINOExecutionProvider", "Intel", 0x8086)
+    intel_gpu = _device("OpenVINOExecutionProvider", "Intel", 0x8086, ort.OrtHardwareDeviceType.GPU)
+    assert plugin_cpu_devices(openvino, [intel_cpu, intel_gpu, intel_ov]) == [intel_ov]
+    amd_cpu = _device("CPUExecutionProvider", "AMD", 0x1022)
+    with pytest.raises(ProviderUnavailable, match=re.escape(
+            "its plugin lists no device for this CPU, AMD (vendor id 0x1022) (its device discovery accepts "
+            "Intel CPUs only)")):
+        plugin_cpu_devices(openvino, [amd_cpu])
+    with pytest.raises(ProviderUnavailable, match="lists no device for this CPU, Intel"):
+        plugin_cpu_devices(openvino, [intel_cpu, intel_gpu])  # a GPU device is not a CPU one
 
 
 def test_auto_precision_follows_the_agreement_recorded_at_export():
@@ -146,9 +191,17 @@ def test_auto_precision_follows_the_agreement_recorded_at_export():
     def recorded(agreement: float) -> ModelMetadata:
         return metadata(verification={"runtime": [
             {"provider": openvino.name, "precision": "bf16", "argmax_agreement": agreement, "passed": True}]})
-    assert choose_precision(openvino, "auto", recorded(0.995))[0] in ("bf16", "fp32")  # fp32 where no bf16 CPU
-    low, why = choose_precision(openvino, "auto", recorded(0.98))
+    def capable(spec, precision):  # a CPU with bf16, as data: the rule, whatever this machine has
+        return None
+    assert choose_precision(openvino, "auto", recorded(0.995), capable) == ("bf16", [])
+    low, why = choose_precision(openvino, "auto", recorded(0.98), capable)
     assert low == "fp32" and why == ["bf16: labels agreed with fp32 on 98.00 % < 99 %"]
+    def no_bf16(spec, precision):
+        return "this CPU has no bf16 support" if precision == "bf16" else None
+    assert choose_precision(openvino, "auto", recorded(0.995), no_bf16) == ("fp32", ["bf16: this CPU has no bf16 support"])
+    here = choose_precision(openvino, "auto", recorded(0.995))  # what this machine reports
+    assert here == (("bf16", []) if precision_problem(openvino, "bf16") is None
+                    else ("fp32", [f"bf16: {precision_problem(openvino, 'bf16')}"]))
     assert choose_precision(provider("cpu"), "auto", recorded(0.995)) == ("fp32", [])
     assert choose_precision(openvino, "fp16", recorded(0.5)) == ("fp16", [])  # explicit: the user's choice
     assert choose_precision(openvino, "auto", metadata(precision="int8")) == ("int8", [])

@@ -110,10 +110,9 @@ def test_checkpoint_export_carries_everything_the_node_needs(exported, checkpoin
 
 @pytest.mark.slow
 def test_runtime_bf16_is_verified_on_the_real_scans_and_auto_follows_it(exported, checkpoint, kitti_sequence):
-    pytest.importorskip("onnxruntime_ep_openvino", reason="the OpenVINO plugin is installed on x86-64 Linux only")
     openvino = provider("openvino")
-    if precision_problem(openvino, "bf16"):
-        pytest.skip(f"OpenVINO has no bf16 here: {precision_problem(openvino, 'bf16')}")
+    if problem := precision_problem(openvino, "bf16"):
+        pytest.skip(f"OpenVINO bf16 cannot run on this machine: {problem}")
     [entry] = [r for r in read_metadata(exported).verification["runtime"] if r["provider"] == openvino.name]
     assert entry["precision"] == "bf16"
     # Recompute: OpenVINO bf16 labels against torch fp32 argmax on the valid pixels of scans 0-2.

@@ -8,7 +8,7 @@ import pytest
 
 from bag_helpers import random_model
 from fmvnet_core.benchmarks.inference import main as benchmark
-from fmvnet_core.engine import precision_problem, provider
+from fmvnet_core.engine import precision_problem, provider, provider_problem
 
 
 @pytest.mark.slow
@@ -24,10 +24,9 @@ def test_model_rows_cover_each_runnable_provider_and_precision(kitti_sequence, t
         assert 0 < row["median_ms"] <= row["p90_ms"] and 0.9 < row["agreement"] <= 1.0
     skipped = " ".join(result["skipped"])
     assert "tensorrt fp16" in skipped and "cuda fp32" in skipped  # no GPU build here: said, not timed
-    try:
-        import onnxruntime_ep_openvino  # noqa: F401
-    except ImportError:
+    if problem := provider_problem(provider("openvino")):  # what this machine reports, not what is installed
         assert set(rows) == {("CPU", "fp32")}
+        assert any(f"openvino fp32: OpenVINOExecutionProvider: {problem}" in s for s in result["skipped"])
         return
     expected = {("OpenVINO", "fp32"), ("OpenVINO", "fp16"), ("CPU", "fp32")}
     if precision_problem(provider("openvino"), "bf16") is None:
