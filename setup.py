@@ -24,7 +24,7 @@ setup(
     ],
     # rclpy and the message packages come from the ROS distribution on a robot (colcon) and
     # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
-    # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.compiled).
+    # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.support.compiled).
     # onnxruntime >= 1.23 loads plugin execution providers; the OpenVINO one (wheels for x86-64
     # Linux and Windows only) runs Fast FMVNet several times faster than ONNX Runtime's own CPU
     # kernels (bf16 on CPUs that have it), so it comes by default where it exists.

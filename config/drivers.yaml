@@ -1,6 +1,6 @@
 # ROS 2 LiDAR drivers: how each one lays out the sensor_msgs/PointCloud2 it publishes.
 # Read from the drivers' own sources (paths below); config/sensors.yaml names, per sensor, the
-# drivers that publish it. fmvnet_core.driver_clouds builds clouds in these layouts.
+# drivers that publish it. fmvnet_core.simulation.driver_clouds builds clouds in these layouts.
 # package         – the ROS 2 package (and the setting that selects this layout)
 # layout          – the point layout (fields, types, offsets, point_step) in driver_clouds
 # ring_field      – the field holding the laser's ring

@@ -14,15 +14,15 @@ ValueError`` still catches bad values:
   with arguments its caller should not have passed (a window of 4, ``k`` out of range). A
   command turns what a user typed into a :class:`DataError` before it can get that far.
 * The rest, each where it is raised: ``fmvnet_core.config.ConfigError`` (``ValueError``: a
-  configuration file), ``fmvnet_core.bags.BagError`` (``ValueError``: a bag),
-  ``fmvnet_core.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
-  ``fmvnet_core.engine.ModelError`` (``RuntimeError``: a model file),
-  ``fmvnet_core.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
+  configuration file), ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
+  ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
+  ``fmvnet_core.inference.engine.ModelError`` (``RuntimeError``: a model file),
+  ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
   ``cdr.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
   ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
   (``RuntimeError``).
 
-Not an error of this hierarchy: :class:`fmvnet_core.interrupts.Interrupted`, a
+Not an error of this hierarchy: :class:`fmvnet_core.support.interrupts.Interrupted`, a
 ``KeyboardInterrupt`` that SIGINT and SIGTERM raise in a command, so that ``except FmvnetError``
 never swallows a signal.
 """

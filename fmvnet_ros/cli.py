@@ -10,7 +10,7 @@ becomes one line on stderr, ``fmvnet CMD: error: WHAT``, and exit status 1:
 message names the file or option and the fix) and an ``OSError`` about a named file.
 :class:`~fmvnet_core.errors.UsageError` exits 2, as argparse's own usage errors do. SIGINT and
 SIGTERM print ``fmvnet CMD: interrupted (SIGINT)`` and exit 130 / 143, as shells expect, after
-the command's clean-up removed what it had half written (:mod:`fmvnet_core.interrupts`).
+the command's clean-up removed what it had half written (:mod:`fmvnet_core.support.interrupts`).
 Anything else is a bug and keeps its traceback.
 """
 
@@ -22,7 +22,7 @@ import signal
 import sys
 
 from fmvnet_core.errors import FmvnetError, UsageError
-from fmvnet_core.interrupts import Interrupted, signals_raise
+from fmvnet_core.support.interrupts import Interrupted, signals_raise
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {

@@ -24,11 +24,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from fmvnet_core import bags
-from fmvnet_core.cdr import header_stamp_ns
+from fmvnet_core.data import bags
+from fmvnet_core.scan.cdr import header_stamp_ns
 from fmvnet_core.errors import DataError, FmvnetError
-from fmvnet_core.progress import Progress
-from fmvnet_core.timing import SCAN_STAGES
+from fmvnet_core.support.progress import Progress
+from fmvnet_core.support.timing import SCAN_STAGES
 from fmvnet_ros import health
 from fmvnet_ros.parameters import NODE_NAME
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file

@@ -1,4 +1,4 @@
-"""``sensor_msgs/PointCloud2`` messages <-> numpy, on top of :mod:`fmvnet_core.pointcloud`.
+"""``sensor_msgs/PointCloud2`` messages <-> numpy, on top of :mod:`fmvnet_core.scan.pointcloud`.
 
 Buffers go into messages as ``array.array('B')``, the type rclpy stores, so assigning them costs
 no copy and skips rclpy's per-byte validation of other sequence types.
@@ -13,9 +13,9 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from fmvnet_core import pointcloud as pc
-from fmvnet_core.cdr import CdrReader
-from fmvnet_core.stamps import sec_nanosec
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.scan.cdr import CdrReader
+from fmvnet_core.scan.stamps import sec_nanosec
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
 """``fmvnet_node``: real-time semantic segmentation of ``sensor_msgs/PointCloud2`` scans.
 
 Per scan: numpy view of the message buffer -> (optional skew) -> SU++ range image from the
-rings -> KNNI -> ONNX model (``fmvnet_core.engine``) -> NLA -> labelled cloud, all through the
-``fmvnet_core.pipeline.Pipeline`` the model's metadata describes.
+rings -> KNNI -> ONNX model (``fmvnet_core.inference.engine``) -> NLA -> labelled cloud, all through the
+``fmvnet_core.projection.pipeline.Pipeline`` the model's metadata describes.
 
 Real-time behaviour: the subscription callback only keeps the newest message (a scan still
 waiting when a newer one arrives is dropped and counted); one worker thread processes the
@@ -36,10 +36,10 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
-from fmvnet_core.allocator import retain_freed_memory
-from fmvnet_core.cdr import CdrError, header_stamp_ns
-from fmvnet_core.stamps import stamp_ns
-from fmvnet_core.timing import SCAN_STAGES
+from fmvnet_core.support.allocator import retain_freed_memory
+from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
+from fmvnet_core.scan.stamps import stamp_ns
+from fmvnet_core.support.timing import SCAN_STAGES
 from fmvnet_ros import health
 from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud

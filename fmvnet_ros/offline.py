@@ -3,8 +3,8 @@
 ``fmvnet bench``).
 
 Every cloud of the bag goes through the node's own per-scan path
-(:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.pipeline.Pipeline` and
-:class:`fmvnet_core.engine.InferenceEngine` configured from the model metadata,
+(:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
+:class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
 :func:`fmvnet_ros.scan_io.write_labelled`). Imports neither rclpy nor torch.
 """
 
@@ -21,12 +21,12 @@ from typing import Iterator
 
 import yaml
 
-from fmvnet_core import bags
+from fmvnet_core.data import bags
 from fmvnet_core.config import config_dir
-from fmvnet_core.engine import ModelError
-from fmvnet_core.progress import Progress
+from fmvnet_core.inference.engine import ModelError
+from fmvnet_core.support.progress import Progress
 from fmvnet_core.errors import DataError
-from fmvnet_core.timing import stats
+from fmvnet_core.support.timing import stats
 from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
 from fmvnet_ros.scan_io import ScanRejected, write_labelled
@@ -152,7 +152,7 @@ def replay_offline(bag: Path, out: Path, model: Path, settings: NodeSettings, to
     """Label every cloud of ``bag``'s input topic as the node would and write ``out``: the bag's
     messages plus the labelled clouds. ``out`` is opened before the model is loaded, so an
     output path that cannot be written fails at once, and an interrupted replay leaves nothing
-    (:func:`fmvnet_core.bags.open_bag_writer`)."""
+    (:func:`fmvnet_core.data.bags.open_bag_writer`)."""
     topic = input_topic(bag, topic)
     messages = bags.read_raw_messages(bag)
     clouds = [m for m in messages if m.topic == topic]

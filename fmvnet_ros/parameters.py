@@ -13,8 +13,8 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from fmvnet_core.engine import PRECISION_CHOICES
-from fmvnet_core.rings import RING_ORDERS
+from fmvnet_core.inference.engine import PRECISION_CHOICES
+from fmvnet_core.scan.rings import RING_ORDERS
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 

@@ -18,11 +18,11 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from fmvnet_core import pointcloud as pc
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.config import driver_facts
-from fmvnet_core.compiled import kernel
+from fmvnet_core.support.compiled import kernel
 from fmvnet_core.errors import DataError, FmvnetError
-from fmvnet_core.rings import checked_ring_indices
+from fmvnet_core.scan.rings import checked_ring_indices
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
 OUTPUT_FIELDS = ("rgb", "confidence", "label")

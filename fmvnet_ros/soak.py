@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.bag_scans import kitti_clouds
+from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros import health

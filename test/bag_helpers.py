@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.bags import BagScan, write_scan_bag
+from fmvnet_core.data.bags import BagScan, write_scan_bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from ros_helpers import export_random_model
 

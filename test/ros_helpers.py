@@ -1,7 +1,7 @@
 """Helpers for tests that run ``fmvnet_node`` as its own process over real DDS middleware.
 
 - :func:`export_random_model`: a random-init Fast FMVNet exported (and self-verified) with
-  ``fmvnet_core.export`` -- cheap on CPU at 64x512 or 32x512;
+  ``fmvnet_core.inference.export`` -- cheap on CPU at 64x512 or 32x512;
 - :class:`NodeProcess`: the installed ``fmvnet_node`` executable with the shipped parameter file,
   its stderr captured to a file, stopped with SIGINT;
 - :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 from fmvnet_ros.parameters import NODE_NAME
 
 REPO = Path(__file__).resolve().parent.parent
@@ -58,7 +58,7 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
     import torch  # tests only: the node itself never imports torch
 
     from fmvnet_core.config import dataset_config
-    from fmvnet_core.export import build_metadata, export_model
+    from fmvnet_core.inference.export import build_metadata, export_model
     from fmvnet_core.models import create_model
 
     torch.manual_seed(123)
@@ -77,7 +77,7 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
 
 @functools.lru_cache(maxsize=4)
 def offline_engine(model: Path):
-    from fmvnet_core.engine import InferenceEngine
+    from fmvnet_core.inference.engine import InferenceEngine
 
     engine = InferenceEngine(model, threads=THREADS)
     return engine, Pipeline(engine.pipeline_config)

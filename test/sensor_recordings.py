@@ -284,7 +284,7 @@ def read_ouster_bag(bag: Path) -> tuple[list[bytes], dict]:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_types_from_msg
 
-    from fmvnet_core.bags import typestore
+    from fmvnet_core.data.bags import typestore
 
     store = typestore()
     store.register(get_types_from_msg(OUSTER_PACKET_MSG_DEFINITION, OUSTER_PACKET_MSGTYPE))
@@ -412,7 +412,7 @@ def read_velodyne_packets(bag: Path, topic: str = VELODYNE_SCAN_TOPIC) -> Velody
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_types_from_msg
 
-    from fmvnet_core.bags import typestore
+    from fmvnet_core.data.bags import typestore
 
     store = typestore()
     for name, definition in VELODYNE_MSG_DEFINITIONS.items():

@@ -1,4 +1,4 @@
-"""kitti2bag and fmvnet_core.bags on the real SemanticKITTI / nuScenes scans."""
+"""kitti2bag and fmvnet_core.data.bags on the real SemanticKITTI / nuScenes scans."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fmvnet_core.bags import (
+from fmvnet_core.data.bags import (
     DEFAULT_EPOCH_S,
     BagError,
     bag_topics,
@@ -22,10 +22,10 @@ from fmvnet_core.bags import (
 )
 from fmvnet_core.commands import kitti2bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.lie import so3_exp
-from fmvnet_core.readers import read_nuscenes_scan
-from fmvnet_core.rings import ring_indices
-from fmvnet_core.skew import skew_sequence_scan, sweep_fraction
+from fmvnet_core.scan.lie import so3_exp
+from fmvnet_core.scan.readers import read_nuscenes_scan
+from fmvnet_core.scan.rings import ring_indices
+from fmvnet_core.scan.skew import skew_sequence_scan, sweep_fraction
 from fmvnet_ros.cli import main as fmvnet
 
 SCAN_PERIOD_S = 0.1  # HDL-64E

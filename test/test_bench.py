@@ -94,4 +94,4 @@ def test_compare_times_two_checkouts_interleaved_and_says_whether_their_inputs_a
     assert changed.returncode == 0, changed.stderr
     assert "network input: DIFFERS between the two" in changed.stdout
     missing = _compare(kitti_sequence, tmp_path)
-    assert missing.returncode == 1 and "no fmvnet_core/pipeline.py" in missing.stderr
+    assert missing.returncode == 1 and "no fmvnet_core/projection/pipeline.py" in missing.stderr

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from bag_helpers import tiny_scan_bag
-from fmvnet_core import outputs
-from fmvnet_core.bags import (
+from fmvnet_core.support import outputs
+from fmvnet_core.data.bags import (
     DEFAULT_EPOCH_S,
     TOPIC_NAME_RULE,
     BagError,
@@ -28,8 +28,8 @@ from fmvnet_core.bags import (
 )
 from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import OutputError
-from fmvnet_core.images import write_png
-from fmvnet_core.interrupts import uninterrupted
+from fmvnet_core.support.images import write_png
+from fmvnet_core.support.interrupts import uninterrupted
 from fmvnet_ros import cli
 from fmvnet_ros.cli import main as fmvnet
 

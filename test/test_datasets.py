@@ -13,7 +13,7 @@ import pytest
 from fmvnet_core.datasets.nuscenes import NuScenesSequence, read_lidarseg_labels
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.datasets.semanticposs import SemanticPossSequence, read_poss_rings
-from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.errors import DataError
 from fmvnet_core.training.data import RangeImageDataset
 
@@ -138,7 +138,7 @@ def test_scan_range_errors_name_the_option(tmp_path, nuscenes_scan):
 def test_simulated_scans_are_deterministic_labelled_and_skewed(tmp_path):
     from fmvnet_core.config import dataset_config
     from fmvnet_core.datasets.simulated import SimulatedSequence
-    from fmvnet_core.simulator import MATERIALS
+    from fmvnet_core.simulation.simulator import MATERIALS
 
     seq = SimulatedSequence([1000, 1001], scans_per_seed=1)
     assert seq.dataset == "semantickitti" and seq.scan_ids == ["s1000_0", "s1001_0"] and seq.source_files(0) == []

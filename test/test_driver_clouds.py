@@ -1,14 +1,14 @@
-"""Simulated scans laid out as each ROS 2 driver publishes them (fmvnet_core.driver_clouds)."""
+"""Simulated scans laid out as each ROS 2 driver publishes them (fmvnet_core.simulation.driver_clouds)."""
 
 from functools import lru_cache
 
 import numpy as np
 import pytest
 
-from fmvnet_core import pointcloud as pc
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.config import driver, sensor_profile, sensor_profiles
-from fmvnet_core.driver_clouds import LAYOUTS, SEQUENCE_START_S, driver_cloud, ring_order, ring_values
-from fmvnet_core.simulator import SensorModel, SimulatedScan, simulate_sequence
+from fmvnet_core.simulation.driver_clouds import LAYOUTS, SEQUENCE_START_S, driver_cloud, ring_order, ring_values
+from fmvnet_core.simulation.simulator import SensorModel, SimulatedScan, simulate_sequence
 
 F32, U8, U16, U32, F64 = pc.FLOAT32, pc.UINT8, pc.UINT16, pc.UINT32, pc.FLOAT64
 #: (name, offset, PointField datatype) and point_step of each driver, from its source (see the

@@ -20,7 +20,7 @@ import pytest
 from onnx import TensorProto, helper, numpy_helper
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import (
+from fmvnet_core.inference.engine import (
     INPUT_NAME,
     METADATA_KEY,
     InferenceEngine,
@@ -35,7 +35,7 @@ from fmvnet_core.engine import (
     provider_problem,
     resolve_providers,
 )
-from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
 
 HEIGHT, WIDTH = 8, 16
 
@@ -141,7 +141,7 @@ def test_auto_takes_openvino_where_its_plugin_lists_a_device(model_path, caplog)
     problem = provider_problem(provider("openvino"))
     if problem:
         pytest.skip(f"OpenVINO cannot run on this machine: {problem}")
-    with caplog.at_level(logging.INFO, logger="fmvnet_core.engine"):
+    with caplog.at_level(logging.INFO, logger="fmvnet_core.inference.engine"):
         engine = InferenceEngine(model_path)
     assert engine.provider == "OpenVINOExecutionProvider"
     assert engine.providers[0] == "OpenVINOExecutionProvider"
@@ -272,7 +272,7 @@ def test_bad_metadata_is_refused_naming_the_problem():
 
 
 def test_unavailable_provider_falls_back_to_cpu_with_a_log_line(model_path, caplog):
-    with caplog.at_level(logging.WARNING, logger="fmvnet_core.engine"):
+    with caplog.at_level(logging.WARNING, logger="fmvnet_core.inference.engine"):
         engine = InferenceEngine(model_path, providers=["TensorrtExecutionProvider", "cuda"])
     assert engine.providers == ["CPUExecutionProvider"]
     messages = [r.getMessage() for r in caplog.records]
@@ -283,7 +283,7 @@ def test_unavailable_provider_falls_back_to_cpu_with_a_log_line(model_path, capl
 
 
 def test_default_preference_takes_what_is_available_quietly(caplog):
-    with caplog.at_level(logging.WARNING, logger="fmvnet_core.engine"):
+    with caplog.at_level(logging.WARNING, logger="fmvnet_core.inference.engine"):
         chosen = resolve_providers(None)
     assert [p.short for p in chosen] == ["tensorrt", "cuda", "openvino", "cpu"]
     assert [p.name for p in resolve_providers(["CUDA", "cuda"])] == ["CUDAExecutionProvider", "CPUExecutionProvider"]

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from fmvnet_core.bags import BagError
+from fmvnet_core.data.bags import BagError
 from fmvnet_core.config import ConfigError
-from fmvnet_core.engine import ModelError
+from fmvnet_core.inference.engine import ModelError
 from fmvnet_core.errors import DataError, FmvnetError, check_odd_window, odd_window_problem
-from fmvnet_core.pointcloud import CloudError
+from fmvnet_core.scan.pointcloud import CloudError
 from fmvnet_ros.labeller import StartupError
 from fmvnet_ros.live import NodeProcessError
 from fmvnet_ros.parameters import ParameterValueError
@@ -25,15 +25,15 @@ def test_every_error_is_an_fmvnet_error_and_keeps_its_stdlib_class(error, stdlib
 
 
 def test_cdr_and_export_errors_too():
-    from fmvnet_core.export import ExportError
-    from fmvnet_core.cdr import CdrError
+    from fmvnet_core.inference.export import ExportError
+    from fmvnet_core.scan.cdr import CdrError
 
     assert issubclass(CdrError, FmvnetError) and issubclass(CdrError, ValueError)
     assert issubclass(ExportError, FmvnetError) and issubclass(ExportError, RuntimeError)
 
 
 def test_readers_data_error_is_the_same_class():
-    from fmvnet_core import readers
+    from fmvnet_core.scan import readers
 
     assert readers.DataError is DataError
 

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import (
+from fmvnet_core.inference.engine import (
     INPUT_NAME,
     MIN_RUNTIME_AGREEMENT,
     InferenceEngine,
@@ -24,9 +24,9 @@ from fmvnet_core.engine import (
     provider,
     read_metadata,
 )
-from fmvnet_core.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
+from fmvnet_core.inference.export import THRESHOLDS, ExportError, build_metadata, export_model, load_checkpoint, scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet, create_model
-from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_ros.cli import main as fmvnet
 
 NUM_CLASSES = dataset_config("semantickitti").classes.num_classes

@@ -26,9 +26,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fmvnet_core import pointcloud as pc
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_ros.labeller import ScanLabeller
-from fmvnet_core.cdr import CdrError
+from fmvnet_core.scan.cdr import CdrError
 from fmvnet_ros.messages import parse_cloud
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.scan_io import ScanRejected, labelled_layout, write_labelled

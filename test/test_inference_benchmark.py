@@ -8,7 +8,7 @@ import pytest
 
 from bag_helpers import random_model
 from fmvnet_core.benchmarks.inference import main as benchmark
-from fmvnet_core.engine import precision_problem, provider, provider_problem
+from fmvnet_core.inference.engine import precision_problem, provider, provider_problem
 
 
 @pytest.mark.slow

@@ -14,8 +14,8 @@ import pytest
 
 from fmvnet_core.config import ConfigError, Normalization, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import InferenceEngine
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.inference.engine import InferenceEngine
+from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "fast_fmvnet_semantickitti_64x512.onnx"
 

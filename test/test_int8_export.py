@@ -11,9 +11,9 @@ import torch
 from onnx import numpy_helper
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.export import build_metadata, export_model, scan_tensors
+from fmvnet_core.inference.export import build_metadata, export_model, scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet
-from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
 
 pytestmark = pytest.mark.slow  # an int8 export with calibration: ~10 s on the 2-core machine
 

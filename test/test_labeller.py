@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from bag_helpers import random_model
-from fmvnet_core import pointcloud as pc
-from fmvnet_core.bags import scan_cloud
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.pipeline import Pipeline
+from fmvnet_core.projection.pipeline import Pipeline
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.labeller import ScanLabeller, StartupError
 from ros_helpers import export_random_model
@@ -24,9 +24,10 @@ from ros_helpers import export_random_model
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
 SCRIPT = """
 import json, logging, sys
-from fmvnet_core import pointcloud as pc, postprocess, projection, range_image, rings
-from fmvnet_core.bags import scan_cloud
-from fmvnet_core.bag_scans import kitti_scans
+from fmvnet_core.scan import pointcloud as pc, rings
+from fmvnet_core.projection import postprocess, projection, range_image
+from fmvnet_core.data.bags import scan_cloud
+from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_ros import scan_io
@@ -92,8 +93,8 @@ def _kitti_labeller(model, **overrides):
 
 
 def _kitti_scan(sequence):
-    from fmvnet_core.readers import read_kitti_scan
-    from fmvnet_core.rings import ring_indices
+    from fmvnet_core.scan.readers import read_kitti_scan
+    from fmvnet_core.scan.rings import ring_indices
 
     points = read_kitti_scan(sequence / "velodyne" / "000000.bin")
     return points, ring_indices(points).ring_index
@@ -106,7 +107,7 @@ def _buffer(cloud: np.ndarray) -> pc.CloudBuffer:
 
 def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_sequence, nuscenes_scan,
                                                                           tmp_path_factory):
-    from fmvnet_core.readers import read_nuscenes_scan
+    from fmvnet_core.scan.readers import read_nuscenes_scan
     from fmvnet_ros.scan_io import ScanRejected
 
     # No sensor parameters at all: the 32 rings come from the data.

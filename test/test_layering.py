@@ -14,4 +14,4 @@ def test_the_graph_sees_the_commands_and_their_libraries():
     graph = import_graph()
     assert is_command("fmvnet_ros.commands.replay") and not is_command("fmvnet_ros.offline")
     assert {"fmvnet_ros.offline", "fmvnet_ros.live"} <= graph["fmvnet_ros.commands.replay"]
-    assert "fmvnet_core.bag_scans" in graph["fmvnet_ros.commands.demo"]  # function-level and top-level imports alike
+    assert "fmvnet_core.data.bag_scans" in graph["fmvnet_ros.commands.demo"]  # function-level and top-level imports alike

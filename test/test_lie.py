@@ -1,9 +1,9 @@
-"""SO(3) Exp / Log (fmvnet_core.lie) against hand-computed rotations and each other."""
+"""SO(3) Exp / Log (fmvnet_core.scan.lie) against hand-computed rotations and each other."""
 
 import numpy as np
 import pytest
 
-from fmvnet_core.lie import hat, so3_exp, so3_log, vee
+from fmvnet_core.scan.lie import hat, so3_exp, so3_log, vee
 
 
 def rot_z(angle: float) -> np.ndarray:

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 import yaml
 
-from fmvnet_core import pointcloud as pc
-from fmvnet_core.bags import cloud_from_message
-from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
-from fmvnet_core.rings import ring_indices, top_first_rows
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.scan.readers import read_kitti_scan, read_nuscenes_scan
+from fmvnet_core.scan.rings import ring_indices, top_first_rows
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.parameters import PARAMETERS
 
@@ -129,7 +129,7 @@ def test_runtime_path_never_imports_torch():
 def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, frame_id):
     from rclpy.serialization import serialize_message
 
-    from fmvnet_core.cdr import CdrError
+    from fmvnet_core.scan.cdr import CdrError
     from fmvnet_ros.messages import parse_cloud
 
     points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")[:5000]
@@ -523,7 +523,7 @@ def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_project
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import PointCloud2
 
-    from fmvnet_core.skew import relative_time_from_azimuth, skew
+    from fmvnet_core.scan.skew import relative_time_from_azimuth, skew
 
     points, ring = kitti_scans[0]
     angular, linear = np.array([0.0, 0.0, 0.5]), np.array([10.0, 0.0, 0.0])

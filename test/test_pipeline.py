@@ -11,11 +11,11 @@ import pytest
 
 from fmvnet_core.config import ConfigError, Normalization, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_core.projection import EMPTY, Projection
-from fmvnet_core.range_image import KNNI_VARIANTS, build_range_image, knni, knni_fill, network_input
+from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.projection.projection import EMPTY, Projection
+from fmvnet_core.projection.range_image import KNNI_VARIANTS, build_range_image, knni, knni_fill, network_input
 from fmvnet_core.errors import DataError
-from fmvnet_core.readers import read_nuscenes_scan
+from fmvnet_core.scan.readers import read_nuscenes_scan
 
 
 def test_from_dataset_is_the_papers_setting():

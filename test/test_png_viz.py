@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.images import encode_png
+from fmvnet_core.support.images import encode_png
 from fmvnet_ros.cli import main
 
 

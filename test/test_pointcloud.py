@@ -1,4 +1,4 @@
-"""PointCloud2 layout <-> numpy (fmvnet_core.pointcloud) on real scans and on exact byte layouts."""
+"""PointCloud2 layout <-> numpy (fmvnet_core.scan.pointcloud) on real scans and on exact byte layouts."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import struct
 import numpy as np
 import pytest
 
-from fmvnet_core import pointcloud as pc
-from fmvnet_core.readers import read_kitti_scan
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.scan.readers import read_kitti_scan
+from fmvnet_core.scan.rings import ring_indices
 
 from helpers import structured_cloud
 

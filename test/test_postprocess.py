@@ -7,11 +7,11 @@ import pytest
 
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.postprocess import knn_vote, lut_pixels, nla_pixels
-from fmvnet_core.projection import Projection, scan_unfolding
-from fmvnet_core.range_image import build_range_image
+from fmvnet_core.projection.postprocess import knn_vote, lut_pixels, nla_pixels
+from fmvnet_core.projection.projection import Projection, scan_unfolding
+from fmvnet_core.projection.range_image import build_range_image
 from fmvnet_core.errors import DataError
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.scan.rings import ring_indices
 
 
 def _projection(v, u, point_range, height, width, pixel_point) -> Projection:

@@ -8,9 +8,9 @@ import pytest
 
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.projection import EMPTY, scan_unfolding, spherical_projection
+from fmvnet_core.projection.projection import EMPTY, scan_unfolding, spherical_projection
 from fmvnet_core.errors import DataError
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.scan.rings import ring_indices
 
 from helpers import points_xyzi
 

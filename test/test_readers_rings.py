@@ -5,7 +5,7 @@ import pytest
 
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.errors import DataError
-from fmvnet_core.readers import (
+from fmvnet_core.scan.readers import (
     check_points,
     lidar_poses,
     read_calib,
@@ -15,7 +15,7 @@ from fmvnet_core.readers import (
     read_poses,
     read_times,
 )
-from fmvnet_core.rings import azimuth_deg, ring_indices
+from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 
 SCANS = [f"{i:06d}" for i in range(6)]
 

@@ -25,8 +25,8 @@ from sensor_recordings import (
     xyz_of,
 )
 
-from fmvnet_core.bags import cloud_from_message
-from fmvnet_core.rings import top_first_rows
+from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.scan.rings import top_first_rows
 from fmvnet_ros.messages import array_message
 from bag_helpers import TEST_WIDTH
 from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, export_random_model, offline_labels

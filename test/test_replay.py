@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from bag_helpers import random_model
-from fmvnet_core.bags import read_clouds
+from fmvnet_core.data.bags import read_clouds
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import InferenceEngine
-from fmvnet_core.metrics import ConfusionMatrix
-from fmvnet_core.pipeline import Pipeline
-from fmvnet_core.pointcloud import pack_rgb
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.inference.engine import InferenceEngine
+from fmvnet_core.evaluation.metrics import ConfusionMatrix
+from fmvnet_core.projection.pipeline import Pipeline
+from fmvnet_core.scan.pointcloud import pack_rgb
+from fmvnet_core.scan.rings import ring_indices
 from fmvnet_ros.cli import main as fmvnet
 from fmvnet_ros.offline import OUTPUT_TOPIC
 from ros_helpers import domain_id

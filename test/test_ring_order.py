@@ -12,12 +12,12 @@ from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.nuscenes import NuScenesSequence
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.datasets.simulated import SimulatedSequence
-from fmvnet_core.engine import InferenceEngine, ModelMetadata, read_metadata
+from fmvnet_core.inference.engine import InferenceEngine, ModelMetadata, read_metadata
 from fmvnet_core.errors import DataError
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_core.readers import read_nuscenes_scan
-from fmvnet_core.rings import RING_ORDERS, learn_ring_order, ring_elevations_deg, ring_indices, top_first_rows
-from fmvnet_core.simulator import SensorModel, simulate_sequence
+from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.scan.readers import read_nuscenes_scan
+from fmvnet_core.scan.rings import RING_ORDERS, learn_ring_order, ring_elevations_deg, ring_indices, top_first_rows
+from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 from fmvnet_ros.cli import main as fmvnet
 
 

@@ -10,7 +10,7 @@ import sys
 
 HEAVY = ("torch", "matplotlib", "PIL", "tqdm")
 RUNTIME_MODULES = ("fmvnet_ros.node", "fmvnet_ros.labeller", "fmvnet_ros.scan_io", "fmvnet_ros.messages",
-                   "fmvnet_core.pipeline", "fmvnet_core.engine")
+                   "fmvnet_core.projection.pipeline", "fmvnet_core.inference.engine")
 
 
 def _loaded_after_importing(modules: tuple[str, ...]) -> list[str]:

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fmvnet_core import pointcloud as pc
-from fmvnet_core.readers import read_kitti_scan
-from fmvnet_core.rings import azimuth_deg, ring_indices
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.scan.readers import read_kitti_scan
+from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 from helpers import structured_cloud
 from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
                                write_labelled)
@@ -141,7 +141,7 @@ def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kit
 
 
 def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
-    from fmvnet_core.readers import read_kitti_labels
+    from fmvnet_core.scan.readers import read_kitti_labels
 
     points, ring = kitti
     truth = read_kitti_labels(kitti_sequence / "labels" / "000000.label", len(points)) & 0xFFFF

@@ -7,7 +7,7 @@ import pytest
 
 from fmvnet_core import config
 from fmvnet_core.config import ConfigError, SensorProfile, driver_facts, sensor_profile, sensor_profiles
-from fmvnet_core.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
+from fmvnet_core.simulation.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
 
 ISSUE_13_PROFILES = [
     "os0-32", "os0-64", "os0-128", "os1-32", "os1-64", "os1-128", "os2-32", "os2-64", "os2-128",

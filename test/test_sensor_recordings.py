@@ -36,7 +36,7 @@ from sensor_recordings import (
 )
 
 from fmvnet_core.errors import DataError
-from fmvnet_core.pointcloud import CloudBuffer, cloud_to_array
+from fmvnet_core.scan.pointcloud import CloudBuffer, cloud_to_array
 
 # SHA-256 of the destaggered range image (uint32, C order) of each recording's frame as
 # ouster-sdk 1.0.1 (Ouster's own decoder, open_source + destagger) decoded it, computed once by

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from fmvnet_core.config import driver, sensor_profiles
-from fmvnet_core.driver_clouds import DriverCloud, driver_cloud
-from fmvnet_core.simulator import SensorModel, simulate_sequence
+from fmvnet_core.simulation.driver_clouds import DriverCloud, driver_cloud
+from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 from fmvnet_ros.cli import main as fmvnet
 from fmvnet_ros.labeller import ScanLabeller
 from fmvnet_ros.offline import node_parameters
@@ -74,7 +74,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
     from ros_helpers import NodeProcess, Peer, wait_until
     from sensor_msgs.msg import PointCloud2
 
-    from fmvnet_core.bags import cloud_from_message
+    from fmvnet_core.data.bags import cloud_from_message
     from fmvnet_ros.messages import array_message
 
     model = _export(tmp_path_factory, "--sensor", "vlp32c", "--width", "512")

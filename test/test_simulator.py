@@ -1,14 +1,14 @@
-"""The LiDAR simulator (fmvnet_core.simulator): exact ground truth for skewing and RIG."""
+"""The LiDAR simulator (fmvnet_core.simulation.simulator): exact ground truth for skewing and RIG."""
 
 import numpy as np
 import pytest
 
 from fmvnet_core.config import dataset_config, sensor_profile
-from fmvnet_core.metrics import k_ratio, skew_mse
-from fmvnet_core.projection import scan_unfolding
-from fmvnet_core.rings import azimuth_deg, ring_indices
-from fmvnet_core.simulator import SensorModel, simulate_sequence
-from fmvnet_core.skew import (
+from fmvnet_core.evaluation.metrics import k_ratio, skew_mse
+from fmvnet_core.projection.projection import scan_unfolding
+from fmvnet_core.scan.rings import azimuth_deg, ring_indices
+from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
+from fmvnet_core.scan.skew import (
     constant_velocity,
     deskew,
     relative_time_from_azimuth,

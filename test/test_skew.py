@@ -1,16 +1,16 @@
-"""Skewing deskewed scans (fmvnet_core.skew): hand-computed cases, exact inverse, real seq 00."""
+"""Skewing deskewed scans (fmvnet_core.scan.skew): hand-computed cases, exact inverse, real seq 00."""
 
 import numpy as np
 import pytest
 
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.lie import so3_exp
-from fmvnet_core.metrics import k_ratio
-from fmvnet_core.projection import scan_unfolding
+from fmvnet_core.scan.lie import so3_exp
+from fmvnet_core.evaluation.metrics import k_ratio
+from fmvnet_core.projection.projection import scan_unfolding
 from fmvnet_core.errors import DataError
-from fmvnet_core.rings import ring_indices
-from fmvnet_core.skew import (
+from fmvnet_core.scan.rings import ring_indices
+from fmvnet_core.scan.skew import (
     KITTI_SWEEP,
     SweepConvention,
     constant_velocity,
@@ -135,7 +135,7 @@ def test_real_scans_skew_by_plausible_amounts(sequence):
 
 
 def test_kitti_convention_keeps_the_most_pixels(sequence):
-    """The measurement behind KITTI_SWEEP (see fmvnet_core.skew): SU++ K_ratio at 64x2048 on
+    """The measurement behind KITTI_SWEEP (see fmvnet_core.scan.skew): SU++ K_ratio at 64x2048 on
     seq 00 is higher after skewing with KITTI_SWEEP than for the scans as stored (DSK), and the
     paper's literal theta/360-from-time-0 convention is worse than not skewing at all."""
     paper = SweepConvention(clockwise=False, start_azimuth_deg=0.0, reference_fraction=0.0)

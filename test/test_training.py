@@ -20,7 +20,7 @@ from fmvnet_core.commands.eval import run_model
 from fmvnet_core.commands.train import load_config
 from fmvnet_core.config import ConfigError, dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.pipeline import PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.training.augment import (
     AugmentConfig,
     LabelledPoints,

@@ -1,7 +1,7 @@
 # The shipped CPU model at full width (models/fast_fmvnet_semantickitti.onnx): Fast FMVNet at
 # 64x2048, trained like models/fast_fmvnet_semantickitti_64x512.onnx
 # (config/train/semantickitti_fast_fmvnet_cpu_64x512.yaml): the labelled real scans SemanticKITTI
-# seq 00 0-1 (scan 2 held out, the validation scan) plus simulated streets (fmvnet_core.simulator)
+# seq 00 0-1 (scan 2 held out, the validation scan) plus simulated streets (fmvnet_core.simulation.simulator)
 # of seeds 1000-1031, one sweep each; the demo simulates seed 0, which training never sees (the
 # adapter refuses it). The real scans are listed 8 times per epoch (16 of 48 items). 64x256
 # random crops of the 64x2048 SU++ +SK +KNNI images (the model is fully convolutional; it is

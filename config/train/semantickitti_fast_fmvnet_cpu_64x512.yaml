@@ -1,7 +1,7 @@
 # The shipped CPU-sized model (models/fast_fmvnet_semantickitti_64x512.onnx): Fast FMVNet at
 # 64x512 (SU++ at 512 columns folds ~4 points into each pixel, a different image geometry from
 # 64x2048, so it is trained at that width). Data: the labelled real scans SemanticKITTI seq 00
-# 0-1 (scan 2 held out, the validation scan) plus simulated streets (fmvnet_core.simulator) of
+# 0-1 (scan 2 held out, the validation scan) plus simulated streets (fmvnet_core.simulation.simulator) of
 # seeds 1000-1031, one sweep each; the demo simulates seed 0, which training never sees (the
 # adapter refuses it). The real scans are listed 8 times per epoch (16 of 48 items) so the 32
 # simulated scenes do not drown them. 64x256 random crops of the SU++ +SK +KNNI images, as for

@@ -24,20 +24,24 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..allocator import retain_freed_memory
+from ..support.allocator import retain_freed_memory
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..pipeline import Pipeline, PipelineConfig
+from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
 
 OTHER_PACKAGE = "fmvnet_core_other"
+# Where a checkout keeps the pipeline: since the layout of issue 19, and before it.
+PIPELINE_MODULES = ("projection.pipeline", "pipeline")
 
 
 def load_other_pipeline(checkout: Path) -> ModuleType:
-    """``fmvnet_core.pipeline`` of another checkout, imported as ``fmvnet_core_other.pipeline``
-    (its modules import each other relatively, so they stay within that checkout)."""
+    """``fmvnet_core.projection.pipeline`` of another checkout (``fmvnet_core.pipeline`` in one from
+    before the sub-packages), imported as ``fmvnet_core_other.projection.pipeline`` (or ``.pipeline``;
+    its modules import each other relatively, so they stay within that checkout)."""
     package = Path(checkout) / "fmvnet_core"
-    if not (package / "pipeline.py").is_file():
-        raise DataError(f"{checkout}: no fmvnet_core/pipeline.py (expected a checkout of this repository)")
+    found = [name for name in PIPELINE_MODULES if (package / f"{name.replace('.', '/')}.py").is_file()]
+    if not found:
+        raise DataError(f"{checkout}: no fmvnet_core/projection/pipeline.py (expected a checkout of this repository)")
     spec = importlib.util.spec_from_file_location(
         OTHER_PACKAGE, package / "__init__.py", submodule_search_locations=[str(package)]
     )
@@ -45,7 +49,7 @@ def load_other_pipeline(checkout: Path) -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     sys.modules[OTHER_PACKAGE] = module
     spec.loader.exec_module(module)
-    return importlib.import_module(f"{OTHER_PACKAGE}.pipeline")
+    return importlib.import_module(f"{OTHER_PACKAGE}.{found[0]}")
 
 
 def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list, repeats: int) -> dict[str, list[float]]:

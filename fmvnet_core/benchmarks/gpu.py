@@ -38,7 +38,7 @@ import torch
 from ..config import dataset_config
 from ..models import create_model
 from ..training.losses import SegmentationLoss, class_weights
-from ..timing import cpu_name, stats
+from ..support.timing import cpu_name, stats
 from .preprocess import time_call
 
 ARCH = "fast_fmvnet"

@@ -5,7 +5,7 @@
 
 Every provider this onnxruntime can run (TensorRT, CUDA, OpenVINO, CPU) is tried in every
 precision it offers; the model files are random-init Fast FMVNets exported (and so verified on
-the real scans given) by ``fmvnet_core.export`` in each of ``--files``, or the ``--model`` files
+the real scans given) by ``fmvnet_core.inference.export`` in each of ``--files``, or the ``--model`` files
 (of one image size; e.g. a shipped fp32 model and its int8 export).
 Inputs are the network tensors of real scans. All configurations of one width are timed
 interleaved, one call each in turn and the order reversed every round, because this kind of
@@ -30,12 +30,12 @@ import numpy as np
 import onnxruntime as ort
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.engine import PROVIDERS, InferenceEngine, ModelError, label_agreement, read_metadata
-from fmvnet_core.export import scan_tensors
+from fmvnet_core.inference.engine import PROVIDERS, InferenceEngine, ModelError, label_agreement, read_metadata
+from fmvnet_core.inference.export import scan_tensors
 from fmvnet_core.errors import DataError
-from fmvnet_core.options import parse_widths
-from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.timing import cpu_name
+from fmvnet_core.support.options import parse_widths
+from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.support.timing import cpu_name
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
@@ -95,7 +95,7 @@ def random_models(folder: Path, width: int, files: list[str], scans: Path) -> tu
     verified on scans 0-2, int8 calibrated on 3-5), and the tensors of scans 0-2."""
     import torch  # only to make the models; the timed path is ONNX Runtime's
 
-    from fmvnet_core.export import build_metadata, export_model
+    from fmvnet_core.inference.export import build_metadata, export_model
     from fmvnet_core.models import create_model
 
     torch.manual_seed(0)
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--files: unknown precision {', '.join(bad)} (have {', '.join(FILE_PRECISIONS)})")
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
-    logging.getLogger("fmvnet_core.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
+    logging.getLogger("fmvnet_core.inference.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
     models = ", ".join(map(str, args.model)) if args.model else ARCH + " random init"
     header = (f"machine: {cpu_name()}; onnxruntime {ort.__version__}; {models}, "
               f"batch 1, median of {args.repeats} interleaved rounds, threads {args.threads or 'default'}")

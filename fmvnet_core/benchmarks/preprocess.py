@@ -3,10 +3,10 @@
     python -m fmvnet_core.benchmarks.preprocess --kitti SEQUENCE_DIR [--widths 512,1024,2048]
         [--repeats 50] [--scans A-B] [--json] [--default-allocator]
 
-The stages are what :class:`~fmvnet_core.pipeline.Pipeline` measures of itself while it runs
+The stages are what :class:`~fmvnet_core.projection.pipeline.Pipeline` measures of itself while it runs
 (the figures the node reports); the totals are wall time around each ``Pipeline.preprocess``
 call, so they hold the stages plus the little between them, and ``nla`` is wall time around
-:func:`~fmvnet_core.postprocess.nla_pixels`. Three pre-processings
+:func:`~fmvnet_core.projection.postprocess.nla_pixels`. Three pre-processings
 (the paper's Table XIV): ``sp`` (spherical projection + network input),
 ``su++`` (RIG + scan unfolding + network input) and ``su++_knni`` (the same with KNNI-A:
 what a ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048). Stages of
@@ -17,7 +17,7 @@ what a ring-less KITTI scan costs before inference; target <= 3 ms at 64x2048). 
 scans and repetitions. Pin it to one core (``taskset -c 1 python -m ...``).
 
 The process keeps freed memory for the next scan as the node does
-(:func:`fmvnet_core.allocator.retain_freed_memory`); ``--default-allocator`` measures without.
+(:func:`fmvnet_core.support.allocator.retain_freed_memory`); ``--default-allocator`` measures without.
 :func:`stage_times` (with :data:`PREPROCESSINGS` and :data:`STAGES`) is reused by ``fmvnet bench``.
 """
 
@@ -32,12 +32,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..allocator import retain_freed_memory
+from ..support.allocator import retain_freed_memory
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..options import parse_widths
-from ..pipeline import Pipeline, PipelineConfig
-from ..postprocess import nla_pixels
+from ..support.options import parse_widths
+from ..projection.pipeline import Pipeline, PipelineConfig
+from ..projection.postprocess import nla_pixels
 from ..errors import DataError
 
 #: The three pre-processings of Table XIV, as (projection, KNNI variant).

@@ -14,9 +14,9 @@ Dispatch on the first argument:
   the class map, is the model's. ``--setting`` picks the input setting; by default SU++/SP and
   KNNI follow the model and the scans are skewed (``*_sk``) when the folder has poses and times
   (SemanticKITTI), as the models here are trained, else used as stored. An ONNX model runs
-  through ``fmvnet_core.engine.InferenceEngine`` (no torch); a checkpoint through torch.
+  through ``fmvnet_core.inference.engine.InferenceEngine`` (no torch); a checkpoint through torch.
 
-The library side is :mod:`fmvnet_core.evaluation`.
+The library side is :mod:`fmvnet_core.evaluation.scoring`.
 """
 
 from __future__ import annotations
@@ -27,13 +27,13 @@ from pathlib import Path
 
 from ..config import dataset_config
 from ..datasets.registry import open_folder
-from ..evaluation import default_setting, evaluate_bags, is_bag, load_model
-from ..metrics import ConfusionMatrix
-from ..bags import BagError
+from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
+from ..evaluation.metrics import ConfusionMatrix
+from ..data.bags import BagError
 from ..errors import DataError, UsageError
 from ..training.evaluate import evaluate_sequences
 from ..training.setting import parse_setting
-from ..engine import PRECISION_CHOICES
+from ..inference.engine import PRECISION_CHOICES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -3,13 +3,13 @@
 Unlike the usual KITTI converters, the clouds carry what ring-based methods need:
 
 * ``x, y, z, intensity`` float32 (intensity named so, in the dataset's own scale),
-* ``ring`` uint16 from RIG (Alg. 1, :func:`fmvnet_core.rings.ring_indices`; nuScenes stores it),
+* ``ring`` uint16 from RIG (Alg. 1, :func:`fmvnet_core.scan.rings.ring_indices`; nuScenes stores it),
 * ``time`` float32, seconds from the start of the sweep, from the azimuth (Eq. (5)
-  under :data:`fmvnet_core.skew.KITTI_SWEEP`: clockwise from behind the car; the header stamp,
+  under :data:`fmvnet_core.scan.skew.KITTI_SWEEP`: clockwise from behind the car; the header stamp,
   from ``times.txt``, is the mid-sweep instant, ``time == scan_period / 2``),
 * ``label`` uint16, the raw SemanticKITTI class (low 16 bits of the .label file), when labels exist.
 
-Stamps are ``times.txt + --time-offset`` (default :data:`fmvnet_core.bags.DEFAULT_EPOCH_S`,
+Stamps are ``times.txt + --time-offset`` (default :data:`fmvnet_core.data.bags.DEFAULT_EPOCH_S`,
 2011-10-03T00:00:00Z, so stamps are not in 1970); a sequence without ``times.txt`` is stamped
 ``scan number x the sensor's scan period + --time-offset``, and the command says so. ``/tf`` carries ``world -> FRAME`` from
 ``poses.txt`` through ``Tr`` and ``/tf_static`` ``FRAME -> camera`` (cam0, from ``Tr``).
@@ -24,11 +24,11 @@ from typing import Iterable
 
 import numpy as np
 
-from ..bag_scans import kitti_scans, nuscenes_scan
-from ..bags import DEFAULT_EPOCH_S, STORAGES, BagScan, topic_name_problem, write_scan_bag
+from ..data.bag_scans import kitti_scans, nuscenes_scan
+from ..data.bags import DEFAULT_EPOCH_S, STORAGES, BagScan, topic_name_problem, write_scan_bag
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..progress import Progress
+from ..support.progress import Progress
 from ..errors import DataError, UsageError
 
 

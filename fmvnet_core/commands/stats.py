@@ -2,7 +2,7 @@
 
 The folder is read with ``--dataset``'s adapter (:func:`fmvnet_core.datasets.registry.open_folder`);
 rings are the dataset's own where it stores them, else RIG's. SK settings need poses and times.
-For SP and SU++, on the scans as stored (deskewed, DSK) and re-skewed (SK, ``fmvnet_core.skew``),
+For SP and SU++, on the scans as stored (deskewed, DSK) and re-skewed (SK, ``fmvnet_core.scan.skew``),
 at each width: K_ratio (Eq. (12), kept points over all points of the chosen scans)
 and, over the chosen scans that have labels, the upper-bound mIoU (Sec. IV-D2). The mIoU averages
 the classes present in the chosen scans' ground truth (on a few scans the semantic-kitti-api
@@ -22,12 +22,12 @@ import numpy as np
 from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
-from ..metrics import ConfusionMatrix, upper_bound_labels
-from ..options import parse_widths
-from ..projection import EMPTY, Projection, scan_unfolding, spherical_projection
+from ..evaluation.metrics import ConfusionMatrix, upper_bound_labels
+from ..support.options import parse_widths
+from ..projection.projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..errors import FmvnetError
-from ..rings import checked_ring_indices
-from ..skew import skew_sequence_scan
+from ..scan.rings import checked_ring_indices
+from ..scan.skew import skew_sequence_scan
 from ..training.setting import PAPER_SETTINGS, parse_setting
 
 #: The settings of Table V (the paper's, without KNNI), in its order.

@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
-from ..images import label_colors, range_colors, write_png
-from ..outputs import make_folder
-from ..pipeline import PipelineConfig
-from ..projection import scan_unfolding, spherical_projection
-from ..range_image import RangeImage, build_range_image, knni
+from ..support.images import label_colors, range_colors, write_png
+from ..support.outputs import make_folder
+from ..projection.pipeline import PipelineConfig
+from ..projection.projection import scan_unfolding, spherical_projection
+from ..projection.range_image import RangeImage, build_range_image, knni
 from ..errors import UsageError
-from ..readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
-from ..rings import checked_ring_indices
+from ..scan.readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
+from ..scan.rings import checked_ring_indices
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

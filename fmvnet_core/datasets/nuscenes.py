@@ -1,5 +1,5 @@
 """nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given, bottom beam first) with
-uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.rings.top_first_rows`).
+uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.scan.rings.top_first_rows`).
 
 Two ways to open a nuScenes folder:
 
@@ -23,8 +23,8 @@ import numpy as np
 
 from ..config import dataset_config
 from ..errors import DataError
-from ..readers import read_nuscenes_scan
-from ..rings import top_first_rows
+from ..scan.readers import read_nuscenes_scan
+from ..scan.rings import top_first_rows
 from . import Scan, parse_scan_range
 
 

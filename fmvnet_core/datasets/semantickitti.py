@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
-from ..readers import (
+from ..scan.readers import (
     lidar_poses,
     read_calib,
     read_kitti_labels,

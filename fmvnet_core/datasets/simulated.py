@@ -1,4 +1,4 @@
-"""Simulated SemanticKITTI-like scans: :func:`fmvnet_core.simulator.simulate_sequence` as a dataset.
+"""Simulated SemanticKITTI-like scans: :func:`fmvnet_core.simulation.simulator.simulate_sequence` as a dataset.
 
 One adapter covers a range of simulator seeds, ``scans_per_seed`` consecutive sweeps of each
 seed's street (scan ids ``"s<seed>_<i>"``). Labels are SemanticKITTI raw ids, so the adapter's
@@ -9,7 +9,7 @@ Skewing. Like a SemanticKITTI ``.bin``, :class:`Scan` ``.points`` is the *deskew
 simulator's exact deskewed twin). Unlike SemanticKITTI, the simulator also knows the true raw
 sweep, so :meth:`SimulatedSequence.raw_points` returns it and the ``*_sk`` training settings
 use it (``training/setting.py``) instead of re-skewing the deskewed points from poses under the
-constant-velocity model of :mod:`fmvnet_core.skew`. Rings are the simulator's own (exact), so
+constant-velocity model of :mod:`fmvnet_core.scan.skew`. Rings are the simulator's own (exact), so
 SU++ does not need RIG for these scans.
 
 The demo (``fmvnet demo``) simulates seed 0 by default; training configs use seeds far from it
@@ -31,7 +31,7 @@ import numpy as np
 
 from ..config import sensor_profile
 from ..errors import DataError
-from ..simulator import SensorModel, simulate_sequence
+from ..simulation.simulator import SensorModel, simulate_sequence
 from . import Scan, parse_inclusive_range
 
 #: The seed ``fmvnet demo`` simulates by default (``fmvnet_ros/commands/demo.py``).
@@ -57,7 +57,7 @@ def check_seeds(seeds: list[int], forbidden: tuple[int, ...] = (DEMO_SEED,), opt
 def simulator_version() -> str:
     """Hash of the simulator's source and of its default sensor model: a cached image of a
     simulated scan is valid only while both are unchanged."""
-    from .. import simulator
+    from ..simulation import simulator
 
     text = inspect.getsource(simulator) + repr(simulator.SensorModel())
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -79,7 +79,7 @@ class SimulatedSequence:
         sensor: str | None = None,
     ):
         """``sensor``: a profile of config/sensors.yaml to simulate (its beams, columns and sweep
-        period, :meth:`~fmvnet_core.simulator.SensorModel.from_profile`); None: the simulator's
+        period, :meth:`~fmvnet_core.simulation.simulator.SensorModel.from_profile`); None: the simulator's
         HDL-64E, as SemanticKITTI's."""
         if not seeds:
             raise DataError(f"{option}: no seeds")
@@ -117,7 +117,7 @@ class SimulatedSequence:
         return self.seeds[index // self.scans_per_seed], index % self.scans_per_seed
 
     def simulated(self, index: int):
-        """The :class:`fmvnet_core.simulator.SimulatedScan` of scan ``index``."""
+        """The :class:`fmvnet_core.simulation.simulator.SimulatedScan` of scan ``index``."""
         seed, i = self._locate(index)
         if seed not in self._streets:
             self._streets[seed] = simulate_sequence(self.scans_per_seed, seed, self.speed_mps, self.yaw_rate, self._model())

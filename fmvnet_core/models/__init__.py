@@ -1,10 +1,10 @@
-"""FMVNet models in torch (training and export only; the runtime path uses ``fmvnet_core.engine``)."""
+"""FMVNet models in torch (training and export only; the runtime path uses ``fmvnet_core.inference.engine``)."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from ..range_image import INPUT_CHANNELS
+from ..projection.range_image import INPUT_CHANNELS
 from .fmvnet import ARCHITECTURES, ArchConfig, FMVNet
 from .stems import STEMS
 

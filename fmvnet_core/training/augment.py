@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..lie import so3_exp
+from ..scan.lie import so3_exp
 
 
 @dataclass(frozen=True)

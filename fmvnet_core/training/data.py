@@ -17,7 +17,7 @@ rings, train on ``su_dsk_knni``.) Skewing needs the sequence's LiDAR poses and t
 
 Per sample: read the scan, map labels to train ids, skew; when augmenting, find the rings for
 SU++ (RIG, Alg. 1, on the points in sensor order, which augmentation breaks) and augment; project
-through :class:`fmvnet_core.pipeline.Pipeline` (which runs RIG itself on points not augmented),
+through :class:`fmvnet_core.projection.pipeline.Pipeline` (which runs RIG itself on points not augmented),
 then crop a random window of columns when training at a lower width. Samples without
 augmentation can be cached as ``.npz``; the cache key hashes the setting, the pipeline config,
 the crop-free sample identity and the size and mtime of every file the adapter reads the scan
@@ -39,9 +39,9 @@ from torch.utils.data import Dataset
 
 from ..config import dataset_config
 from ..datasets import ScanSequence
-from ..pipeline import Pipeline, PipelineConfig
+from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
-from ..rings import ring_indices
+from ..scan.rings import ring_indices
 from .augment import AugmentConfig, LabelledPoints, augment
 from .setting import parse_setting, scan_points, setting_pipeline_config
 

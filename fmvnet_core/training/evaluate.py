@@ -2,7 +2,7 @@
 
 The predictor maps a (6, H, W) network input to ((H, W) labels, (H, W) confidences): a torch
 model (``trainer.torch_predictor``) or an ONNX model (``InferenceEngine.run``). Every scan goes
-through the same :class:`~fmvnet_core.pipeline.Pipeline` as at run time — projection, KNNI,
+through the same :class:`~fmvnet_core.projection.pipeline.Pipeline` as at run time — projection, KNNI,
 network input, then back to *all* points of the scan through the config's post-processing
 (NLA by default) — so the IoU is over points, as in the paper (Eq. (13)), not over pixels.
 """
@@ -15,8 +15,8 @@ import numpy as np
 
 from ..config import dataset_config
 from ..datasets import ScanSequence
-from ..metrics import ConfusionMatrix
-from ..pipeline import Pipeline, PipelineConfig
+from ..evaluation.metrics import ConfusionMatrix
+from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
 from .setting import parse_setting, scan_points
 

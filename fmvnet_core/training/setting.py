@@ -12,9 +12,9 @@ import numpy as np
 
 from ..config import dataset_config
 from ..datasets import Scan, ScanSequence
-from ..pipeline import PipelineConfig
+from ..projection.pipeline import PipelineConfig
 from ..errors import DataError
-from ..skew import skew_sequence_scan
+from ..scan.skew import skew_sequence_scan
 
 PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")
 
@@ -45,7 +45,7 @@ def setting_pipeline_config(base: PipelineConfig, setting: Setting) -> PipelineC
 def scan_points(sequence: ScanSequence, index: int, setting: Setting) -> tuple[Scan, np.ndarray]:
     """The scan and its points as the setting wants them (skewed for ``*_sk``).
 
-    Adapters that store deskewed scans (SemanticKITTI) are skewed with :mod:`fmvnet_core.skew`
+    Adapters that store deskewed scans (SemanticKITTI) are skewed with :mod:`fmvnet_core.scan.skew`
     from their poses and times; an adapter that has the true raw sweep offers
     ``raw_points(index)`` (same point order as ``scan.points``), which ``*_sk`` then uses as is.
     """

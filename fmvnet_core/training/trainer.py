@@ -10,7 +10,7 @@ gloo on CPU and nccl on GPU; each rank draws its share of every epoch through a
 losses and confusion matrices are summed over the ranks. The same code path runs with one
 process (a sampler of one replica), so a one-CPU run and a torchrun run differ only in size.
 
-Checkpoints (``<out>/checkpoints/last.pt``, the format of ``fmvnet_core.export``) hold the
+Checkpoints (``<out>/checkpoints/last.pt``, the format of ``fmvnet_core.inference.export``) hold the
 model, optimizer, scheduler, grad scaler, torch RNG states, the epoch, the global step and the
 epoch's running sums; the sample order and the augmentation draw from (seed, epoch, index), so
 a run resumed from a checkpoint continues exactly as an uninterrupted one would.
@@ -43,10 +43,10 @@ from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
 from ..datasets.simulated import SimulatedSequence, parse_seed_range
-from ..metrics import ConfusionMatrix
+from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
-from ..pipeline import PipelineConfig
-from ..range_image import INPUT_CHANNELS
+from ..projection.pipeline import PipelineConfig
+from ..projection.range_image import INPUT_CHANNELS
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
 from .losses import SegmentationLoss, class_weights

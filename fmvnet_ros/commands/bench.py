@@ -30,21 +30,21 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.bags import (
+from fmvnet_core.data.bags import (
     CLOUD_TYPE,
     bag_cloud_message,
     cloud_from_message,
     deserialize,
     read_raw_messages,
 )
-from fmvnet_core.allocator import retain_freed_memory
-from fmvnet_core.bag_scans import kitti_clouds
+from fmvnet_core.support.allocator import retain_freed_memory
+from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
-from fmvnet_core.engine import PRECISION_CHOICES, ModelError
-from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.plots import latency_histogram, stage_breakdown
+from fmvnet_core.inference.engine import PRECISION_CHOICES, ModelError
+from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.support.plots import latency_histogram, stage_breakdown
 from fmvnet_core.errors import DataError
-from fmvnet_core.timing import stats
+from fmvnet_core.support.timing import stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
 from fmvnet_ros.scan_io import ScanRejected, valid_returns

@@ -1,6 +1,6 @@
 """``fmvnet demo``: the whole system on a machine with no data of its own, in well under 2 minutes.
 
-1. Simulates a short HDL-64E sequence (:func:`fmvnet_core.simulator.simulate_sequence`: a seeded
+1. Simulates a short HDL-64E sequence (:func:`fmvnet_core.simulation.simulator.simulate_sequence`: a seeded
    street, points stored ring by ring like KITTI, raw (skewed) sweeps with ground truth) and
    writes it as a bag with the ``fmvnet kitti2bag`` writer; ``--kitti DIR`` converts real
    KITTI scans instead.
@@ -24,20 +24,20 @@ from pathlib import Path
 
 import numpy as np
 
-from fmvnet_core.bag_scans import kitti_scans
-from fmvnet_core.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
+from fmvnet_core.data.bag_scans import kitti_scans
+from fmvnet_core.data.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.engine import read_metadata
-from fmvnet_core.evaluation import evaluate_bags
-from fmvnet_core.images import label_colors, range_colors, write_png
-from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.progress import Progress
-from fmvnet_core.projection import scan_unfolding
-from fmvnet_core.range_image import build_range_image, knni
+from fmvnet_core.inference.engine import read_metadata
+from fmvnet_core.evaluation.scoring import evaluate_bags
+from fmvnet_core.support.images import label_colors, range_colors, write_png
+from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.support.progress import Progress
+from fmvnet_core.projection.projection import scan_unfolding
+from fmvnet_core.projection.range_image import build_range_image, knni
 from fmvnet_core.errors import DataError
-from fmvnet_core.outputs import make_folder, write_text
-from fmvnet_core.simulator import simulate_sequence
+from fmvnet_core.support.outputs import make_folder, write_text
+from fmvnet_core.simulation.simulator import simulate_sequence
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL, parse_overrides, print_summary, resolve_model
 

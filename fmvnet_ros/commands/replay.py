@@ -1,8 +1,8 @@
 """``fmvnet replay``: run a bag's clouds through the segmentation, offline or live through the node.
 
 Offline (default, :mod:`fmvnet_ros.offline`): every cloud of the bag goes through the node's
-own per-scan path (:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.pipeline.Pipeline`
-and :class:`fmvnet_core.engine.InferenceEngine` configured from the model metadata,
+own per-scan path (:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline`
+and :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
 :func:`fmvnet_ros.scan_io.write_labelled`) without any ROS graph.
 
 ``--live`` (:mod:`fmvnet_ros.live`): starts ``fmvnet_node`` as its own process (the installed executable beside
@@ -26,7 +26,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fmvnet_core import bags
+from fmvnet_core.data import bags
 from fmvnet_ros.live import replay_live
 from fmvnet_ros.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
 from fmvnet_ros.parameters import SHIPPED_MODEL

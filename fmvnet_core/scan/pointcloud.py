@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import FmvnetError
+from ..errors import FmvnetError
 
 # sensor_msgs/PointField datatype codes.
 INT8 = 1

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from . import outputs
-from .errors import DataError
+from ..errors import DataError
 
 #: Percentiles marked on the histogram: (percentile, legend name, colour, line style).
 MARKS = ((50, "median", "#d62728", "-"), (90, "p90", "#ff7f0e", "--"), (99, "p99", "#7b3fb5", ":"))
@@ -24,7 +24,7 @@ DPI = 100
 
 
 def _save(figure: Any, path: Path) -> Path:
-    """``figure`` as a PNG at ``path``, whole or not at all (:func:`fmvnet_core.outputs.write_bytes`)."""
+    """``figure`` as a PNG at ``path``, whole or not at all (:func:`fmvnet_core.support.outputs.write_bytes`)."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
     return outputs.write_bytes(path, buffer.getvalue(), "chart")
@@ -63,7 +63,7 @@ def latency_histogram(values_ms: Sequence[float], path: Path, title: str = "", b
 def stage_breakdown(stages: Mapping[str, Mapping[str, float]], path: Path, title: str = "",
                     size: tuple[int, int] | None = None) -> Path:
     """Horizontal bars, one per stage of ``stages`` (name -> figures with ``median`` and ``p90``, as
-    :func:`fmvnet_core.timing.stats` gives them): the median, a whisker up to p90. A logarithmic
+    :func:`fmvnet_core.support.timing.stats` gives them): the median, a whisker up to p90. A logarithmic
     axis when the stages differ by more than 50x (inference next to the rest)."""
     names = list(stages)
     if not names:

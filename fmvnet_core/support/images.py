@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import outputs
-from .range_image import RangeImage
+from ..projection.range_image import RangeImage
 
 #: Anchor colours of the range colour map, near (t = 0) to far (t = 1): yellow, orange,
 #: magenta, violet, dark blue.
@@ -56,5 +56,5 @@ def encode_png(image: np.ndarray) -> bytes:
 
 def write_png(path: str | Path, image: np.ndarray) -> Path:
     """Write ``image`` (see :func:`encode_png`) to ``path``, whole or not at all
-    (:func:`fmvnet_core.outputs.write_bytes`); returns the path."""
+    (:func:`fmvnet_core.support.outputs.write_bytes`); returns the path."""
     return outputs.write_bytes(path, encode_png(image), "PNG")

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compiled import kernel
+from ..support.compiled import kernel
 from .projection import Projection
-from .errors import DataError, check_odd_window
+from ..errors import DataError, check_odd_window
 
 
 def lut_pixels(projection: Projection) -> np.ndarray:

@@ -1,7 +1,7 @@
 """rosbag2 bags of LiDAR clouds, written and read without ROS (``rosbags`` serialises CDR in Python).
 
 Bags hold ``sensor_msgs/PointCloud2`` clouds whose layout comes from
-:mod:`fmvnet_core.pointcloud`, plus ``tf2_msgs/TFMessage`` on ``/tf`` and ``/tf_static``.
+:mod:`fmvnet_core.scan.pointcloud`, plus ``tf2_msgs/TFMessage`` on ``/tf`` and ``/tf_static``.
 They are written as rosbag2 metadata version 8 (what ROS 2 Jazzy's ``ros2 bag`` writes and
 reads) in MCAP by default, so ``ros2 bag play`` and Foxglove open them.
 
@@ -23,11 +23,11 @@ from typing import Callable, Final, Iterator, Sequence
 
 import numpy as np
 
-from .errors import FmvnetError
-from . import stamps
-from .interrupts import uninterrupted
-from .outputs import output_error
-from .pointcloud import CloudBuffer, Field, array_to_cloud, cloud_to_array
+from ..errors import FmvnetError
+from ..scan import stamps
+from ..support.interrupts import uninterrupted
+from ..support.outputs import output_error
+from ..scan.pointcloud import CloudBuffer, Field, array_to_cloud, cloud_to_array
 
 #: Added to dataset-relative times (KITTI ``times.txt`` starts at 0) so stamps are not in 1970:
 #: 2011-10-03T00:00:00Z, the day KITTI odometry sequence 00 (raw drive 2011_10_03_drive_0027)
@@ -127,7 +127,7 @@ def _header(stamp_ns: int, frame_id: str):
 
 
 def message_fields(msg) -> tuple[Field, ...]:
-    """The :class:`~fmvnet_core.pointcloud.Field` s of a PointCloud2 message (any message type
+    """The :class:`~fmvnet_core.scan.pointcloud.Field` s of a PointCloud2 message (any message type
     with ``name, offset, datatype, count`` fields: ``rosbags`` or rclpy)."""
     return tuple(Field(f.name, f.offset, f.datatype, f.count) for f in msg.fields)
 
@@ -160,12 +160,12 @@ def bag_cloud_message(cloud: np.ndarray, stamp_ns: int, frame_id: str):
 
 def cloud_from_message(msg) -> np.ndarray:
     """The structured ``(height * width,)`` array of a (deserialised) PointCloud2 message: a
-    view of its buffer where rows are packed (:func:`~fmvnet_core.pointcloud.cloud_to_array`)."""
+    view of its buffer where rows are packed (:func:`~fmvnet_core.scan.pointcloud.cloud_to_array`)."""
     return cloud_to_array(message_buffer(msg))
 
 
 def message_buffer(msg) -> CloudBuffer:
-    """The :class:`~fmvnet_core.pointcloud.CloudBuffer` of a (deserialised) PointCloud2 message,
+    """The :class:`~fmvnet_core.scan.pointcloud.CloudBuffer` of a (deserialised) PointCloud2 message,
     rclpy's or rosbags'; its data is the message's own buffer."""
     return CloudBuffer(msg.data, tuple(message_fields(msg)), msg.width, msg.height, msg.point_step, msg.row_step,
                        bool(msg.is_bigendian), bool(msg.is_dense))
@@ -282,7 +282,7 @@ def open_bag_writer(out: str | Path, storage: str = "mcap") -> Iterator[BagWrite
 
     The bag is written as ``<out>.partial/<name>/`` and renamed to ``out`` after its
     ``metadata.yaml`` is complete; on any exception (KeyboardInterrupt and
-    :class:`~fmvnet_core.interrupts.Interrupted` included) the partial folder is deleted, with
+    :class:`~fmvnet_core.support.interrupts.Interrupted` included) the partial folder is deleted, with
     signals held until it is gone, and the exception propagates. ``out`` must not exist; an
     :class:`~fmvnet_core.errors.OutputError` when its folder cannot be made there.
     """
@@ -308,7 +308,8 @@ def open_bag_writer(out: str | Path, storage: str = "mcap") -> Iterator[BagWrite
             storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
         )
         # A non-empty custom_data map: an empty one is written as ``custom_data: null``, which
-        # yaml-cpp may refuse to read as the map rosbag2 expects.
+        # yaml-cpp may refuse to read as the map rosbag2 expects. The tag names this module as it
+        # was named when bags were first written (fmvnet_core.bags), so bags stay as they were.
         writer.set_custom_data("fmvnet.writer", "fmvnet_core.bags")
         writer.open()
         yield BagWriter(writer)

@@ -1,4 +1,4 @@
-"""Dataset scans as the clouds of ``fmvnet kitti2bag`` bags: :class:`~fmvnet_core.bags.BagScan`
+"""Dataset scans as the clouds of ``fmvnet kitti2bag`` bags: :class:`~fmvnet_core.data.bags.BagScan`
 with x, y, z, intensity, ``ring`` from RIG (Alg. 1), ``time`` from the azimuth and, where labels
 exist, the raw ``label``; used by ``fmvnet kitti2bag``, ``fmvnet demo``, ``fmvnet bench`` and
 ``fmvnet_ros.bench_node``.
@@ -13,12 +13,12 @@ from typing import Iterator
 import numpy as np
 
 from .bags import BagScan, scan_cloud, stamp_to_ns
-from .config import SensorProfile, dataset_config
-from .datasets.semantickitti import SemanticKittiSequence
-from .errors import DataError
-from .readers import read_nuscenes_scan
-from .rings import checked_ring_indices, top_first_rows
-from .skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
+from ..config import SensorProfile, dataset_config
+from ..datasets.semantickitti import SemanticKittiSequence
+from ..errors import DataError
+from ..scan.readers import read_nuscenes_scan
+from ..scan.rings import checked_ring_indices, top_first_rows
+from ..scan.skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
 
 #: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.
 _NUSCENES_STAMP = re.compile(r"__(\d{16})\.pcd\.bin$")
@@ -28,7 +28,7 @@ def sweep_time(points: np.ndarray, sensor: SensorProfile) -> np.ndarray:
     """(N,) float32 seconds from the first firing of the sweep, from the azimuth (Eq. (5)).
 
     For a skewed scan the azimuths of the stored (deskewed) points are used, as in
-    :func:`fmvnet_core.skew.skew_sequence_scan`. nuScenes sweeps get the same convention; it
+    :func:`fmvnet_core.scan.skew.skew_sequence_scan`. nuScenes sweeps get the same convention; it
     is not verified against nuScenes' own timing.
     """
     return (sweep_fraction(points, KITTI_SWEEP) * sensor.scan_period_s).astype(np.float32)

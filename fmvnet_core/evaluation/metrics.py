@@ -13,9 +13,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .postprocess import lut_pixels
-from .projection import EMPTY, Projection
-from .errors import DataError
+from ..projection.postprocess import lut_pixels
+from ..projection.projection import EMPTY, Projection
+from ..errors import DataError
 
 
 def k_ratio(projection: Projection) -> float:

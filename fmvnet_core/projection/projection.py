@@ -21,10 +21,10 @@ from functools import cached_property
 
 import numpy as np
 
-from .compiled import kernel
-from .errors import DataError
-from .readers import check_point_shape
-from .rings import azimuth_deg
+from ..support.compiled import kernel
+from ..errors import DataError
+from ..scan.readers import check_point_shape
+from ..scan.rings import azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
@@ -173,7 +173,7 @@ def scan_unfolding(
 ) -> Projection:
     """SU++ (Eq. (7)): ``u = floor(theta / 360 * W)``, ``v = ring index``.
 
-    ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`), computed here
+    ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.scan.rings.azimuth_deg`), computed here
     unless given (RIG computes it too: ``RingReport.azimuth``); the image has one row per
     laser, so ``height`` must exceed every ring index.
     """

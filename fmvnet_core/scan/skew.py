@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compiled import kernel
-from .config import ConfigError, SweepConvention, dataset_config
+from ..support.compiled import kernel
+from ..config import ConfigError, SweepConvention, dataset_config
 from .lie import so3_log
-from .errors import DataError
+from ..errors import DataError
 
 
 #: SemanticKITTI / KITTI odometry (``sweep:`` in config/datasets/semantickitti.yaml): clockwise

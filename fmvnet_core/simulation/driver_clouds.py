@@ -2,7 +2,7 @@
 
 A driver's cloud is a numpy structured array in the driver's byte layout (field names, types,
 offsets and ``point_step`` as its source writes them) plus the organised shape, so that
-:meth:`DriverCloud.buffer` gives the :class:`~fmvnet_core.pointcloud.CloudBuffer` a
+:meth:`DriverCloud.buffer` gives the :class:`~fmvnet_core.scan.pointcloud.CloudBuffer` a
 ``sensor_msgs/PointCloud2`` of that driver would carry. What each driver does (ring field and
 numbering, intensity type, organised or not, what a ray without a return becomes) is a fact
 of config/drivers.yaml; the layouts here are read from the drivers' sources:
@@ -34,8 +34,8 @@ from typing import Callable
 
 import numpy as np
 
-from .config import INTENSITY_DTYPES, RING_NUMBERINGS, ConfigError, DriverFacts, SensorProfile, driver
-from .pointcloud import CloudBuffer
+from ..config import INTENSITY_DTYPES, RING_NUMBERINGS, ConfigError, DriverFacts, SensorProfile, driver
+from ..scan.pointcloud import CloudBuffer
 from .simulator import SimulatedScan
 
 #: Default absolute time of a simulated sequence's start (a sensor clock in 2023), so that every

@@ -21,8 +21,8 @@ steps), :meth:`SensorModel.from_profile` any other profile's beams; ``firings_pe
 firings per sweep, clockwise from the back, with a random phase per sweep; range noise,
 range-dependent dropouts, a minimum and maximum range; remission per material plus noise.
 
-Time convention: that of SemanticKITTI as established in :mod:`fmvnet_core.skew`
-(:data:`~fmvnet_core.skew.KITTI_SWEEP`): the sweep starts behind the car, turns clockwise and
+Time convention: that of SemanticKITTI as established in :mod:`fmvnet_core.scan.skew`
+(:data:`~fmvnet_core.scan.skew.KITTI_SWEEP`): the sweep starts behind the car, turns clockwise and
 is deskewed to its middle instant, when the laser faces forward; ``rel_time`` is seconds from
 that instant and ``pose`` is the sensor pose then. Points are stored like KITTI: ring by ring
 (ring 0 = highest beam), each ring by increasing azimuth from 0 to 360 deg.
@@ -35,8 +35,8 @@ from typing import Callable
 
 import numpy as np
 
-from .config import ConfigError, SensorProfile, dataset_config, sensor_profile
-from .skew import KITTI_SWEEP
+from ..config import ConfigError, SensorProfile, dataset_config, sensor_profile
+from ..scan.skew import KITTI_SWEEP
 
 #: SemanticKITTI class of each material and its mean remission.
 MATERIALS: dict[str, float] = {

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .errors import DataError
+from ..errors import DataError
 
 
 def parse_widths(text: str) -> list[int]:

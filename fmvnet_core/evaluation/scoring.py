@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .bags import read_clouds, resolve_cloud_topic
-from .config import dataset_config
-from .datasets import ScanSequence
-from .engine import InferenceEngine
+from ..data.bags import read_clouds, resolve_cloud_topic
+from ..config import dataset_config
+from ..datasets import ScanSequence
+from ..inference.engine import InferenceEngine
 from .metrics import ConfusionMatrix
-from .pipeline import PipelineConfig
-from .errors import DataError
-from .training.evaluate import Predictor
+from ..projection.pipeline import PipelineConfig
+from ..errors import DataError
+from ..training.evaluate import Predictor
 
 
 def is_bag(path: Path) -> bool:
@@ -87,8 +87,8 @@ def load_model(
     # torch only for checkpoints; the ONNX path above runs without it.
     import torch
 
-    from .export import load_checkpoint
-    from .training.trainer import torch_predictor
+    from ..inference.export import load_checkpoint
+    from ..training.trainer import torch_predictor
 
     model, info = load_checkpoint(path)
     predictor = torch_predictor(model, torch.device("cpu"))

@@ -3,7 +3,7 @@
 One scan through the pipeline allocates ~10 MB of scan-sized arrays (2-3 MB each) and frees
 them. glibc serves blocks that large with ``mmap`` and trims freed memory at the top of the
 heap back to the OS, so every scan faults all of those pages in again: measured on the real
-scans at 64x2048, :meth:`~fmvnet_core.pipeline.Pipeline.preprocess` takes twice as long
+scans at 64x2048, :meth:`~fmvnet_core.projection.pipeline.Pipeline.preprocess` takes twice as long
 (page faults cost more than the computation). The ROS 2 real-time guidance is the usual fix:
 serve large blocks from the heap and never trim it, so the process keeps its high-water
 mark of memory and a scan reuses the pages of the previous one.

@@ -14,14 +14,14 @@ Checkpoint format (written by ``fmvnet train``, read here) -- a ``torch.save`` d
         ...                             # anything else (optimizer state, config) is ignored
     }
 
-The exported graph (see ``fmvnet_core.engine``) takes ``range_image`` (B, 6, H, W) and returns
+The exported graph (see ``fmvnet_core.inference.engine``) takes ``range_image`` (B, 6, H, W) and returns
 ``label`` (argmax, int32), ``confidence`` (max softmax) and ``logits``; the metadata holds
 everything the pipeline and the node need.
 
 Export checks itself before the file appears (it is written to a temporary name and renamed
 only on success): ``onnx.checker``, then ONNX Runtime against torch on real scans (or, for a
 sensor without recordings at hand, simulated scans of its profile: :func:`simulated_tensors`)
-preprocessed by ``fmvnet_core.pipeline.Pipeline``, reporting max |dlogit| and argmax
+preprocessed by ``fmvnet_core.projection.pipeline.Pipeline``, reporting max |dlogit| and argmax
 agreement. Thresholds (``THRESHOLDS``) -- fp32: max |dlogit| <= 1e-3 and agreement >= 99.9 %;
 fp16 (weights and activations in half precision, io fp32): max |dlogit| <= 5 % of the largest
 |logit| and agreement >= 99 %; int8 (static QDQ quantisation calibrated on real scans): agreement
@@ -50,7 +50,7 @@ from fmvnet_core.datasets import parse_inclusive_range
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.config import dataset_config, sensor_profile
 from fmvnet_core.errors import DataError, FmvnetError
-from fmvnet_core.engine import (
+from fmvnet_core.inference.engine import (
     INPUT_NAME,
     METADATA_KEY,
     MIN_RUNTIME_AGREEMENT,
@@ -62,9 +62,9 @@ from fmvnet_core.engine import (
     label_agreement,
     precision_problem,
 )
-from fmvnet_core.range_image import INPUT_CHANNELS
+from fmvnet_core.projection.range_image import INPUT_CHANNELS
 from fmvnet_core.models import FMVNet, create_model
-from fmvnet_core.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +141,7 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[FMVNet, dict[str, Any]]:
         raise ModelError(f"{path}: not a torch checkpoint: {err}") from err
     missing = [k for k in ("model", "arch", "num_classes", "dataset") if k not in checkpoint]
     if missing:
-        raise ModelError(f"{path}: checkpoint lacks {', '.join(missing)} (see fmvnet_core.export docstring)")
+        raise ModelError(f"{path}: checkpoint lacks {', '.join(missing)} (see fmvnet_core.inference.export docstring)")
     model = create_model(checkpoint["arch"], checkpoint["num_classes"], stem=checkpoint.get("stem", "fmvnet"),
                          aux_heads=False)
     state = {k: v for k, v in checkpoint["model"].items() if not k.startswith("aux_heads.")}
@@ -215,7 +215,7 @@ def simulated_tensors(
     sensor profile ``sensor``, for verifying a model of that sensor without its recordings.
     The simulator's remissions (0..1, SemanticKITTI's) are scaled to ``dataset``'s intensity
     range, so the images are those a model of that dataset is fed."""
-    from .simulator import SensorModel, simulate_sequence
+    from ..simulation.simulator import SensorModel, simulate_sequence
 
     first, last = parse_inclusive_range(scans, "--verify-range")
     if not 0 <= first <= last:
@@ -304,7 +304,7 @@ def _to_onnx(model: FMVNet, height: int, width: int, dynamic: bool, path: Path) 
     axes = {INPUT_NAME: image_axes, "label": pixel_axes, "confidence": pixel_axes, "logits": image_axes}
     with warnings.catch_warnings():
         # the torch.export-based exporter needs onnxscript, which fmvnet does not depend on
-        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.onnx|fmvnet_core\.export")
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.onnx|fmvnet_core\.inference\.export")
         torch.onnx.export(
             InferenceGraph(model).eval(),
             (dummy,),

@@ -3,7 +3,7 @@ that cannot be written is an :class:`~fmvnet_core.errors.OutputError` naming it 
 
 A file is written as ``.<name>.partial`` beside its final path and renamed over it
 (:func:`write_bytes`), so a reader never sees half a PNG or half a JSON file, whatever stops
-the writer; bags do the same with folders (:func:`fmvnet_core.bags.open_bag_writer`).
+the writer; bags do the same with folders (:func:`fmvnet_core.data.bags.open_bag_writer`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import errno
 import os
 from pathlib import Path
 
-from .errors import OutputError
+from ..errors import OutputError
 from .interrupts import uninterrupted
 
 _REMEDY = {
@@ -55,7 +55,7 @@ def make_folder(path: str | Path, what: str = "output folder") -> Path:
 
 def write_bytes(path: str | Path, data: bytes, what: str = "file") -> Path:
     """Write ``data`` to ``path`` through ``.<name>.partial`` and a rename (signals held meanwhile:
-    :func:`~fmvnet_core.interrupts.uninterrupted`); returns the path."""
+    :func:`~fmvnet_core.support.interrupts.uninterrupted`); returns the path."""
     path = Path(path)
     staged = path.with_name(f".{path.name}.partial")
     try:

@@ -1,4 +1,4 @@
-"""Range images built through a :class:`~fmvnet_core.projection.Projection`, KNNI hole filling
+"""Range images built through a :class:`~fmvnet_core.projection.projection.Projection`, KNNI hole filling
 (the paper's Alg. 2) and the normalised 6-channel network input (Sec. normalization).
 
 KNNI works on the LUT (:func:`knni_fill`: which pixel each empty pixel copies), so that the
@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .compiled import kernel
-from .config import Normalization
+from ..support.compiled import kernel
+from ..config import Normalization
 from .projection import EMPTY, Projection
-from .errors import DataError, check_odd_window
+from ..errors import DataError, check_odd_window
 
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")

@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, Normalization, SensorProfile, dataset_config, sensor_profile
+from ..config import ConfigError, Normalization, SensorProfile, dataset_config, sensor_profile
 from .postprocess import knn_vote, lut_pixels, nla_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
-from .errors import DataError, odd_window_problem
-from .rings import RingOrder, ring_indices
+from ..errors import DataError, odd_window_problem
+from ..scan.rings import RingOrder, ring_indices
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
@@ -170,7 +170,7 @@ class Pipeline:
         is ``azimuth_deg(points)`` when the caller has it already (a ``RingReport`` of these
         very points; not of points moved since, e.g. skewed), so SU++ does not compute it again.
         ``ring_order`` maps the given ``ring_index`` (a sensor's own numbering) to rows, top
-        beam in row 0 (:func:`fmvnet_core.rings.learn_ring_order`); without it the ring values
+        beam in row 0 (:func:`fmvnet_core.scan.rings.learn_ring_order`); without it the ring values
         are the rows, as RIG's and the dataset adapters' are.
         ``timings_ms`` gets ``rings`` (RIG or ``ring_order``; 0 when the scan has its rows), ``project`` (LUT, and
         the label image if labels are given), ``knni`` (Alg. 2 on the LUT) and ``tensor`` (the

@@ -24,8 +24,8 @@ import onnxruntime as ort
 
 from fmvnet_core.config import dataset_config, input_limits
 from fmvnet_core.errors import FmvnetError
-from fmvnet_core.pipeline import PipelineConfig
-from fmvnet_core.range_image import INPUT_CHANNELS
+from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.projection.range_image import INPUT_CHANNELS
 
 log = logging.getLogger(__name__)
 

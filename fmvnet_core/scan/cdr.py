@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import struct
 
-from .errors import FmvnetError
+from ..errors import FmvnetError
 from .stamps import NS_PER_S
 
 

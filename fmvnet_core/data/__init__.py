@@ -1,0 +1,1 @@
+"""Data: rosbag2 bags of LiDAR clouds and dataset scans as bag clouds."""

@@ -1,0 +1,1 @@
+"""Range image: projections and their LUT (SP, SU++), range images and KNNI, NLA back-projection, the pipeline."""

@@ -1,0 +1,1 @@
+"""Support shared by the stages and commands: compiled kernels, allocator, options, timing, progress, plots, images, interrupts, outputs."""
