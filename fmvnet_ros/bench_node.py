@@ -31,7 +31,7 @@ from numpy.lib.recfunctions import repack_fields
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.inference.engine import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
-from fmvnet_core.support.timing import SCAN_STAGES
+from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
 from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node, record_diagnostics, wait_for_totals
 from fmvnet_ros.messages import array_message
 
@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     pace = f"published at {args.rate:g} Hz" if args.rate else "one at a time"
     print(f"fmvnet_node stage medians over {labelled} labelled of {sent} scans ({len(clouds)} real scans x "
           f"{args.repeats}, {pace}), model {args.model.name} on {diagnostics.get('execution provider', '?')} in "
-          f"{diagnostics.get('inference precision', '?')}, input {'without' if args.no_ring else 'with'} ring field:")
+          f"{diagnostics.get('inference precision', '?')}, input {'without' if args.no_ring else 'with'} ring field, "
+          f"CPU {cpu_description()}:")
     for stage in SCAN_STAGES:
         print(f"  {stage:>10s} {np.median(times[stage]):9.2f} ms")
     print(f"  {'overhead':>10s} {np.median(overhead):9.2f} ms  (total - inference, median per scan)")

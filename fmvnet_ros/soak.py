@@ -36,6 +36,7 @@ import numpy as np
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.support.timing import cpu_description
 from fmvnet_ros import health
 from fmvnet_ros.live import NodeProcessError, live_node, record_diagnostics
 from fmvnet_ros.messages import array_message
@@ -110,7 +111,7 @@ def report(result: SoakResult) -> str:
     qos = "reliable" if result.reliable else "best effort (the node's default input QoS, as a driver publishes)"
     lines = [
         f"soak: {result.sent} real SemanticKITTI scans sent at {result.rate_hz:g} Hz for {result.seconds / 60:.2f} min, "
-        f"input QoS {qos}; node on {result.provider}",
+        f"input QoS {qos}; node on {result.provider}; CPU {cpu_description()}",
         f"node totals: received {received}, processed {totals[health.PROCESSED]}, dropped {totals[health.DROPPED]} "
         f"(newer scan arrived first), lost in transit {lost} (DDS reported {totals[health.LOST_REPORTED]}, stamp gaps "
         f"{totals[health.LOST_FROM_STAMPS]}), rejected {totals[health.REJECTED]}, idle {totals[health.IDLE]}",

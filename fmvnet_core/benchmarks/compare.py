@@ -28,6 +28,7 @@ from ..support.allocator import retain_freed_memory
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
+from ..support.timing import cpu_description
 
 OTHER_PACKAGE = "fmvnet_core_other"
 # Where a checkout keeps the pipeline: since the layout of issue 19, and before it.
@@ -91,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     times = interleaved_ms({"this": this.preprocess, "other": that.preprocess}, scans, args.repeats)
     mine, theirs = (float(np.median(times[name])) for name in ("this", "other"))
     height = this.config.height
-    print(f"SU++ +KNNI-A at {height}x{args.width}, {len(scans)} scans x {args.repeats}, interleaved; median ms per scan:")
+    print(f"SU++ +KNNI-A at {height}x{args.width}, {len(scans)} scans x {args.repeats}, interleaved, on "
+          f"{cpu_description()}; median ms per scan:")
     print(f"  this checkout   {mine:8.3f}")
     print(f"  {str(args.other):<15} {theirs:8.3f}")
     print(f"  this / other    {mine / theirs:8.3f}")

@@ -38,7 +38,7 @@ import torch
 from ..config import dataset_config
 from ..models import create_model
 from ..training.losses import SegmentationLoss, class_weights
-from ..support.timing import cpu_name, stats
+from ..support.timing import cpu_description, stats
 from .preprocess import time_call
 
 ARCH = "fast_fmvnet"
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     generator = torch.Generator().manual_seed(0)
     torch.manual_seed(0)
     result: dict[str, Any] = {
-        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU: {cpu_name()}",
+        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU: {cpu_description()}",
         "torch": torch.__version__, "cuda": torch.version.cuda,
         "cudnn": torch.backends.cudnn.version() if device.type == "cuda" else None,
         "model": ARCH, "size": f"{args.height}x{args.width}", "dtype": args.dtype,

@@ -35,7 +35,7 @@ from fmvnet_core.inference.export import scan_tensors
 from fmvnet_core.errors import DataError
 from fmvnet_core.support.options import parse_widths
 from fmvnet_core.projection.pipeline import PipelineConfig
-from fmvnet_core.support.timing import cpu_name
+from fmvnet_core.support.timing import cpu_description
 
 ARCH = "fast_fmvnet"
 DATASET = "semantickitti"
@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
     logging.getLogger("fmvnet_core.inference.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
     models = ", ".join(map(str, args.model)) if args.model else ARCH + " random init"
-    header = (f"machine: {cpu_name()}; onnxruntime {ort.__version__}; {models}, "
+    header = (f"machine: {cpu_description()}; onnxruntime {ort.__version__}; {models}, "
               f"batch 1, median of {args.repeats} interleaved rounds, threads {args.threads or 'default'}")
     rows, skipped = [], []
     try:

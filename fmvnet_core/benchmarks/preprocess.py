@@ -39,6 +39,7 @@ from ..support.options import parse_widths
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..projection.postprocess import nla_pixels
 from ..errors import DataError
+from ..support.timing import cpu_description
 
 #: The three pre-processings of Table XIV, as (projection, KNNI variant).
 PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
@@ -144,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({str(w): r for w, r in results.items()}, indent=2))
     else:
         height = dataset_config(sequence.dataset).sensor.num_rings
-        print(f"{len(scans)} scans x {args.repeats} repetitions, median ms per scan (wall time); {allocator}")
+        print(f"{len(scans)} scans x {args.repeats} repetitions, median ms per scan (wall time); {allocator}; "
+              f"CPU {cpu_description()}")
         print(format_table(results, height))
     return 0
 

@@ -44,7 +44,7 @@ from fmvnet_core.inference.engine import PRECISION_CHOICES, ModelError
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.support.plots import latency_histogram, stage_breakdown
 from fmvnet_core.errors import DataError
-from fmvnet_core.support.timing import stats
+from fmvnet_core.support.timing import cpu_description, stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
 from fmvnet_ros.scan_io import ScanRejected, valid_returns
@@ -134,6 +134,7 @@ def run_bench(args: argparse.Namespace) -> dict:
                 for stage, value in timings.items():
                     node.setdefault(stage, []).append(value)
     result = {
+        "cpu": cpu_description(),
         "scans": len(messages),
         "repeat": args.repeat,
         "points_median": int(np.median([len(p) for p in scans])),
@@ -174,7 +175,8 @@ def format_report(result: dict) -> str:
             lines.append(f"  {name:<12}" + "".join(f"{s[k]:9.2f}" for k in ("min", "median", "p90", "p99", "max")))
         return lines
 
-    lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan"]
+    lines = [f"{result['scans']} scans x {result['repeat']} (median {result['points_median']} points), ms per scan, "
+             f"CPU {result['cpu']}"]
     lines += table(f"pre-processing at {result['preprocess_size']} (Table XIV; {result['allocator']})",
                    result["preprocess"])
     lines += table("pre-/post-processing stages", result["preprocess_stages"])

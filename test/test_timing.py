@@ -1,0 +1,36 @@
+"""The CPU as benchmarks name it: model name, cores and the instruction sets inference depends on."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from fmvnet_core.support.timing import cpu_description, cpu_name, isa_features
+
+# /proc/cpuinfo flags (abridged) of the two CPUs these machines have been: an AMD EPYC Zen 3 and
+# an Intel Xeon Sapphire Rapids.
+ZEN3 = {"fma", "avx", "avx2", "bmi2", "vaes", "sha_ni"}
+SAPPHIRE_RAPIDS = ZEN3 | {"avx512f", "avx512bw", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_bf16", "amx_int8", "amx_tile"}
+
+
+def test_isa_features_of_known_cpus():
+    assert isa_features(ZEN3) == (["AVX2"], ["AVX-512", "VNNI", "AVX512-BF16", "AMX"])
+    assert isa_features(SAPPHIRE_RAPIDS) == (["AVX2", "AVX-512", "VNNI", "AVX512-BF16", "AMX"], [])
+    assert isa_features({"avx2", "avx_vnni"}) == (["AVX2", "VNNI"], ["AVX-512", "AVX512-BF16", "AMX"])  # Alder Lake
+
+
+def test_this_cpu_is_described_from_proc_cpuinfo():
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.is_file():
+        pytest.skip("no /proc/cpuinfo on this system")
+    lines = cpuinfo.read_text().splitlines()
+    model = next(line.split(":", 1)[1].strip() for line in lines if line.startswith("model name"))
+    flags = set(next(line.split(":", 1)[1] for line in lines if line.startswith("flags")).split())
+    present, absent = isa_features(flags)
+    assert cpu_name() == model
+    assert cpu_description().startswith(f"{model}, {os.cpu_count()} cores (")
+    assert ("AVX2" in present) == ("avx2" in flags) and set(present) | set(absent) == {
+        "AVX2", "AVX-512", "VNNI", "AVX512-BF16", "AMX"}
+    assert all(name in cpu_description() for name in present + absent)
