@@ -11,11 +11,13 @@ from bag_helpers import random_model
 from fmvnet_core.data.bags import read_clouds
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.datasets.simulated import SimulatedSequence
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.evaluation.metrics import ConfusionMatrix
 from fmvnet_core.projection.pipeline import Pipeline
 from fmvnet_core.scan.pointcloud import pack_rgb
 from fmvnet_core.scan.rings import ring_indices
+from fmvnet_core.training.evaluate import evaluate_sequences
 from fmvnet_ros.cli import main as fmvnet
 from fmvnet_ros.offline import OUTPUT_TOPIC
 from ros_helpers import domain_id
@@ -141,3 +143,19 @@ def test_eval_of_a_labelled_bag(offline, scan_bag, kitti_sequence, capsys, two_b
 def test_eval_needs_both_kinds_of_label(scan_bag, capsys):
     assert fmvnet(["eval", str(scan_bag)]) == 1  # ground truth only, no predictions
     assert "predicted labels" in capsys.readouterr().err
+
+
+def test_eval_of_a_model_on_held_out_simulated_streets(model, capsys):
+    assert fmvnet(["eval", str(model), "--simulated", "2000-2001", "--json"]) == 0
+    scores = _summary(capsys)
+    assert scores["scans"] == ["s2000_0", "s2001_0"] and scores["setting"] == "su_sk_knni"  # the true raw sweeps
+    engine = InferenceEngine(model, precision="fp32")
+    sequence = SimulatedSequence([2000, 2001])
+    expected = evaluate_sequences([sequence], "su_sk_knni", engine.pipeline_config, engine.run,
+                                  dataset_config("semantickitti").classes.num_classes)
+    assert scores["points"] == int(expected.counts.sum()) > 200_000
+    assert scores["miou"] == pytest.approx(expected.miou())
+    assert fmvnet(["eval", str(model), "--simulated", "0-1"]) == 1  # the demo's street: never a held-out one
+    assert "seeds [0] are the demo's" in capsys.readouterr().err
+    assert fmvnet(["eval", str(model), "../somewhere", "--simulated", "2000"]) == 2
+    assert "a dataset folder or --simulated SEEDS, not both" in capsys.readouterr().err

@@ -15,6 +15,9 @@ Dispatch on the first argument:
   KNNI follow the model and the scans are skewed (``*_sk``) when the folder has poses and times
   (SemanticKITTI), as the models here are trained, else used as stored. An ONNX model runs
   through ``fmvnet_core.inference.engine.InferenceEngine`` (no torch); a checkpoint through torch.
+  ``fmvnet eval MODEL --simulated 2000-2007`` scores it on simulated streets of those seeds
+  (``fmvnet_core.datasets.simulated``, one sweep each), exact ground truth that no real
+  recording has; held-out seeds are ones no training config lists.
 
 The library side is :mod:`fmvnet_core.evaluation.scoring`.
 """
@@ -26,7 +29,9 @@ import json
 from pathlib import Path
 
 from ..config import dataset_config
+from ..datasets import parse_inclusive_range
 from ..datasets.registry import open_folder
+from ..datasets.simulated import SimulatedSequence
 from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
 from ..evaluation.metrics import ConfusionMatrix
 from ..data.bags import BagError
@@ -49,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--precision", choices=PRECISION_CHOICES, default="auto",
                         help="with an ONNX model: inference precision (default auto, as the node)")
     parser.add_argument("--setting", help="with a model: input setting, e.g. su_sk_knni (default: from the model and the data)")
+    parser.add_argument("--simulated", metavar="SEEDS",
+                        help="with a model and no DATA: simulator seeds A-B (one sweep each) instead of a dataset folder")
 
 
 def run_bag(args: argparse.Namespace) -> int:
@@ -65,11 +72,21 @@ def run_bag(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulated(dataset: str, seeds: str) -> SimulatedSequence:
+    if dataset != SimulatedSequence.dataset:
+        raise DataError(f"--simulated: the simulator labels {SimulatedSequence.dataset} classes; the model has {dataset}'s")
+    first, last = parse_inclusive_range(seeds, "--simulated", "seeds")
+    return SimulatedSequence(list(range(first, last + 1)), option="--simulated")
+
+
 def run_model(args: argparse.Namespace) -> int:
-    if args.data is None:
-        raise UsageError("a model needs a dataset folder: fmvnet eval MODEL DATA [--scans A-B]")
+    if (args.data is None) == (args.simulated is None):
+        raise UsageError("a model needs a dataset folder or --simulated SEEDS, not both: "
+                         "fmvnet eval MODEL DATA [--scans A-B] | fmvnet eval MODEL --simulated A-B")
     predict, config, dataset, description = load_model(args.source, args.providers, args.precision)
-    sequence = open_folder(dataset, args.data, args.scans)
+    sequence = (open_folder(dataset, args.data, args.scans) if args.data is not None
+                else _simulated(dataset, args.simulated))
+    source = args.data if args.data is not None else f"simulated seeds {args.simulated}"
     setting = getattr(args, "setting", None) or default_setting(config, sequence)
     parsed = parse_setting(setting)
     if parsed.projection != config.projection or parsed.knni != (config.knni_variant != "none"):
@@ -84,11 +101,11 @@ def run_model(args: argparse.Namespace) -> int:
     matrix = evaluate_sequences([sequence], setting, config, predict, len(names), on_scan=on_scan)
     if args.json:
         print(json.dumps({
-            "model": str(args.source), "model_run": description, "data": str(args.data), "scans": list(sequence.scan_ids), "setting": setting,
+            "model": str(args.source), "model_run": description, "data": str(source), "scans": list(sequence.scan_ids), "setting": setting,
             **matrix.scores(names),
         }, indent=2))
     else:
-        print(f"{description}; {len(sequence)} scans of {args.data} ({setting}, {config.height}x{config.width}, "
+        print(f"{description}; {len(sequence)} scans of {source} ({setting}, {config.height}x{config.width}, "
               f"{config.postprocess}); {int(matrix.counts.sum())} labelled points")
         print(matrix.table(names))
     return 0

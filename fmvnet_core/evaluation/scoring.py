@@ -69,7 +69,10 @@ def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_top
 
 
 def default_setting(config: PipelineConfig, sequence: ScanSequence) -> str:
-    skewable = getattr(sequence, "poses_lidar", None) is not None and getattr(sequence, "times", None) is not None
+    """The setting the models here are trained in: skewed (``*_sk``) where the scans can be
+    (poses and times, or the simulator's true raw sweeps), else as stored."""
+    skewable = hasattr(sequence, "raw_points") or (
+        getattr(sequence, "poses_lidar", None) is not None and getattr(sequence, "times", None) is not None)
     name = ("su" if config.projection == "su++" else "sp") + ("_sk" if skewable else "_dsk")
     return name + ("_knni" if config.knni_variant != "none" else "")
 
