@@ -111,8 +111,9 @@ def resolve_sensor(settings: SensorSettings, config: PipelineConfig, meta: Model
 
 
 def open_engine(model_path: Path, settings: ModelSettings, log: Log) -> InferenceEngine:
-    """The model on the first execution provider that runs it, each failure a StartupError
-    naming the parameter to change; what was chosen and skipped is logged."""
+    """The model on the fastest runtime that runs it (``providers``/``precision`` auto) or the first
+    one named that does, each failure a StartupError naming the parameter to change; what was
+    chosen, timed and skipped is logged."""
     try:
         engine = InferenceEngine(model_path, list(settings.providers), settings.threads or None, settings.precision)
     except ValueError as err:
@@ -133,6 +134,8 @@ def open_engine(model_path: Path, settings: ModelSettings, log: Log) -> Inferenc
         log.info(f"execution provider skipped: {reason}")
     if engine.passed_over:
         log.info(f"precision auto passed over {'; '.join(engine.passed_over)}")
+    if len(engine.timings) > 1:
+        log.info(f"runtimes timed on the warm-up input: {'; '.join(t.describe() for t in engine.timings)}")
     if not meta.trained:
         log.warning(f"{model_path.name} has random weights ({meta.training_data}): its labels mean nothing")
     return engine

@@ -288,7 +288,9 @@ class FmvnetNode(Node):
             hardware_id=self._labeller.model_path.name,
             values=[KeyValue(key=k, value=v) for k, v in report.values.items()]
             + [KeyValue(key="execution provider", value=self._labeller.engine.provider),
-               KeyValue(key="inference precision", value=self._labeller.engine.precision)],
+               KeyValue(key="inference precision", value=self._labeller.engine.precision),
+               KeyValue(key="runtimes timed at start-up",
+                        value="; ".join(t.describe() for t in self._labeller.engine.timings))],
         )
         diagnostics = DiagnosticArray(status=[status])
         diagnostics.header.stamp = self.get_clock().now().to_msg()

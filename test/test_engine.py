@@ -11,6 +11,7 @@ import dataclasses
 import json
 import logging
 import re
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -29,6 +30,7 @@ from fmvnet_core.inference.engine import (
     ModelMetadata,
     read_metadata,
     choose_precision,
+    fastest,
     plugin_cpu_devices,
     precision_problem,
     provider,
@@ -184,6 +186,36 @@ def test_plugin_device_choice_follows_the_device_list():
         plugin_cpu_devices(openvino, [amd_cpu])
     with pytest.raises(ProviderUnavailable, match="lists no device for this CPU, Intel"):
         plugin_cpu_devices(openvino, [intel_cpu, intel_gpu])  # a GPU device is not a CPU one
+
+
+def test_auto_keeps_the_fastest_runtime_timed_at_warm_up(model_path):
+    engine = InferenceEngine(model_path)
+    runnable = [(t.provider, t.precision) for t in engine.timings]
+    assert len(set(runnable)) == len(runnable) and ("CPUExecutionProvider", "fp32") in runnable
+    [chosen] = [t for t in engine.timings if t.chosen]
+    assert (chosen.provider, chosen.precision) == (engine.provider, engine.precision)
+    assert chosen.median_ms == min(t.median_ms for t in engine.timings) > 0
+    # Named providers keep the first that runs, timed once for the record.
+    named = InferenceEngine(model_path, providers=["cpu"])
+    assert [(t.provider, t.precision, t.chosen) for t in named.timings] == [("CPUExecutionProvider", "fp32", True)]
+
+
+class _Paced:
+    """A session stand-in that takes a known time per run: the choice rule, not a runtime."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds, self.calls = seconds, 0
+
+    def run(self, names, feed):
+        self.calls += 1
+        time.sleep(self.seconds)
+
+
+def test_the_fastest_session_wins_over_interleaved_rounds():
+    sessions = [_Paced(0.012), _Paced(0.002), _Paced(0.006)]
+    best, medians = fastest(sessions, np.zeros((6, 2, 2), np.float32), rounds=3)
+    assert best == 1 and medians[1] < medians[2] < medians[0]
+    assert [s.calls for s in sessions] == [3, 3, 3]
 
 
 def test_auto_precision_follows_the_agreement_recorded_at_export():

@@ -348,6 +348,10 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
     engine = _engine(kitti_model)[0]
     assert peer.diagnostic(NODE_NAME, "execution provider") == engine.provider
     assert peer.diagnostic(NODE_NAME, "inference precision") == engine.precision
+    timed = peer.diagnostic(NODE_NAME, "runtimes timed at start-up")
+    assert [t.split(" ms")[0].rsplit(" ", 1)[0] for t in timed.split("; ")] == [
+        f"{t.provider} {t.precision}" for t in engine.timings]
+    assert f"{engine.provider} {engine.precision} " in timed and timed.count("(chosen)") == 1
     assert f"on {engine.provider} in {engine.precision}" in node.stderr_text()
 
 

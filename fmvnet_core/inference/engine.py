@@ -15,6 +15,8 @@ import importlib
 import json
 import logging
 import os
+import statistics
+import time
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -333,17 +335,19 @@ def recorded_agreement(metadata: ModelMetadata, provider_name: str, precision: s
     return None
 
 
-def choose_precision(
+def eligible_precisions(
     spec: Provider,
     requested: str,
     metadata: ModelMetadata,
     capability: Callable[[Provider, str], str | None] = precision_problem,
-) -> tuple[str, list[str]]:
-    """The precision to run ``metadata``'s model on ``spec`` in, and why faster ones were passed over.
+) -> tuple[list[str], list[str]]:
+    """The precisions ``metadata``'s model may run in on ``spec``, in the provider's order of
+    preference, and why the others were passed over.
 
     A file exported in fp16 or int8 runs as exported. For an fp32 file, an explicit precision
-    must be one the provider offers; ``auto`` takes the first of the provider's precisions that
-    is fp32 or whose recorded agreement with fp32 reaches :data:`MIN_RUNTIME_AGREEMENT`.
+    must be one the provider offers; ``auto`` allows fp32 and the reduced precisions listed
+    before it (the ones that can be faster) whose recorded agreement with fp32 reaches
+    :data:`MIN_RUNTIME_AGREEMENT`.
     ``capability`` says why this machine cannot run a precision (:func:`precision_problem`).
     """
     if requested not in PRECISION_CHOICES:
@@ -352,16 +356,18 @@ def choose_precision(
         if requested not in ("auto", metadata.precision):
             raise ModelError(f"the model file is {metadata.precision} already; precision {requested} applies "
                              "to fp32 files only (use precision: auto)")
-        return metadata.precision, []
+        return [metadata.precision], []
     if requested != "auto":
         problem = capability(spec, requested)
         if problem:
             raise ProviderUnavailable(problem)
-        return requested, []
+        return [requested], []
+    allowed: list[str] = []
     passed_over: list[str] = []
     for precision in spec.precisions:
         if precision == "fp32":
-            return precision, passed_over
+            allowed.append(precision)
+            break
         problem = capability(spec, precision)
         agreement = recorded_agreement(metadata, spec.name, precision)
         if problem is None:
@@ -370,9 +376,50 @@ def choose_precision(
             elif agreement < MIN_RUNTIME_AGREEMENT:
                 problem = f"labels agreed with fp32 on {100 * agreement:.2f} % < {100 * MIN_RUNTIME_AGREEMENT:g} %"
             else:
-                return precision, passed_over
+                allowed.append(precision)
+                continue
         passed_over.append(f"{precision}: {problem}")
-    raise AssertionError(f"{spec.name} lists no fp32")  # every provider runs fp32
+    return allowed, passed_over
+
+
+def choose_precision(
+    spec: Provider,
+    requested: str,
+    metadata: ModelMetadata,
+    capability: Callable[[Provider, str], str | None] = precision_problem,
+) -> tuple[str, list[str]]:
+    """The provider's preferred precision among :func:`eligible_precisions`, and why faster ones
+    were passed over (the choice where no measurement decides)."""
+    allowed, passed_over = eligible_precisions(spec, requested, metadata, capability)
+    return allowed[0], passed_over
+
+
+@dataclass(frozen=True)
+class RuntimeTiming:
+    """One provider x precision that ran the model at start-up, and its median warm-up time."""
+
+    provider: str
+    precision: str
+    median_ms: float
+    chosen: bool
+
+    def describe(self) -> str:
+        return f"{self.provider} {self.precision} {self.median_ms:.1f} ms" + (" (chosen)" if self.chosen else "")
+
+
+def fastest(sessions: list[Any], tensor: np.ndarray, rounds: int) -> tuple[int, list[float]]:
+    """Index of the fastest of ``sessions`` on ``tensor`` and each one's median ms over ``rounds``
+    interleaved rounds (the order reversed every round: this kind of machine drifts)."""
+    times: list[list[float]] = [[] for _ in sessions]
+    feed = {INPUT_NAME: np.ascontiguousarray(tensor, dtype=np.float32)[None]}
+    for round_index in range(rounds):
+        order = range(len(sessions)) if round_index % 2 == 0 else reversed(range(len(sessions)))
+        for i in order:
+            start = time.perf_counter()
+            sessions[i].run(list(OUTPUT_NAMES[:2]), feed)
+            times[i].append(1000 * (time.perf_counter() - start))
+    medians = [statistics.median(t) for t in times]
+    return medians.index(min(medians)), medians
 
 
 def create_session(
@@ -427,11 +474,19 @@ def _provider_options(spec: Provider, precision: str, threads: int | None, plugi
     return {}
 
 
+#: Interleaved warm-up runs per candidate when ``auto`` chooses a runtime by measurement.
+TIMING_ROUNDS = 4
+
+
 class InferenceEngine:
     """Runs an exported model on one range-image tensor at a time.
 
-    ``providers`` None (or ``["auto"]``) tries TensorRT, CUDA, OpenVINO and CPU in turn and keeps
-    the first that loads and runs the model; the others' reasons are in ``skipped`` and logged.
+    ``providers`` None (or ``["auto"]``) with ``precision="auto"`` opens the model on every
+    provider x precision that runs it here (reduced precisions only where ``fmvnet export``
+    measured their labels to agree with fp32, :data:`MIN_RUNTIME_AGREEMENT`), times each on the
+    warm-up input and keeps the fastest (``timings``). Named providers or an explicit
+    precision keep the first provider, in the order given, that runs the model. What could not
+    run is in ``skipped`` and logged.
     """
 
     def __init__(
@@ -445,30 +500,41 @@ class InferenceEngine:
         self.metadata = read_metadata(self.path)
         height, width = int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"])
         warmup = np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32)
+        explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
+        measure = not explicit and precision == "auto"
         self.skipped: list[str] = []
+        self.passed_over: list[str] = []
+        opened: list[tuple[Provider, str, ort.InferenceSession]] = []
         model_failed = False  # a provider ran the model and it failed: the file, not the setup
         for spec in resolve_providers(providers):
             try:
-                self.precision, passed_over = choose_precision(spec, precision, self.metadata)
-                self._session = _load(self.path, lambda source: create_session(source, spec, self.precision, threads))
-                self.run(warmup)
+                allowed, passed_over = eligible_precisions(spec, precision, self.metadata)
+                for chosen in allowed if measure else allowed[:1]:
+                    session = _load(self.path, lambda source: create_session(source, spec, chosen, threads))
+                    self._run(session, warmup)
+                    opened.append((spec, chosen, session))
             except ModelError as err:  # ProviderUnavailable included
                 self.skipped.append(f"{spec.name}: {err}")
                 model_failed |= not isinstance(err, ProviderUnavailable)
                 continue
-            self.provider = spec.name
-            break
-        else:
+            self.passed_over += passed_over
+            if not measure:
+                break
+        if not opened:
             error = ModelError if model_failed else ProviderUnavailable
             raise error(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))
+        best, medians = fastest([session for _, _, session in opened], warmup, TIMING_ROUNDS if len(opened) > 1 else 1)
+        spec, self.precision, self._session = opened[best]
+        self.provider = spec.name
+        self.timings = [RuntimeTiming(s.name, p, m, i == best) for i, ((s, p, _), m) in enumerate(zip(opened, medians))]
         self.providers = list(self._session.get_providers())
-        self.passed_over = passed_over
-        explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
         for reason in self.skipped:
             log.log(logging.WARNING if explicit else logging.INFO, "execution provider skipped: %s", reason)
         log.info("model %s (%s, %s file) on %s in %s%s", self.path.name, self.metadata.architecture,
                  self.metadata.precision, self.provider, self.precision,
-                 f" (passed over {'; '.join(passed_over)})" if passed_over else "")
+                 f" (passed over {'; '.join(self.passed_over)})" if self.passed_over else "")
+        if len(self.timings) > 1:
+            log.info("runtimes timed at warm-up: %s", "; ".join(t.describe() for t in self.timings))
 
     @property
     def pipeline_config(self) -> PipelineConfig:
@@ -491,9 +557,12 @@ class InferenceEngine:
                     f"{self.path.name} was exported for {expected[0]}x{expected[1]} images, got "
                     f"{tensor.shape[1]}x{tensor.shape[2]}"
                 )
+        return self._run(self._session, tensor)
+
+    def _run(self, session: ort.InferenceSession, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         batch = np.ascontiguousarray(tensor, dtype=np.float32)[None]
         try:
-            label, confidence = self._session.run(list(OUTPUT_NAMES[:2]), {INPUT_NAME: batch})
+            label, confidence = session.run(list(OUTPUT_NAMES[:2]), {INPUT_NAME: batch})
         except Exception as err:  # onnxruntime's own types: a graph whose shape disagrees with its metadata
             raise ModelError(f"{self.path.name} failed to run a {tensor.shape[1]}x{tensor.shape[2]} input: {err}") from err
         return label[0].astype(np.uint16), confidence[0]
