@@ -104,4 +104,20 @@ def test_unknown_names_are_refused_with_the_known_ones():
         create_model("fmvnet_xl", NUM_CLASSES)
     with pytest.raises(ValueError, match="unknown stem 'resnet'.*mm_c"):
         create_model("fast_fmvnet", NUM_CLASSES, stem="resnet")
-    assert model_names() == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
+    assert model_names() == ["fmvnet", "fmvnet_bn", "fast_fmvnet", *CPU_FAMILY]
+
+
+CPU_FAMILY = ["cpu_fmvnet_u32", "cpu_fmvnet_u40", "cpu_fmvnet_p24", "cpu_fmvnet_p32"]
+
+
+@pytest.mark.parametrize("name", CPU_FAMILY)
+def test_the_cpu_family_keeps_the_full_resolution_stem_within_the_budget(name):
+    # The budget of issue 18: 3-4 G MACs at 64x512, against Fast FMVNet's 47.5 G; the stem stays
+    # FMVNet's full-resolution 1x1 (Sec. VII-D) and the head fuses the stages with a 1x1.
+    assert 2.0e9 < count_macs(name, NUM_CLASSES, (6, 64, 512)) < 3.5e9 < count_macs("fast_fmvnet", NUM_CLASSES, (6, 64, 512)) / 13
+    model = create_model(name, NUM_CLASSES).eval()
+    assert isinstance(model.backbone.downsamples[0][0], torch.nn.Conv2d)
+    assert model.backbone.downsamples[0][0].kernel_size == (1, 1) and model.backbone.downsamples[0][0].stride == (1, 1)
+    assert model.decode_head.fpn_bottleneck[0].kernel_size == (1, 1)
+    with torch.no_grad():
+        assert model(torch.zeros(1, 6, 64, 128)).shape == (1, NUM_CLASSES, 64, 128)

@@ -1,10 +1,12 @@
-"""Parameters and MACs of every variant and stem vs the paper: ``python -m fmvnet_core.benchmarks.complexity``."""
+"""Parameters and MACs of every variant and stem vs the paper, then of every named architecture
+(the CPU family included) at the image size given: ``python -m fmvnet_core.benchmarks.complexity --width 512``."""
 
 from __future__ import annotations
 
 import argparse
 
 from fmvnet_core.config import dataset_config
+from fmvnet_core.models import model_names
 from fmvnet_core.models.complexity import PAPER_FIGURES, count_macs, parameter_count
 
 
@@ -26,6 +28,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<12} {stem:<9} {params:9.3f} {paper_m:8.2f} {100 * (params / paper_m - 1):+6.2f}% "
               f"{gmacs:9.2f} {2 * gmacs:9.2f} {g_paper}")
     print("The paper's 'FLOPs' match MACs (multiply-accumulates), not 2 x MACs.")
+    reference = count_macs("fast_fmvnet", num_classes, shape)
+    print(f"\nevery architecture, FMVNet-Stem, input {shape[0]}x{shape[1]}x{shape[2]}:")
+    print(f"{'model':<16} {'params M':>9} {'GMACs':>9} {'/ Fast FMVNet':>14}")
+    for name in model_names():
+        macs = count_macs(name, num_classes, shape)
+        print(f"{name:<16} {parameter_count(name, num_classes) / 1e6:9.3f} {macs / 1e9:9.2f} {macs / reference:14.3f}")
     return 0
 
 
