@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("fmvnet_core.commands.export", "export a checkpoint to a self-describing ONNX file"),
     "train": ("fmvnet_core.commands.train", "train a model from a YAML config (torchrun for many GPUs)"),
     "eval": ("fmvnet_core.commands.eval", "per-class IoU of a checkpoint, ONNX model or labelled bag"),
+    "pseudolabel": ("fmvnet_core.commands.pseudolabel", "label unlabelled scans with a teacher model (distillation)"),
     "kitti2bag": ("fmvnet_core.commands.kitti2bag", "write a KITTI sequence as a rosbag2 (MCAP) bag with rings"),
     "replay": ("fmvnet_ros.commands.replay", "run a bag through the pipeline, offline or live through the node"),
     "bench": ("fmvnet_ros.commands.bench", "per-stage latency over real scans or a bag"),

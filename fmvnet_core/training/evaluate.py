@@ -14,13 +14,26 @@ from typing import Callable
 import numpy as np
 
 from ..config import dataset_config
-from ..datasets import ScanSequence
+from ..datasets import Scan, ScanSequence
 from ..evaluation.metrics import ConfusionMatrix
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
-from .setting import parse_setting, scan_points
+from .setting import Setting, parse_setting, scan_points
 
 Predictor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def predict_scan(
+    sequence: ScanSequence, index: int, setting: Setting, pipeline: Pipeline, predict: Predictor
+) -> tuple[Scan, np.ndarray]:
+    """Scan ``index`` of ``sequence`` and the train id ``predict`` gives each of its points through
+    the pipeline: projection, KNNI, network, then the config's post-processing (NLA)."""
+    scan, points = scan_points(sequence, index, setting)
+    # Without stored rings the pipeline runs RIG (Alg. 1) on the points in sensor order.
+    prepared = pipeline.preprocess(points, scan.ring_index)
+    label_image, confidence_image = predict(prepared.tensor)
+    labels, _ = pipeline.postprocess(prepared, label_image, confidence_image)
+    return scan, labels
 
 
 def evaluate_sequences(
@@ -44,13 +57,9 @@ def evaluate_sequences(
             position += 1
             if (position - 1) % world != rank:
                 continue
-            scan, points = scan_points(sequence, index, parsed)
+            scan, labels = predict_scan(sequence, index, parsed, pipeline, predict)
             if scan.labels is None:
                 raise DataError(f"{sequence.dataset} scan {scan.scan_id}: no labels to evaluate against")
-            # Without stored rings the pipeline runs RIG (Alg. 1) on the points in sensor order.
-            prepared = pipeline.preprocess(points, scan.ring_index)
-            label_image, confidence_image = predict(prepared.tensor)
-            labels, _ = pipeline.postprocess(prepared, label_image, confidence_image)
             scan_matrix = ConfusionMatrix(num_classes)
             scan_matrix.update(classes.to_train(scan.labels), labels)
             matrix.counts += scan_matrix.counts
