@@ -53,8 +53,9 @@ def domain_id() -> int:
 
 
 def export_random_model(path: Path, dataset: str, height: int, width: int, verify_scans: list[np.ndarray],
-                        verify_rings: list[np.ndarray | None], projection: str = "su++") -> Path:
-    """Export a random-init fast_fmvnet for ``dataset`` at ``height`` x ``width`` to ``path``."""
+                        verify_rings: list[np.ndarray | None], projection: str = "su++",
+                        arch: str = "fast_fmvnet") -> Path:
+    """Export a random-init ``arch`` for ``dataset`` at ``height`` x ``width`` to ``path``."""
     import torch  # tests only: the node itself never imports torch
 
     from fmvnet_core.config import dataset_config
@@ -66,9 +67,9 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
     config = dataclasses.replace(PipelineConfig.from_dataset(dataset), height=height, width=width, projection=projection)
     pipeline = Pipeline(config)
     tensors = [pipeline.preprocess(p, r).tensor for p, r in zip(verify_scans, verify_rings)]
-    model = create_model("fast_fmvnet", dataset_config(dataset).classes.num_classes, aux_heads=False)
+    model = create_model(arch, dataset_config(dataset).classes.num_classes, aux_heads=False)
     metadata = build_metadata(
-        "fast_fmvnet", "fmvnet", dataset, config, trained=False,
+        arch, "fmvnet", dataset, config, trained=False,
         training_data="random initialisation (test model)", precision="fp32", dynamic_shape=False,
     )
     export_model(model, metadata, path, tensors, [f"scan{i}" for i in range(len(tensors))])
