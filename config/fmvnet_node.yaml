@@ -8,15 +8,16 @@ fmvnet_node:
     # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-
     # image pipeline). A relative path is looked up in the working directory, then in
     # share/fmvnet_ros/ of the install, then in the source tree.
-    model_path: "models/fast_fmvnet_semantickitti_64x512.onnx"
+    model_path: "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
     # ONNX Runtime execution providers in order of preference, full or short names (tensorrt,
-    # cuda, openvino, cpu), CPU always last; [auto] tries TensorRT, CUDA, OpenVINO, CPU and keeps
-    # the first that runs the model. An unknown name stops the node.
+    # cuda, openvino, cpu), CPU always last; [auto] with precision auto opens the model on every
+    # provider and precision that runs it here, times each on the warm-up input and keeps the
+    # fastest; named providers keep the first that runs the model. An unknown name stops the node.
     providers: ["auto"]
     # Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16
-    # (TensorRT; OpenVINO emulates it on CPUs); auto takes the provider's fastest precision whose
-    # labels agreed with fp32 on >= 99 % of real-scan pixels at export, else fp32. One of: auto,
-    # fp32, bf16, fp16.
+    # (TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision whose
+    # labels agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the fastest on
+    # the warm-up input. One of: auto, fp32, bf16, fp16.
     precision: "auto"
     # Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default. Range: 0 ..
     # 256.

@@ -22,7 +22,7 @@ from fmvnet_ros.scan_io import MISSING_RING_POLICIES
 # is for robots with a GPU execution provider.
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
-SHIPPED_MODEL = "models/fast_fmvnet_semantickitti_64x512.onnx"
+SHIPPED_MODEL = "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
 RELIABILITIES = ("best_effort", "reliable")
 
 
@@ -47,15 +47,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "providers",
         ["auto"],
         "ONNX Runtime execution providers in order of preference, full or short names (tensorrt, "
-        "cuda, openvino, cpu), CPU always last; [auto] tries TensorRT, CUDA, OpenVINO, CPU and "
-        "keeps the first that runs the model. An unknown name stops the node.",
+        "cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and "
+        "precision that runs the model here on the warm-up input and keeps the fastest; named "
+        "providers keep the first that runs it. An unknown name stops the node.",
     ),
     ParameterSpec(
         "precision",
         "auto",
         "Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16 "
-        "(TensorRT; OpenVINO emulates it on CPUs); auto takes the provider's fastest precision "
-        "whose labels agreed with fp32 on >= 99 % of real-scan pixels at export, else fp32.",
+        "(TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision "
+        "whose labels agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the "
+        "fastest on the warm-up input.",
         choices=PRECISION_CHOICES,
     ),
     ParameterSpec("threads", 0, "Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default.", (0, 256)),

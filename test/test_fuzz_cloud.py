@@ -30,10 +30,11 @@ from fmvnet_core.scan import pointcloud as pc
 from fmvnet_ros.labeller import ScanLabeller
 from fmvnet_core.scan.cdr import CdrError
 from fmvnet_ros.messages import parse_cloud
+from fmvnet_ros import parameters
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.scan_io import ScanRejected, labelled_layout, write_labelled
 
-SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "fast_fmvnet_semantickitti_64x512.onnx"
+SHIPPED_MODEL = Path(__file__).resolve().parent.parent / parameters.SHIPPED_MODEL  # the node's default
 FLT_MAX = float(np.finfo(np.float32).max)
 SPECIAL_FLOATS = (np.nan, np.inf, -np.inf, FLT_MAX, -FLT_MAX, 1e20, -1e20, 0.0, -1.0, 1e-45)
 ALL_DATATYPES = tuple(pc.DATATYPE_NAMES)
