@@ -13,8 +13,9 @@ estimate of scans lost in transit holds at any ``--rate``. Meanwhile it records 
 clouds, the node's ``/diagnostics`` and the node's resident memory (``VmRSS``) every
 :data:`RSS_PERIOD_S`, and prints:
 
-- sent, and the node's four counters (received, processed, dropped, lost in transit) with
-  whether received + lost add up to sent, and processed + dropped + rejected + idle to received;
+- sent, and the node's counters (received, processed, dropped, lost in transit, and the stamp
+  jumps beside them, 0 here) with whether received + lost add up to sent, and processed +
+  dropped + rejected + idle to received;
 - the latency (labelled cloud back minus scan published, on this process's clock) per minute;
 - the RSS slope after warm-up (the first minute, or the first half of shorter runs), by least
   squares, in MiB/min.
@@ -52,8 +53,7 @@ DIAGNOSTICS_PERIOD_S = 1.0
 DRAIN_S = 10.0
 DEFAULT_SEQUENCE = Path("..") / "shared" / "data" / "semantickitti" / "sequences" / "00"
 #: The node's counters the report reads from its /diagnostics totals.
-COUNTERS = (health.RECEIVED, health.PROCESSED, health.DROPPED, health.LOST, health.LOST_REPORTED,
-            health.LOST_FROM_STAMPS, health.REJECTED, health.IDLE)
+COUNTERS = health.COUNTERS
 
 
 @dataclass
@@ -113,7 +113,8 @@ def report(result: SoakResult) -> str:
         f"input QoS {qos}; node on {result.provider}",
         f"node totals: received {received}, processed {totals[health.PROCESSED]}, dropped {totals[health.DROPPED]} "
         f"(newer scan arrived first), lost in transit {lost} (DDS reported {totals[health.LOST_REPORTED]}, stamp gaps "
-        f"{totals[health.LOST_FROM_STAMPS]}), rejected {totals[health.REJECTED]}, idle {totals[health.IDLE]}",
+        f"{totals[health.LOST_FROM_STAMPS]}), rejected {totals[health.REJECTED]}, idle {totals[health.IDLE]}; "
+        f"stamp jumps {totals[health.STAMP_JUMP]} (counted beside, not as losses)",
     ]
     unaccounted = result.sent - received - lost
     # Stamp gaps show every scan lost between the first and the last one received, and those

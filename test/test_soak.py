@@ -28,17 +28,16 @@ def test_latency_medians_are_per_minute_published():
 
 
 def _result(sent: int, **totals: int) -> SoakResult:
-    counts = dict.fromkeys(
-        (health.RECEIVED, health.PROCESSED, health.DROPPED, health.LOST, health.LOST_REPORTED,
-         health.LOST_FROM_STAMPS, health.REJECTED, health.IDLE), 0)
+    counts = dict.fromkeys(health.COUNTERS, 0)
     counts.update({getattr(health, key.upper()): value for key, value in totals.items()})
     return SoakResult(rate_hz=10.0, seconds=300.0, reliable=False, sent=sent, labelled=5, totals=counts,
                       latency=[(1.0, 150.0)], rss=[(float(t), 400.0 + t / 600) for t in range(0, 300, 2)])
 
 
 def test_the_report_says_whether_the_counters_add_up_and_what_is_unaccounted():
-    text = report(_result(100, received=60, processed=40, dropped=20, lost=40, lost_from_stamps=40))
+    text = report(_result(100, received=60, processed=40, dropped=20, lost=40, lost_from_stamps=40, stamp_jump=2))
     assert "received + lost in transit = 100 = sent: adds up" in text
+    assert "idle 0; stamp jumps 2 (counted beside, not as losses)" in text
     assert "processed + dropped + rejected + idle = 60 of 60 received: adds up" in text
     assert "slope after the first 60 s: +0.100 MiB/min (least squares over 120 samples)" in text
     result = _result(100, received=60, processed=40, dropped=19, lost=37, lost_from_stamps=37)
@@ -71,6 +70,7 @@ def test_a_short_soak_prints_counters_that_account_for_every_scan(kitti_sequence
     dropped, lost = _count(text, r"dropped (\d+) \(newer"), _count(text, r"lost in transit (\d+) \(DDS")
     rejected, idle = _count(text, r"rejected (\d+), idle"), _count(text, r"idle (\d+)")
     assert sent == 60 and processed >= 1 and rejected == 0 and idle == 0
+    assert _count(text, r"stamp jumps (\d+) \(counted beside") == 0  # stamps a scan period apart
     # Every scan that arrived has its fate counted once the node reported after the last one.
     assert processed + dropped + rejected + idle == received and "received: adds up" in text
     # The stamp gaps count what best effort lost on the way; only losses before the first or
