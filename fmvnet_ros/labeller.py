@@ -209,6 +209,16 @@ class ScanLabeller:
             f"{self.settings.missing_ring}; points per scan {self.settings.min_points}..{self.settings.max_points}"
         )
 
+    def retune(self, settings: NodeSettings) -> None:
+        """Take the live input parameters of ``settings`` (intensity_scale, min_points,
+        max_points) from the next scan on; the others were fixed at construction."""
+        tuned = dataclasses.replace(self.settings, **{
+            name: getattr(input_settings(settings, self.sensor, self.settings.read_rings), name)
+            for name in ("intensity_scale", "min_points", "max_points")})
+        if tuned.intensity_scale != self.settings.intensity_scale:
+            self._intensity_warned = False  # the check of the first scan's intensities starts over
+        self.settings = tuned
+
     def label(self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None = None) -> LabelledScan:
         """One cloud buffer -> labels; raises ``scan_io.ScanRejected`` for scans to skip.
 
@@ -246,9 +256,10 @@ class ScanLabeller:
     ) -> tuple[InputScan, Pipeline, Prepared, float]:
         """:meth:`label` up to the network input: (scan, its pipeline, prepared, convert ms)."""
         start = time.perf_counter()
-        scan = read_scan(cloud, self.settings)
+        settings = self.settings  # one scan, one set of live parameters (retune swaps them whole)
+        scan = read_scan(cloud, settings)
         self._check_ring_count(scan, cloud.height)
-        self._check_intensity(scan)
+        self._check_intensity(scan, settings.intensity_scale)
         points = scan.points if twist is None else self._skewed(scan, twist)
         convert_ms = (time.perf_counter() - start) * 1e3
         pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
@@ -341,13 +352,12 @@ class ScanLabeller:
             f"{'|'.join(matching) or 'NAME'} ...) and pass it as model_path",
         )
 
-    def _check_intensity(self, scan: InputScan) -> None:
-        """Warn once when the scaled intensities lie far outside the model's training range,
-        either way, with the intensity_scale that maps them onto it."""
+    def _check_intensity(self, scan: InputScan, scale: float) -> None:
+        """Warn once (again after a new intensity_scale) when the scaled intensities lie far
+        outside the model's training range, either way, with the intensity_scale that maps them onto it."""
         if self._intensity_warned or scan.points.size == 0:
             return
         peak, trained = scan.peak_intensity, self._train_intensity_max
-        scale = self.settings.intensity_scale
         if peak > 2 * trained:
             problem = "above"
         elif 0 < peak < trained / 20:

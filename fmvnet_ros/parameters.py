@@ -1,7 +1,10 @@
 """Every parameter of ``fmvnet_node``: name, default, meaning and allowed range, in one table.
 
 The node declares them from this table (with ``ParameterDescriptor`` ranges) and validates the
-values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two equal).
+values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two equal). The
+:data:`LIVE_PARAMETERS` may change while the node runs, each new value checked by the same
+:meth:`NodeSettings.from_values` as at start-up; the others are read-only, for the reason in
+:data:`READ_ONLY_BECAUSE`.
 """
 
 from __future__ import annotations
@@ -9,9 +12,11 @@ from __future__ import annotations
 import array
 import dataclasses
 import difflib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from fmvnet_core.engine import PRECISION_CHOICES
 from fmvnet_core.rings import RING_ORDERS
@@ -194,11 +199,72 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 
+#: The parameters that may change while the node runs: each scan (each /diagnostics report) reads
+#: them anew, so a new value applies from the next one.
+LIVE_PARAMETERS = (
+    "intensity_scale", "min_points", "max_points", "filtered_classes", "filtered_crop_box",
+    "diagnostics.max_processing_ms", "diagnostics.max_drop_ratio",
+)
+_MODEL = "the model is loaded and warmed up with it"
+_SENSOR = "the range-image pipeline and the warm-up scan are built for this sensor"
+_LAYOUT = "it describes the driver's cloud layout, which does not change while the driver runs"
+#: Why each of the other parameters is read-only: what the node builds from it at start-up.
+READ_ONLY_BECAUSE = {
+    "model_path": _MODEL,
+    "providers": _MODEL,
+    "precision": _MODEL,
+    "threads": _MODEL,
+    "sensor_profile": _SENSOR,
+    "num_rings": _SENSOR,
+    "fov_up_deg": _SENSOR,
+    "fov_down_deg": _SENSOR,
+    "ring_order": "the ring order is learned from the first scans under it",
+    "ring_field": _LAYOUT + " (and the learned ring order belongs to this field)",
+    "intensity_field": _LAYOUT,
+    "missing_ring": "the warm-up prepares the path it chooses for clouds without rings",
+    "skew.odometry_topic": "the odometry subscription is created for this topic",
+    "skew.time_field": _LAYOUT,
+    "skew.time_scale": _LAYOUT,
+    "qos.input.reliability": "the input subscription is created with this QoS",
+    "qos.input.depth": "the input subscription is created with this QoS",
+    "qos.output.reliability": "the output publishers are created with this QoS",
+    "qos.output.depth": "the output publishers are created with this QoS",
+    "diagnostics.period_s": "the /diagnostics timer is created with this period",
+    "debug.publish_timings": "the timing publishers are created, or not, at start-up",
+    "strict_parameters": "it judges the overrides given at start-up",
+}
+
+
 class ParameterValueError(FmvnetError, ValueError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 
 SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+def is_live(name: str) -> bool:
+    return name in LIVE_PARAMETERS
+
+
+def descriptor_text(spec: ParameterSpec) -> str:
+    """What ``ros2 param describe`` shows: the description, then whether and how it may change."""
+    if is_live(spec.name):
+        return (f"{spec.description} Live: a new value applies from the next scan, checked as at start-up (an "
+                "invalid one is refused with the reason and the old one stays).")
+    return f"{spec.description} Read-only: {READ_ONLY_BECAUSE[spec.name]}; restart the node to change it."
+
+
+def class_ids(names: Iterable[str], class_names: Sequence[str]) -> np.ndarray:
+    """The model's class ids of ``filtered_classes`` (empty names skipped), or
+    :class:`ParameterValueError` naming those the model does not have."""
+    names = [name for name in names if name]
+    unknown = [name for name in names if name not in class_names]
+    if unknown:
+        raise ParameterValueError(
+            f"parameter filtered_classes: unknown class(es) {', '.join(unknown)}; the model's classes are "
+            + ", ".join(class_names)
+        )
+    return np.array([list(class_names).index(name) for name in names], dtype=np.int64)
 
 
 def check_value(spec: ParameterSpec, value: Any) -> Any:

@@ -160,3 +160,25 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
     # The node finds out before its first scan: its warm-up stops it, naming the parameter.
     with pytest.raises(StartupError, match=r"parameter model_path: m.onnx failed on the warm-up scan: "):
         labeller.warm_up()
+
+
+def test_retune_takes_the_live_input_parameters_from_the_next_scan(kitti_sequence, tmp_path_factory, caplog):
+    from fmvnet_ros.scan_io import ScanRejected
+
+    labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
+    points, ring = _kitti_scan(kitti_sequence)
+    cloud = _buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
+    before = labeller.label(cloud)
+    np.testing.assert_array_equal(before.scan.points[:, 3], points[:, 3])
+    labeller.retune(node_parameters(None, {"model_path": "elsewhere.onnx", "max_points": 200000,
+                                           "intensity_scale": 255.0, "ring_field": "channel"}))
+    # The scale applies from the next scan; the read-only ones (model, ring field) stay as built.
+    with caplog.at_level(logging.WARNING, logger="test_labeller"):
+        after = labeller.label(cloud)
+    np.testing.assert_allclose(after.scan.points[:, 3], points[:, 3] * 255.0, rtol=1e-6)
+    assert labeller.settings.ring_field == "ring" and labeller.model_path.name == "fast_fmvnet_64x256.onnx"
+    assert any("intensity reaches" in r.getMessage() for r in caplog.records)  # checked again for the new scale
+    labeller.retune(node_parameters(None, {"max_points": 1000}))
+    with pytest.raises(ScanRejected) as err:
+        labeller.label(cloud)
+    assert err.value.kind == "too_many_points"

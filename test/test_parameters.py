@@ -83,3 +83,27 @@ def test_a_garbage_parameter_file_is_one_error_naming_it(tmp_path, text):
     file.write_text(text)
     with pytest.raises(DataError, match=f"{file}: not a ROS 2 parameter file"):
         node_parameters(file)
+
+
+def test_every_parameter_is_live_or_says_why_it_is_read_only():
+    from fmvnet_ros.parameters import LIVE_PARAMETERS, READ_ONLY_BECAUSE, SPECS, descriptor_text
+
+    names = {spec.name for spec in PARAMETERS}
+    assert set(LIVE_PARAMETERS) <= names and set(READ_ONLY_BECAUSE) == names - set(LIVE_PARAMETERS)
+    assert {"filtered_classes", "filtered_crop_box", "intensity_scale", "min_points", "max_points",
+            "diagnostics.max_processing_ms", "diagnostics.max_drop_ratio"} <= set(LIVE_PARAMETERS)
+    for spec in PARAMETERS:
+        text = descriptor_text(spec)
+        assert text.startswith(spec.description)
+        assert ("Live: a new value applies from the next scan" in text) == (spec.name in LIVE_PARAMETERS)
+    assert descriptor_text(SPECS["qos.input.depth"]).endswith(
+        "Read-only: the input subscription is created with this QoS; restart the node to change it.")
+
+
+def test_filtered_class_names_become_the_models_ids_or_are_refused_by_name():
+    from fmvnet_ros.parameters import class_ids
+
+    names = ("unlabeled", "car", "bicycle")
+    assert class_ids(("car", "", "unlabeled"), names).tolist() == [1, 0]
+    with pytest.raises(ParameterValueError, match=r"unknown class\(es\) cars, bus; the model's classes are unlabeled, car, bicycle"):
+        class_ids(("cars", "car", "bus"), names)
