@@ -1,7 +1,10 @@
-# Parameters of fmvnet_node (fmvnet_ros/node.py), every one with its default.
+# Parameters of fmvnet_node (fmvnet_ros/node.py) and fmvnet_lifecycle_node, every one with its default.
 # Use:  fmvnet_node --ros-args --params-file config/fmvnet_node.yaml -p model_path:=/path/model.onnx
-# or the launch files fmvnet_ros/launch/fmvnet.launch.{xml,py}. All parameters are read-only
-# (read at start-up); an invalid value stops the node at start-up with a message naming it.
+# or the launch files fmvnet_ros/launch/fmvnet.launch.{xml,py}. They are read at start-up (at
+# configure for fmvnet_lifecycle_node); an invalid value stops the node there (fails configure)
+# with a message naming it. The ones marked "Live" can also be set while the node runs
+# (ros2 param set /fmvnet_node NAME VALUE): checked the same way, refused with the reason if
+# invalid, taken from the next scan. All others are read-only; `ros2 param describe` says why.
 fmvnet_node:
   ros__parameters:
 
@@ -45,6 +48,7 @@ fmvnet_node:
     # Multiplies the intensity field before the model. The model expects the range of its training
     # data (SemanticKITTI remission: 0-1), so a 0-255 driver needs 0.00392156862745098. Never
     # guessed: the value used is logged at start-up. Range: 0 .. 1e+06.
+    # Live: takes effect from the next scan.
     intensity_scale: 1.0
     # What to do with an unorganised cloud that has no ring field: rig = Ring Indices Generation
     # (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, reject = skip the
@@ -52,15 +56,19 @@ fmvnet_node:
     missing_ring: "rig"
     # Scans with fewer points (width x height, missing returns included) are skipped.
     # Range: 1 .. 1e+08.
+    # Live: takes effect from the next scan.
     min_points: 100
     # Scans with more points are skipped; 0 = 2 x rings x max_ring_points of the sensor profile.
     # Range: 0 .. 1e+08.
+    # Live: takes effect from the next scan.
     max_points: 0
     # Class names (model metadata) removed from ~/output/filtered; points without a label (missing
     # returns) have class 0, 'unlabeled' in SemanticKITTI.
+    # Live: takes effect from the next scan.
     filtered_classes: ["unlabeled"]
     # [x_min, y_min, z_min, x_max, y_max, z_max] in the cloud's frame: points inside are also
     # removed from ~/output/filtered (the robot's own body); all zeros = no box.
+    # Live: takes effect from the next scan.
     filtered_crop_box: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
     skew:
@@ -91,10 +99,12 @@ fmvnet_node:
     diagnostics:
       # Processing-time budget per scan; /diagnostics warns above it and errors above twice it.
       # Range: 0.1 .. 100000.
+      # Live: takes effect from the next /diagnostics report.
       max_processing_ms: 100.0
       # /diagnostics warns when more than this fraction of the scans of a period (received or lost
       # in transit) were dropped (a newer scan arrived first), malformed or lost in transit.
       # Range: 0 .. 1.
+      # Live: takes effect from the next /diagnostics report.
       max_drop_ratio: 0.2
       # Period of /diagnostics messages. Range: 0.1 .. 60.
       period_s: 1.0

@@ -2,10 +2,10 @@
 
 - :func:`export_random_model`: a random-init Fast FMVNet exported (and self-verified) with
   ``fmvnet_core.export`` -- cheap on CPU at 64x512 or 32x512;
-- :class:`NodeProcess`: the installed ``fmvnet_node`` executable with the shipped parameter file,
-  its stderr captured to a file, stopped with SIGINT;
-- :class:`Peer`: an rclpy node in the test process that publishes clouds to the node and
-  collects what it publishes;
+- :class:`NodeProcess`: the installed ``fmvnet_node`` (or ``fmvnet_lifecycle_node``) executable
+  with the shipped parameter file, its stderr captured to a file, stopped with SIGINT;
+- :class:`Peer`: an rclpy node in the test process that publishes clouds to the node, collects
+  what it publishes and calls its services (:meth:`Peer.call`: lifecycle, parameters);
 - :func:`wait_until`: the one polling loop, for conditions nobody notifies;
 - :func:`offline_engine`, :func:`offline_labels`: what the node should publish, from the same
   model run offline (``Pipeline`` + ``InferenceEngine``) with the node's threading.
@@ -32,6 +32,7 @@ from fmvnet_ros.parameters import NODE_NAME
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
+LIFECYCLE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_lifecycle_node"
 THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
 
 
@@ -146,6 +147,7 @@ class Peer:
         self.publisher = self.node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", self.qos)
         self.received: dict[str, list] = {}
         self._subscriptions: dict[str, object] = {}
+        self._clients: dict[str, object] = {}
         self._cond = threading.Condition()
         for topic, msg_type in topics.items():
             self.subscribe(topic, msg_type)
@@ -200,6 +202,24 @@ class Peer:
         values = {kv.key: kv.value for m in messages for status in m.status
                   if status.name.startswith(status_prefix) for kv in status.values}
         return values.get(key)
+
+    def status(self, status_prefix: str):
+        """The latest /diagnostics status whose name starts with ``status_prefix`` (None before one)."""
+        with self._cond:
+            messages = list(self.received["/diagnostics"])
+        statuses = [status for m in messages for status in m.status if status.name.startswith(status_prefix)]
+        return statuses[-1] if statuses else None
+
+    def call(self, srv_type: type, service: str, request, timeout: float = 60.0):
+        """The response of ``service`` (a real rclpy client over DDS) to ``request``; fails the
+        test if the service does not come up or answer within ``timeout`` s."""
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(srv_type, service)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {service} not available"
+        future = client.call_async(request)
+        assert wait_until(future.done, timeout, period=0.02), f"no answer from {service} within {timeout} s"
+        return future.result()
 
     def wait_for(self, topic: str, count: int, timeout: float) -> list:
         deadline = time.monotonic() + timeout

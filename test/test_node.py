@@ -27,7 +27,7 @@ from fmvnet_core.bags import cloud_from_message
 from fmvnet_core.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.rings import ring_indices, top_first_rows
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.parameters import PARAMETERS
+from fmvnet_ros.parameters import LIVE_PARAMETERS, PARAMETERS
 
 from helpers import structured_cloud
 from ros_helpers import NODE_NAME, PARAM_FILE, REPO, THREADS, NodeProcess, Peer, export_random_model, wait_until
@@ -94,6 +94,7 @@ def test_parameter_file_documents_every_parameter_with_its_default():
         assert comments[spec.name].startswith(_normalised(spec.description)), (
             f"{spec.name}: the comment above it\n  {comments[spec.name]!r}\ndoes not begin with its "
             f"description\n  {_normalised(spec.description)!r}")
+        assert ("Live: takes effect from the next" in comments[spec.name]) == (spec.name in LIVE_PARAMETERS), spec.name
 
 
 def test_launch_files_start_the_node_with_the_parameter_file():

@@ -1,0 +1,506 @@
+"""The parts both executables are built of: ``fmvnet_node`` (a plain rclpy node, brought up in its
+constructor) and ``fmvnet_lifecycle_node`` (a managed one, brought up by lifecycle transitions).
+
+- :class:`NodeParameters`: declares every parameter of :data:`PARAMETERS` on a node (the
+  :data:`LIVE_PARAMETERS` writable, the others read-only, each descriptor saying which and why),
+  validates them all at once with :meth:`NodeSettings.from_values`, and checks every change of a
+  live one with that same code before it is taken (a refused change keeps the old value);
+- :class:`Segmentation`: one bring-up of the per-scan work on a node: the model
+  (:class:`ScanLabeller`, warmed up), the output publishers, the health counters and the worker
+  thread. :meth:`Segmentation.start` subscribes to the input, :meth:`Segmentation.pause` stops
+  taking scans (the scan in hand is finished), :meth:`Segmentation.close` frees it all;
+- :func:`diagnostic_status`: the node's ``/diagnostics`` status, in whatever state it is;
+- :func:`run`: an executable's main loop, signals and exit codes, for either node.
+
+Real-time behaviour: the subscription callback only keeps the newest message (a scan still
+waiting when a newer one arrives is dropped and counted); one worker thread processes the
+newest scan, so no backlog can build up. Nothing is computed while no output has subscribers.
+"""
+
+from __future__ import annotations
+
+import array
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+import rclpy
+import rclpy.logging
+from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Image, PointCloud2
+from std_msgs.msg import Float64, Header
+
+from fmvnet_core.allocator import retain_freed_memory
+from fmvnet_core.cdr import CdrError, header_stamp_ns
+from fmvnet_core.stamps import stamp_ns
+from fmvnet_core.timing import SCAN_STAGES
+from fmvnet_ros import health
+from fmvnet_ros.labeller import ScanLabeller, StartupError
+from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud
+from fmvnet_ros.parameters import (NODE_NAME, PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError,
+                                   QosSettings, check_value, class_ids, descriptor_text, is_live)
+from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
+
+_LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
+#: How long :meth:`Segmentation.pause` waits for the scan in hand to be published.
+SCAN_IN_HAND_TIMEOUT_S = 30.0
+
+
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The parameter's descriptor: description (live, or read-only and why), range or choices."""
+    result = ParameterDescriptor(description=descriptor_text(spec), read_only=not is_live(spec.name))
+    if spec.choices is not None:
+        result.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.range is not None and isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        result.integer_range = [IntegerRange(from_value=int(spec.range[0]), to_value=int(spec.range[1]), step=1)]
+    elif spec.range is not None:
+        result.floating_point_range = [
+            FloatingPointRange(from_value=float(spec.range[0]), to_value=float(spec.range[1]), step=0.0)
+        ]
+    return result
+
+
+def qos(settings: QosSettings) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=settings.depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if settings.reliability == "best_effort" else ReliabilityPolicy.RELIABLE,
+    )
+
+
+# --- parameters ---------------------------------------------------------------------------------
+
+class NodeParameters:
+    """The node's parameters, declared on ``node`` from :data:`PARAMETERS`.
+
+    A value rclpy refuses to declare (a wrong type, outside the descriptor's range) is declared
+    with its default instead and kept as the error :meth:`settings` raises, so that the plain
+    node stops at start-up and a managed one fails ``configure``, naming the parameter either
+    way. ``check(settings)`` may refuse a change of a live parameter (``ParameterValueError``,
+    e.g. a class the loaded model lacks); ``apply(settings)`` takes an accepted one.
+    """
+
+    def __init__(self, node: Node, check: Callable[[NodeSettings], None],
+                 apply: Callable[[NodeSettings], None]) -> None:
+        self._node = node
+        self._check, self._apply = check, apply
+        self.errors: dict[str, str] = {}
+        for spec in PARAMETERS:
+            try:
+                node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            except Exception as err:  # rclpy's InvalidParameterValue/TypeException name the value only
+                self.errors[spec.name] = f"parameter {spec.name}: {err}"
+                node.declare_parameter(spec.name, spec.default, descriptor(spec), ignore_override=True)
+        # After the declarations: rclpy runs these callbacks for declarations too.
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._after_set)
+
+    def values(self, overrides: bool = True) -> dict[str, Any]:
+        """{name: value} of every parameter, and (``overrides``) of the overrides given for this
+        node that are none of its parameters (a typo), for :meth:`NodeSettings.from_values` to judge."""
+        values = {spec.name: self._node.get_parameter(spec.name).value for spec in PARAMETERS}
+        if overrides:  # rclpy has no public list of the overrides given (-p, --params-file) for this node.
+            for name, parameter in self._node._parameter_overrides.items():
+                if not self._node.has_parameter(name):
+                    values[name] = parameter.value
+        return values
+
+    def settings(self) -> NodeSettings:
+        """Every parameter validated (:meth:`NodeSettings.from_values`), or :class:`StartupError`."""
+        if self.errors:
+            raise StartupError(next(iter(self.errors.values())))
+        try:
+            return NodeSettings.from_values(self.values(), self._node.get_logger().warning)
+        except ParameterValueError as err:
+            raise StartupError(str(err)) from err
+
+    def diagnostics_period_s(self) -> float:
+        """``diagnostics.period_s``; its default while its value is refused (the node reports why)."""
+        spec = SPECS["diagnostics.period_s"]
+        try:
+            return float(check_value(spec, self._node.get_parameter(spec.name).value))
+        except ParameterValueError:
+            return float(spec.default)  # type: ignore[arg-type]  # the table's default is a float
+
+    def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a change with the start-up code; rclpy has refused read-only ones already."""
+        changed = {p.name: p.value for p in parameters if p.name in SPECS}
+        if not changed:
+            return SetParametersResult(successful=True)
+        values = self.values(overrides=False)
+        values.update(changed)
+        try:
+            self._check(NodeSettings.from_values(values, self._node.get_logger().warning))
+        except ParameterValueError as err:
+            self._node.get_logger().warning(f"refused: {err}; the old value stays")
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _after_set(self, parameters: list[Parameter]) -> None:
+        changed = [p for p in parameters if p.name in SPECS]
+        if not changed:
+            return
+        for parameter in changed:
+            self.errors.pop(parameter.name, None)
+        self._apply(NodeSettings.from_values(self.values(overrides=False), self._node.get_logger().warning))
+        self._node.get_logger().info(
+            "parameter(s) set: " + ", ".join(f"{p.name} = {_shown(p.value)}" for p in changed) + " (from the next scan)")
+
+
+def _shown(value: Any) -> str:
+    return repr(list(value)) if isinstance(value, (list, tuple, array.array)) else repr(value)
+
+
+# --- the per-scan work ----------------------------------------------------------------------------
+
+class Segmentation:
+    """One bring-up of the segmentation on ``node``: model, outputs, health counters, worker.
+
+    ``managed``: the outputs are lifecycle publishers (``node`` is a ``LifecycleNode``), which
+    publish only while the node is active. Built subscribed to nothing: :meth:`start` subscribes.
+    """
+
+    def __init__(self, node: Node, settings: NodeSettings, managed: bool = False) -> None:
+        log = node.get_logger()
+        self._node, self._managed = node, managed
+        self.settings = settings
+        self.labeller = ScanLabeller(settings, log)
+        self._filter = self._filter_of(settings)  # raises StartupError for classes the model lacks
+        log.info(f"warmed up in {self.labeller.warm_up():.2f} s (compiled loops, first inference)")
+
+        out_qos = qos(settings.output_qos)
+        self._labels_pub = self._publisher(PointCloud2, "~/output/labels", out_qos)
+        self._filtered_pub = self._publisher(PointCloud2, "~/output/filtered", out_qos)
+        self._range_pub = self._publisher(Image, "~/debug/range_image", out_qos)
+        self._label_image_pub = self._publisher(Image, "~/debug/label_image", out_qos)
+        self._outputs = (self._labels_pub, self._filtered_pub, self._range_pub, self._label_image_pub)
+        self._timing_pubs = {}
+        if settings.publish_timings:
+            self._timing_pubs = {
+                stage: self._publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in SCAN_STAGES
+            }
+            self._timing_pubs["latency"] = self._publisher(Float64, "~/debug/pipeline_latency_ms", 10)
+        self.health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio,
+                                           self.labeller.sensor.scan_period_s)
+        self._log_jump = health.JumpLog(log.warning)
+        self._logged_kinds: set[str] = set()
+        self._renamed_logged = False
+
+        self._twist: tuple[np.ndarray, np.ndarray] | None = None
+        self._odometry = None
+        skew = settings.skew
+        if skew.odometry_topic:
+            self._odometry = node.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
+            log.info(
+                f"skewing deskewed input back with the twist of {skew.odometry_topic} "
+                f"(per-point time: field '{skew.time_field}' x {skew.time_scale:g} s, "
+                f"else azimuth over a {self.labeller.sensor.scan_period_s:g} s sweep)"
+            )
+
+        self._lock = threading.Condition()
+        self._pending: bytes | None = None
+        self._busy = False  # the worker has a scan in hand
+        self._running = True
+        self._subscription: Any = None
+        self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
+        self._worker.start()
+
+    def _publisher(self, msg_type: Any, topic: str, qos_profile: QoSProfile | int) -> Any:
+        if self._managed:
+            return self._node.create_lifecycle_publisher(msg_type, topic, qos_profile)  # type: ignore[attr-defined]
+        return self._node.create_publisher(msg_type, topic, qos_profile)
+
+    def _filter_of(self, settings: NodeSettings) -> tuple[np.ndarray, np.ndarray | None]:
+        """(class ids removed from ~/output/filtered, crop box or None) of ``settings``."""
+        try:
+            ids = class_ids(settings.filtered.classes, self.labeller.class_names)
+        except ParameterValueError as err:
+            raise StartupError(str(err)) from err
+        box = settings.filtered.crop_box
+        return ids, None if box is None else np.asarray(box, dtype=np.float32)
+
+    # --- life cycle -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Subscribe to the input: scans are taken from now on."""
+        if self._subscription is not None:
+            return
+        settings = self.settings
+        self._subscription = self._node.create_subscription(
+            PointCloud2, "~/input/points", self._on_cloud, qos(settings.input_qos), raw=True,
+            # Scans DDS dropped before the callback (e.g. a best-effort cloud lost in fragments):
+            # counted as lost in transit, beside the stamp gaps the health monitor sees.
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
+        )
+        self._node.get_logger().info(
+            f"listening on {self._subscription.topic_name} (QoS {settings.input_qos.reliability}, "
+            f"depth {settings.input_qos.depth}); publishing {self._labels_pub.topic_name} "
+            f"(QoS {settings.output_qos.reliability})"
+        )
+
+    def pause(self) -> None:
+        """Stop taking scans: unsubscribe, drop the scan waiting (counted as dropped) and wait
+        until the scan in hand is published. The model stays loaded."""
+        if self._subscription is not None:
+            self._node.destroy_subscription(self._subscription)
+            self._subscription = None
+        deadline = time.monotonic() + SCAN_IN_HAND_TIMEOUT_S
+        with self._lock:
+            if self._pending is not None:
+                self._pending = None
+                self.health.dropped()
+            while self._busy and time.monotonic() < deadline:
+                self._lock.wait(0.1)
+
+    def close(self) -> None:
+        """:meth:`pause`, stop the worker and destroy this bring-up's publishers and
+        subscriptions; the model goes with this object."""
+        self.pause()
+        with self._lock:
+            self._running = False
+            self._lock.notify()
+        self._worker.join(timeout=SCAN_IN_HAND_TIMEOUT_S)
+        if self._odometry is not None:
+            self._node.destroy_subscription(self._odometry)
+            self._odometry = None
+        for publisher in (*self._outputs, *self._timing_pubs.values()):
+            if self._managed:
+                self._node.destroy_lifecycle_publisher(publisher)  # type: ignore[attr-defined]
+            else:
+                self._node.destroy_publisher(publisher)
+
+    @property
+    def listening(self) -> bool:
+        return self._subscription is not None
+
+    # --- live parameters ------------------------------------------------------------------------
+
+    def check(self, settings: NodeSettings) -> None:
+        """Raise :class:`ParameterValueError` if this bring-up cannot take ``settings`` (a
+        filtered class the model does not have)."""
+        class_ids(settings.filtered.classes, self.labeller.class_names)
+
+    def retune(self, settings: NodeSettings) -> None:
+        """Take the live parameters of ``settings`` from the next scan (and report) on."""
+        self._filter = self._filter_of(settings)
+        self.labeller.retune(settings)
+        self.health.set_thresholds(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio)
+        self.settings = settings
+
+    # --- callbacks --------------------------------------------------------------------------
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        twist = msg.twist.twist
+        self._twist = (
+            np.array([twist.angular.x, twist.angular.y, twist.angular.z]),
+            np.array([twist.linear.x, twist.linear.y, twist.linear.z]),
+        )
+
+    def _on_message_lost(self, info: Any) -> None:
+        """rclpy's message-lost event; ``info`` is a QoSMessageLostInfo (its stub lacks the fields)."""
+        self.health.lost_in_transit(int(info.total_count_change))
+
+    def _on_cloud(self, raw: bytes) -> None:
+        """Keep the newest serialized scan; the worker parses it (a view of these bytes, no copy)."""
+        arrival = self._node.get_clock().now().nanoseconds
+        try:
+            jump = self.health.received(header_stamp_ns(raw), arrival)
+        except CdrError:  # the worker rejects it as kind cdr
+            jump = self.health.received(None)
+        if jump is not None:
+            self._log_jump(jump)
+        if not any(pub.get_subscription_count() for pub in self._outputs):
+            self.health.idle()
+            return
+        with self._lock:
+            if self._pending is not None:
+                self.health.dropped()
+            self._pending = raw
+            self._lock.notify()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                self._busy = False
+                self._lock.notify_all()
+                while self._running and self._pending is None:
+                    self._lock.wait(0.2)
+                if not self._running:
+                    return
+                raw, self._pending = self._pending, None
+                self._busy = True
+            assert raw is not None  # the wait above ends with a pending scan
+            start = time.perf_counter()
+            try:
+                cloud = parse_cloud(raw)
+            except CdrError as err:
+                self._reject(None, "cdr", str(err))
+                continue
+            try:
+                self._process(cloud, start, time.perf_counter())
+            except ScanRejected as err:
+                self._reject(cloud.header, err.kind, str(err))
+            except Exception:  # keep serving the next scan; the first failure is shown in full
+                self._reject(cloud.header, "processing_error", traceback.format_exc())
+
+    def _reject(self, header: Header | None, kind: str, reason: str) -> None:
+        self.health.rejected(kind)
+        if kind not in self._logged_kinds:
+            self._logged_kinds.add(kind)
+            scan = "scan" if header is None else (
+                f"scan (stamp {stamp_ns(header) * 1e-9:.6f}, frame '{header.frame_id}')")
+            self._node.get_logger().error(
+                f"skipped {scan}: [{kind}] {reason} "
+                f"-- later scans with this problem are only counted in /diagnostics"
+            )
+
+    # --- processing ---------------------------------------------------------------------------
+
+    def _process(self, cloud: RawCloud, start: float, parsed: float) -> None:
+        result = self.labeller.label(cloud.buffer, self._twist)
+        assigned = time.perf_counter()
+        self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.range_image,
+                      result.label_image)
+        done = time.perf_counter()
+        # "convert" also covers parsing the serialized message, which happens before label().
+        timings = dict(result.timings_ms)
+        timings["convert"] += (parsed - start) * 1e3
+        timings["publish"] = (done - assigned) * 1e3
+        timings["total"] = (done - start) * 1e3
+        latency_ms = (self._node.get_clock().now().nanoseconds - stamp_ns(cloud.header)) * 1e-6
+        self.health.processed(timings["total"], latency_ms)
+        if self._timing_pubs:
+            for stage, value in timings.items():
+                self._timing_pubs[stage].publish(Float64(data=float(value)))
+            self._timing_pubs["latency"].publish(Float64(data=float(latency_ms)))
+
+    def _publish(self, cloud, scan, labels, confidence, range_image, label_image) -> None:
+        if self._labels_pub.get_subscription_count():
+            layout, buffer = write_labelled(scan, labels, confidence, self.labeller.packed_colors)
+            if layout.renamed and not self._renamed_logged:
+                self._renamed_logged = True
+                self._node.get_logger().info(
+                    f"input field(s) {', '.join(layout.renamed)} kept in ~/output/labels as "
+                    + ", ".join(f"input_{name}" for name in layout.renamed)
+                )
+            self._labels_pub.publish(
+                cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.buffer.width,
+                              cloud.buffer.height, cloud.buffer.is_dense)
+            )
+        if self._filtered_pub.get_subscription_count():
+            removed, box = self._filter  # one scan, one filter: a live change lands between scans
+            keep = filtered_mask(scan, labels, removed, box)
+            count, buffer = write_filtered(scan, keep)
+            self._filtered_pub.publish(cloud_message(cloud.header, scan.fields, scan.point_step, buffer, count))
+        if self._range_pub.get_subscription_count():
+            self._range_pub.publish(_image(cloud, range_image, "32FC1"))
+        if self._label_image_pub.get_subscription_count():
+            self._label_image_pub.publish(_image(cloud, self.labeller.colors[label_image], "rgb8"))
+
+
+def _image(cloud, values: np.ndarray, encoding: str) -> Image:
+    values = np.ascontiguousarray(values)
+    image = Image(check_fields=True, header=cloud.header, height=values.shape[0], width=values.shape[1],
+                  encoding=encoding, is_bigendian=0, step=values.strides[0])
+    data = array.array("B")
+    data.frombytes(memoryview(values).cast("B"))  # type: ignore[arg-type]  # ndarray is a buffer  # one copy; a checked message keeps the array
+    image.data = data
+    return image
+
+
+# --- /diagnostics ---------------------------------------------------------------------------------
+
+#: The ``/diagnostics`` key of a managed node's lifecycle state.
+STATE_KEY = "lifecycle state"
+
+
+def diagnostic_status(node: Node, segmentation: Segmentation | None, state: str | None = None,
+                      problem: str | None = None) -> DiagnosticArray:
+    """The node's status: the health report of ``segmentation`` (None: no model loaded) and, for a
+    managed node, its lifecycle ``state``; ``problem`` (why configure failed) makes it an error."""
+    values: list[KeyValue] = []
+    if state is not None:
+        values.append(KeyValue(key=STATE_KEY, value=state))
+    if segmentation is not None:
+        report = segmentation.health.report()
+        level, message = _LEVELS[report.level], report.message
+        if state is not None and state != "active":
+            level, message = DiagnosticStatus.OK, f"{state}: model loaded, not taking scans"
+        values += [KeyValue(key=k, value=v) for k, v in report.values.items()]
+        values += [KeyValue(key="execution provider", value=segmentation.labeller.engine.provider),
+                   KeyValue(key="inference precision", value=segmentation.labeller.engine.precision)]
+        hardware_id = segmentation.labeller.model_path.name
+    else:
+        level, message = DiagnosticStatus.OK, f"{state}: no model loaded"
+        hardware_id = str(node.get_parameter("model_path").value).rsplit("/", 1)[-1]
+    if problem is not None:
+        level, message = DiagnosticStatus.ERROR, f"{message}; {problem}"
+    status = DiagnosticStatus(level=level, name=f"{node.get_name()}: segmentation", message=message,
+                              hardware_id=hardware_id, values=values)
+    diagnostics = DiagnosticArray(status=[status])
+    diagnostics.header.stamp = node.get_clock().now().to_msg()
+    return diagnostics
+
+
+# --- the executables ------------------------------------------------------------------------------
+
+class SegmentationNode(Protocol):
+    """What :func:`run` needs of a node besides rclpy's: whether it is done, and its teardown."""
+
+    @property
+    def finished(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+
+def run(make_node: Callable[[], Node], executable: str, args: list[str] | None = None) -> int:
+    """Main loop of ``executable``: 0 after SIGINT/SIGTERM (the scan in hand is finished and
+    published first) or once the node is ``finished``, 1 when it cannot start (the reason in the
+    ROS log), 2 for ROS arguments rcl cannot parse."""
+    try:
+        # Our own handlers, not rclpy's: rclpy's shut the context down at once, so a scan being
+        # published at that moment failed with "publisher's context is invalid".
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:
+        print(f"{executable}: invalid ROS arguments: {err}. Parameters are -p NAME:=VALUE "
+              "(an empty string is -p 'NAME:=\"\"')", file=sys.stderr, flush=True)
+        return 2
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    node: Any = None
+    # Before the model's warm-up, so that its scan-sized blocks stay in the heap for real scans.
+    allocator = retain_freed_memory()
+    try:
+        node = make_node()
+        node.get_logger().info(allocator)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+        if node.finished:  # the reply to the last transition and its event go out first
+            for _ in range(3):
+                executor.spin_once(timeout_sec=0.05)
+    except StartupError as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {err}")
+        return 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
