@@ -50,6 +50,7 @@ setup(
     entry_points={
         "console_scripts": [
             "fmvnet_node = fmvnet_ros.node:main",
+            "fmvnet_lifecycle_node = fmvnet_ros.lifecycle_node:main",
             "fmvnet = fmvnet_ros.cli:main",
         ],
     },

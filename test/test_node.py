@@ -506,7 +506,7 @@ def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_mode
     assert build.returncode == 0, build.stdout + build.stderr
     install = tmp_path / "ws" / "install" / "fmvnet_ros"
     executable = install / "lib" / "fmvnet_ros" / "fmvnet_node"
-    assert executable.is_file()
+    assert executable.is_file() and (install / "lib" / "fmvnet_ros" / "fmvnet_lifecycle_node").is_file()
     assert (install / "share" / "fmvnet_ros" / "config" / "fmvnet_node.yaml").is_file()
     assert (install / "share" / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").is_file()
     site = next(install.glob("lib/python3*/site-packages"))
