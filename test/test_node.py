@@ -99,22 +99,38 @@ def test_parameter_file_documents_every_parameter_with_its_default():
 
 def test_launch_files_start_the_node_with_the_parameter_file():
     root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
-    node = root.find("node")
-    assert (node.get("pkg"), node.get("exec"), node.get("name")) == ("fmvnet_ros", "fmvnet_node", NODE_NAME)
-    assert node.find("param[@from]").get("from") == "$(var params_file)"
-    assert node.find("remap").get("from") == "~/input/points"
+    plain, managed = root.findall("node")
+    assert (plain.get("pkg"), plain.get("exec"), plain.get("name")) == ("fmvnet_ros", "fmvnet_node", NODE_NAME)
+    assert (managed.get("pkg"), managed.get("exec"), managed.get("name")) == ("fmvnet_ros", "fmvnet_lifecycle_node",
+                                                                            NODE_NAME)
+    assert (plain.get("unless"), managed.get("if")) == ("$(var managed)", "$(var managed)")  # one or the other
+    for node in (plain, managed):
+        assert node.find("param[@from]").get("from") == "$(var params_file)"
+        assert node.find("remap").get("from") == "~/input/points"
     args = {a.get("name"): a.get("default") for a in root.findall("arg")}
-    assert args["params_file"].endswith("/config/fmvnet_node.yaml")
+    assert args["params_file"].endswith("/config/fmvnet_node.yaml") and args["managed"] == "false"
 
     source = (REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.py").read_text()
     tree = ast.parse(source)
     functions = [n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]
     assert "generate_launch_description" in functions
-    keywords = {k.arg: k.value for n in ast.walk(tree) if isinstance(n, ast.Call)
-                and getattr(n.func, "id", None) == "Node" for k in n.keywords}
-    assert ast.literal_eval(keywords["executable"]) == "fmvnet_node"
-    assert ast.literal_eval(keywords["package"]) == "fmvnet_ros"
+
+    def keywords(action: str) -> dict:
+        return {k.arg: k.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", None) == action for k in n.keywords}
+
+    for action, executable in (("Node", "fmvnet_node"), ("LifecycleNode", "fmvnet_lifecycle_node")):
+        given = keywords(action)
+        assert ast.literal_eval(given["executable"]) == executable
+        assert ast.literal_eval(given["package"]) == "fmvnet_ros" and ast.literal_eval(given["name"]) == NODE_NAME
+    assert ast.literal_eval(keywords("LifecycleNode")["namespace"]) == ""
+    # autostart: configure, then activate on the configuring -> inactive transition only.
+    handler = keywords("OnStateTransition")
+    assert (ast.literal_eval(handler["start_state"]), ast.literal_eval(handler["goal_state"])) == ("configuring", "inactive")
+    assert "TRANSITION_CONFIGURE" in source and "TRANSITION_ACTIVATE" in source
     assert "fmvnet_node.yaml" in source and "~/input/points" in source
+    assert {"managed", "autostart"} <= {ast.literal_eval(e.elts[0]) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                                        and getattr(n.targets[0], "id", None) == "ARGUMENTS" for e in n.value.elts}
 
 
 def test_runtime_path_never_imports_torch():
