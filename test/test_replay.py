@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -16,9 +17,10 @@ from fmvnet_core.metrics import ConfusionMatrix
 from fmvnet_core.pipeline import Pipeline
 from fmvnet_core.pointcloud import pack_rgb
 from fmvnet_core.rings import ring_indices
+from fmvnet_ros import health
 from fmvnet_ros.cli import main as fmvnet
 from fmvnet_ros.offline import OUTPUT_TOPIC
-from ros_helpers import domain_id
+from ros_helpers import domain_id, wait_until
 
 INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")
 # 64 x 256 test models see all ~124k points of a scan; the node's default cap (2 x rings x width)
@@ -98,6 +100,62 @@ def test_live_replay_through_the_node_matches_offline(offline, scan_bag, model, 
     for got, expected in zip(live, recorded):
         assert got.cloud.dtype == expected.cloud.dtype
         assert got.cloud.tobytes() == expected.cloud.tobytes()  # the node's output, byte for byte
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losses_beyond_dds(scan_bag, model, tmp_path):
+    """The bag played three times over at its recorded rate, as ``ros2 bag play --loop`` does
+    (stamps start over each time), then scans with stray stamps (0, negative, 2033) among ones
+    that go on: every scan received, none lost by stamp gaps, one jump per restart and two per
+    stray stamp (away and back)."""
+    from fmvnet_core import bags
+    from fmvnet_ros.live import live_node, record_diagnostics, wait_for_totals
+    from fmvnet_ros.messages import array_message
+
+    clouds = list(read_clouds(scan_bag))
+    raw = [m for m in bags.read_raw_messages(scan_bag) if m.msgtype == bags.CLOUD_TYPE]
+    period_ns = int(round(dataset_config("semantickitti").sensor.scan_period_s * 1e9))
+    loops = 3
+    # Reliable with room for a backlog: DDS loses nothing, so any loss counted would be the node's error.
+    overrides = {"max_points": 200000, "qos.input.depth": 10, "diagnostics.period_s": 0.5}
+    diagnostics: dict[str, str] = {}
+    with live_node(model, None, overrides, domain_id(), tmp_path / "node.log") as (recorder, process):
+        record_diagnostics(recorder, diagnostics)
+        start, first = time.perf_counter(), raw[0].log_time_ns
+        span = raw[-1].log_time_ns - first + period_ns
+        for loop in range(loops):
+            for message in raw:
+                time.sleep(max(0.0, start + (loop * span + message.log_time_ns - first) * 1e-9 - time.perf_counter()))
+                recorder.publisher.publish(message.data)
+        last = clouds[-1].stamp_ns
+        strays = (0, -3_000_000_000, 2_000_000_000_000_000_000)
+        stamps = [last + period_ns]
+        for index, stray in enumerate(strays):
+            stamps += [stray, last + (index + 2) * period_ns]
+        for stamp in stamps:
+            time.sleep(period_ns * 1e-9)
+            recorder.publisher.publish(array_message(clouds[0].cloud, stamp, clouds[0].frame_id))
+        sent = loops * len(raw) + len(stamps)
+        wait_for_totals(recorder, diagnostics, sent, timeout=30)
+
+        def total(counter: str) -> int:
+            return int(diagnostics.get(health.total_key(counter), 0))
+
+        def settled() -> bool:
+            with recorder.lock:
+                return sum(total(c) for c in (health.PROCESSED, health.DROPPED, health.REJECTED, health.IDLE)) == sent
+        assert wait_until(settled, 60), diagnostics
+        assert process.poll() is None
+    assert (total(health.RECEIVED), total(health.LOST), total(health.LOST_FROM_STAMPS)) == (sent, 0, 0), diagnostics
+    assert total(health.LOST) == total(health.LOST_REPORTED)  # no loss beyond what DDS reported (none)
+    assert total(health.STAMP_JUMP) == (loops - 1) + 2 * len(strays), diagnostics
+    assert total(health.REJECTED) == total(health.IDLE) == 0 and total(health.PROCESSED) >= 1  # the rest dropped: a slow CPU
+    text = (tmp_path / "node.log").read_text()
+    back = (clouds[-1].stamp_ns - clouds[0].stamp_ns) * 1e-9
+    assert f"header stamp jumped back by {back:.9g} s" in text and "counted as a stamp jump, not as lost scans" in text
+    assert text.count("counted as a stamp jump") == 1, text  # the others within 10 s are only counted
+    assert "Traceback" not in text
 
 
 def test_replay_without_a_model_says_what_to_do(scan_bag, tmp_path, capsys, monkeypatch):
