@@ -316,7 +316,8 @@ class Segmentation:
 
     def _on_cloud(self, raw: bytes) -> None:
         """Keep the newest serialized scan; the worker parses it (a view of these bytes, no copy)."""
-        arrival = self._node.get_clock().now().nanoseconds
+        # The node's clock (the simulated one under use_sim_time: 0 until /clock ticks, unknown).
+        arrival = self._node.get_clock().now().nanoseconds or None
         try:
             jump = self.health.received(header_stamp_ns(raw), arrival)
         except CdrError:  # the worker rejects it as kind cdr
