@@ -13,9 +13,9 @@ fmvnet_node:
     # share/fmvnet_ros/ of the install, then in the source tree.
     model_path: "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
     # ONNX Runtime execution providers in order of preference, full or short names (tensorrt,
-    # cuda, openvino, cpu), CPU always last; [auto] with precision auto opens the model on every
-    # provider and precision that runs it here, times each on the warm-up input and keeps the
-    # fastest; named providers keep the first that runs the model. An unknown name stops the node.
+    # cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and
+    # precision that runs the model here on the warm-up input and keeps the fastest; named
+    # providers keep the first that runs it. An unknown name stops the node.
     providers: ["auto"]
     # Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16
     # (TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision whose
