@@ -18,11 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
-from ..support.images import label_colors, range_colors, write_png
+from ..support.images import label_colors, range_colors, range_images, write_png
 from ..support.outputs import make_folder
 from ..projection.pipeline import PipelineConfig
-from ..projection.projection import scan_unfolding, spherical_projection
-from ..projection.range_image import RangeImage, build_range_image, knni
+from ..projection.range_image import RangeImage
 from ..errors import UsageError
 from ..scan.readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
 from ..scan.rings import checked_ring_indices
@@ -51,20 +50,13 @@ def render(
     dataset: str,
     width: int | None = None,
 ) -> dict[str, RangeImage]:
-    """The three range images of Fig. 1: SP, SU++ and SU++ with the dataset's KNNI (window and
-    variant of :meth:`PipelineConfig.from_dataset`: KNNI-A 3)."""
+    """The three range images of Fig. 1 (:func:`~fmvnet_core.support.images.range_images`): SP,
+    SU++ and SU++ with the dataset's KNNI (window and variant of :meth:`PipelineConfig.from_dataset`:
+    KNNI-A 3); rings from RIG where the scan has none."""
     sensor = dataset_config(dataset).sensor
-    pipeline = PipelineConfig.from_dataset(dataset, width)
-    width = pipeline.width
     if ring_index is None:
         ring_index = checked_ring_indices(points, sensor.num_rings, sensor.max_ring_points).ring_index
-    sp = spherical_projection(points, sensor.num_rings, width, sensor.fov_up_deg, sensor.fov_down_deg)
-    su = build_range_image(points, scan_unfolding(points, ring_index, sensor.num_rings, width), labels)
-    return {
-        "sp": build_range_image(points, sp, labels),
-        "su": su,
-        "su_knni": knni(su, pipeline.knni_window, pipeline.knni_variant),
-    }
+    return range_images(points, ring_index, PipelineConfig.from_dataset(dataset, width), labels)
 
 
 def run(args: argparse.Namespace) -> int:

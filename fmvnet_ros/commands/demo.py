@@ -30,11 +30,9 @@ from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.inference.engine import read_metadata
 from fmvnet_core.evaluation.scoring import evaluate_bags
-from fmvnet_core.support.images import label_colors, range_colors, write_png
+from fmvnet_core.support.images import label_colors, range_colors, range_images, write_png
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.support.progress import Progress
-from fmvnet_core.projection.projection import scan_unfolding
-from fmvnet_core.projection.range_image import build_range_image, knni
 from fmvnet_core.errors import DataError
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.simulation.simulator import simulate_sequence
@@ -74,30 +72,24 @@ def simulated_scans(num_scans: int, seed: int) -> list[BagScan]:
 
 
 def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) -> list[Path]:
-    """PNGs of the first labelled scan: SU++ range (with the model's KNNI, if it has one),
-    predicted labels, ground truth."""
+    """PNGs of the first labelled scan (:func:`~fmvnet_core.support.images.range_images`): SU++
+    range (with the model's KNNI, if it has one), predicted labels, ground truth."""
     metadata = read_metadata(model)
     pipeline = PipelineConfig.from_dict(metadata.pipeline)
-    height, width = pipeline.height, pipeline.width
     colors = metadata.colors_array
     cloud = next(iter(read_clouds(labelled_bag, OUTPUT_TOPIC))).cloud
     points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
-    projection = scan_unfolding(points, cloud["ring"].astype(np.int32), height, width)
-    paths = []
-    image = build_range_image(points, projection)
-    if pipeline.knni_variant != "none":
-        image = knni(image, pipeline.knni_window, pipeline.knni_variant)
+    rings = cloud["ring"].astype(np.int32)
+    predicted = range_images(points, rings, pipeline, cloud["label"], views=("su", "su_knni"))
     images = {
-        "range": range_colors(image),
-        "predicted_labels": label_colors(build_range_image(points, projection, cloud["label"]), colors),
+        "range": range_colors(predicted.get("su_knni", predicted["su"])),
+        "predicted_labels": label_colors(predicted["su"], colors),
     }
     truth = next(iter(read_clouds(input_bag))).cloud
     if "label" in (truth.dtype.names or ()):
         truth_ids = dataset_config(metadata.dataset).classes.to_train(truth["label"])
-        images["ground_truth"] = label_colors(build_range_image(points, projection, truth_ids), colors)
-    for name, rgb in images.items():
-        paths.append(write_png(out / f"{name}.png", np.repeat(rgb, ROW_SCALE, axis=0)))
-    return paths
+        images["ground_truth"] = label_colors(range_images(points, rings, pipeline, truth_ids, views=("su",))["su"], colors)
+    return [write_png(out / f"{name}.png", np.repeat(rgb, ROW_SCALE, axis=0)) for name, rgb in images.items()]
 
 
 def run(args: argparse.Namespace) -> int:
