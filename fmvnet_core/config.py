@@ -50,7 +50,9 @@ def config_dir() -> Path:
     )
 
 
-def _load_yaml(path: Path) -> dict:
+def load_yaml(path: Path) -> dict:
+    """The mapping a YAML configuration file holds, or a :class:`ConfigError` naming the file
+    (missing, not YAML, not a mapping at the top level): the one reader of fmvnet's YAML files."""
     try:
         with path.open() as f:
             data = yaml.safe_load(f)
@@ -274,7 +276,7 @@ def driver_facts() -> dict[str, DriverFacts]:
     """Every driver in config/drivers.yaml, by name."""
     path = config_dir() / "drivers.yaml"
     drivers = {}
-    for name, fields in _load_yaml(path).items():
+    for name, fields in load_yaml(path).items():
         if not isinstance(fields, dict):
             raise ConfigError(f"{path}: driver {name!r}: expected a mapping of its facts, got {fields!r}")
         drivers[name] = _entry(path, "driver", name, lambda: DriverFacts(name=name, **fields))
@@ -313,7 +315,7 @@ def sensor_profiles() -> dict[str, SensorProfile]:
     """Every profile in config/sensors.yaml by name, aliases included (they map to the profile
     they name); keys starting with ``_`` hold shared values, not profiles."""
     path = config_dir() / "sensors.yaml"
-    data = _load_yaml(path)
+    data = load_yaml(path)
     profiles: dict[str, SensorProfile] = {}
     aliases = {}
     for name, fields in data.items():
@@ -345,7 +347,7 @@ def dataset_config(name: str) -> DatasetConfig:
     path = config_dir() / "datasets" / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown dataset {name!r}; known: {', '.join(dataset_names())}")
-    data = _load_yaml(path)
+    data = load_yaml(path)
     try:
         classes = data["classes"]
         learning_map = {int(k): int(v) for k, v in data["learning_map"].items()}

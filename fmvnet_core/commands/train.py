@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from ..config import ConfigError
+from ..config import ConfigError, load_yaml
 from ..training.train_config import TrainConfig, apply_overrides
 from ..training.trainer import Trainer
 
@@ -30,14 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_config(path: Path, overrides: list[str]) -> TrainConfig:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError as err:
-        raise ConfigError(f"{path}: no such config file") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not YAML: {err}") from err
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of sections")
+    """The training config of a YAML file with ``section.key=value`` overrides applied; every
+    mistake a :class:`ConfigError` naming the file and ``section.key``."""
+    data = load_yaml(path)
     try:
         return TrainConfig.from_dict(apply_overrides(data, overrides))
     except ConfigError as err:
