@@ -47,6 +47,7 @@ from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
 from ..projection.pipeline import PipelineConfig
 from ..projection.range_image import INPUT_CHANNELS
+from ..support.progress import Progress
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
 from .losses import SegmentationLoss, class_weights
@@ -342,26 +343,22 @@ class Trainer:
             self.stream.write(text + "\n")
             self.stream.flush()
 
-    def _progress(self, done: int, start_time: float, parts: dict[str, float]) -> None:
+    def _progress(self, done: int) -> Progress | None:
+        """The epoch's progress bar from ``done`` steps (rank 0 only): redrawn on a terminal, a
+        line every ``run.log_every`` steps and at the epoch's end otherwise."""
         if not self.ctx.main:
-            return
-        width = 24
-        filled = width * done // self.steps_per_epoch
-        rate = (time.perf_counter() - start_time) / max(done - self._epoch_first_step, 1)
-        line = (
-            f"epoch {self.epoch + 1}/{self.epochs} [{'#' * filled}{'.' * (width - filled)}] "
-            f"{done}/{self.steps_per_epoch} step {self.step}/{self.total_steps} "
+            return None
+        return Progress(self.steps_per_epoch, f"epoch {self.epoch + 1}/{self.epochs}", self.stream,
+                        initial=done, every=self.config.run.log_every)
+
+    def _status(self, done: int, first: int, start_time: float, parts: dict[str, float]) -> str:
+        """Step, losses, learning rate and seconds per step, for the progress bar."""
+        rate = (time.perf_counter() - start_time) / max(done - first, 1)
+        return (
+            f"step {self.step}/{self.total_steps} "
             f"loss {parts['total']:.3f} (wce {parts['wce']:.3f} ls {parts['lovasz']:.3f} bd {parts['boundary']:.3f} "
             f"aux {parts['aux']:.3f}) lr {self.scheduler.get_last_lr()[0]:.2e} {rate:.2f} s/step"
         )
-        interactive = bool(getattr(self.stream, "isatty", lambda: False)())
-        every = self.config.run.log_every
-        if interactive:
-            self.stream.write("\r" + line)
-            self.stream.flush()
-        elif done == self.steps_per_epoch or self.step % every == 0:
-            self.stream.write(line + "\n")
-            self.stream.flush()
 
     # -- training ------------------------------------------------------------------------
     def train_step(self, batch: dict) -> dict[str, float]:
@@ -401,19 +398,22 @@ class Trainer:
             f"{self.ctx.world} rank(s) on {self.ctx.device}, {self.steps_per_epoch} steps/epoch x {self.epochs} epochs"
         )
         while self.epoch < self.epochs:
-            done = self.step - self.epoch * self.steps_per_epoch
-            self._epoch_first_step = done
+            done = first = self.step - self.epoch * self.steps_per_epoch
             start = time.perf_counter()
+            progress = self._progress(done)
             for batch in self._loader(done):
                 parts = self.train_step(batch)
                 for key, value in parts.items():
                     self.epoch_sums[key] = self.epoch_sums.get(key, 0.0) + value
                 done += 1
-                self._progress(done, start, parts)
+                if progress is not None:
+                    progress.update(done, self._status(done, first, start, parts))
                 if checkpoint_every and self.step % checkpoint_every == 0 and done < self.steps_per_epoch:
                     self.save()
                 if stop_after is not None and self.step >= stop_after:
                     if done < self.steps_per_epoch:
+                        if progress is not None:
+                            progress.close()
                         self.save()
                         self.log(f"stopped after step {self.step} (run.stop_after); resume with --resume")
                         return {"step": self.step, "epoch": self.epoch, "stopped": True}
