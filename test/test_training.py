@@ -165,7 +165,8 @@ def test_config_overrides_and_errors():
     data = apply_overrides({"optim": {"epochs": 50}}, ["optim.epochs=2", "data.crop_width=256", "run.amp=bf16"])
     assert data == {"optim": {"epochs": 2}, "data": {"crop_width": 256}, "run": {"amp": "bf16"}}
     with pytest.raises(ValueError, match="unknown keys in optim"):
-        TrainConfig.from_dict({"data": {"dataset": "x", "root": "x", "train": [], "setting": "su_sk"}, "optim": {"lr0": 1}})
+        TrainConfig.from_dict({"data": {"dataset": "semantickitti", "root": "x", "train": ["00"], "setting": "su_sk"},
+                               "optim": {"lr0": 1}})
     with pytest.raises(ValueError, match="data.setting is required"):
         TrainConfig.from_dict({"data": {"dataset": "x", "root": "x", "train": []}})
 

@@ -14,7 +14,7 @@ import torch
 import yaml
 
 from ..config import ConfigError, load_yaml
-from ..training.train_config import TrainConfig, apply_overrides
+from ..training.train_config import CONFIG_ERROR_PREFIX, TrainConfig, apply_overrides
 from ..training.trainer import Trainer
 
 
@@ -41,7 +41,12 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
 
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config, args.overrides + ([f"data.sensor={args.sensor}"] if args.sensor else []))
-    trainer = Trainer(config, resume=args.resume)
+    try:
+        trainer = Trainer(config, resume=args.resume)
+    except ConfigError as err:  # what only the run can check (folders, checkpoints, ranks): named as load_config names it
+        if str(err).startswith(CONFIG_ERROR_PREFIX):
+            raise ConfigError(f"{args.config}: {err}") from err
+        raise
     if trainer.ctx.main:
         trainer.out_dir.mkdir(parents=True, exist_ok=True)
         (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config import ConfigError
 from ..scan.lie import so3_exp
 
 
@@ -130,6 +131,15 @@ class AugmentConfig:
     polarmix: float = 0.5  # probability that a sample is PolarMix-ed with another one
     lasermix: float = 0.5  # probability that a sample is LaserMix-ed with another one
     polarmix_classes: tuple[str, ...] = field(default_factory=tuple)  # class names pasted as instances
+
+    def __post_init__(self) -> None:
+        # Named as a training config's keys; polarmix_classes are checked against the dataset there.
+        if self.scaling is not None and not 0 < self.scaling[0] <= self.scaling[1]:
+            raise ConfigError(f"training config: augment.scaling must be [low, high] with 0 < low <= high, "
+                              f"got {list(self.scaling)!r}")
+        for key in ("flip", "polarmix", "lasermix"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise ConfigError(f"training config: augment.{key} must be a probability in [0, 1], got {getattr(self, key)!r}")
 
 
 def augment(

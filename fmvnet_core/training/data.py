@@ -202,6 +202,7 @@ class RangeImageDataset(Dataset):
         for seq_index, index in self.scans:
             scan = self.sequences[seq_index][index]
             if scan.labels is None:
-                raise DataError(f"{self.dataset} scan {scan.scan_id}: no labels")
+                raise DataError(f"{self.dataset} scan {scan.scan_id} of {getattr(self.sequences[seq_index], 'path', 'a sequence')}: "
+                                "no labels to train on; list only labelled scans (data.train)")
             counts += np.bincount(self.classes.to_train(scan.labels), minlength=counts.size)
         return counts

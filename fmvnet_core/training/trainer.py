@@ -25,6 +25,7 @@ import hashlib
 import json
 import math
 import os
+import pickle
 import sys
 import time
 from collections.abc import Sequence
@@ -39,10 +40,11 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from .. import __version__
-from ..config import dataset_config
+from ..config import ConfigError, dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
 from ..datasets.simulated import SimulatedSequence, parse_seed_range
+from ..errors import DataError
 from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
 from ..projection.pipeline import PipelineConfig
@@ -51,7 +53,7 @@ from ..support.progress import Progress
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
 from .losses import SegmentationLoss, class_weights
-from .train_config import SequenceEntry, TrainConfig
+from .train_config import CONFIG_ERROR_PREFIX, SequenceEntry, TrainConfig, check_sequence_entry, config_error
 
 
 def open_sequences(
@@ -72,31 +74,85 @@ def open_sequences(
     root = Path(root)
     out: list[ScanSequence] = []
     for position, entry in enumerate(entries):
+        here = f"{where}[{position}]"
+        check_sequence_entry(dataset, entry, here)
         entry = {"sequence": entry} if isinstance(entry, str) else dict(entry)
-        option = f"{where}[{position}].scans"
+        option = f"{here}.scans"
         repeat = int(entry.pop("repeat", 1))
-        if repeat < 1:
-            raise ValueError(f"{where}[{position}].repeat must be >= 1, got {repeat}")
-        if "simulated" in entry:
-            if dataset != "semantickitti":
-                raise ValueError(f"{where}[{position}]: simulated scans carry SemanticKITTI labels, not {dataset}")
-            sim = dict(entry["simulated"])
-            unknown = set(sim) - {"seeds", "scans", "speed_mps", "yaw_rate"}
-            if unknown or "seeds" not in sim:
-                raise ValueError(f"{where}[{position}].simulated: needs seeds; unknown keys {sorted(unknown)}")
-            sequences: list[ScanSequence] = [SimulatedSequence(
-                parse_seed_range(sim["seeds"], f"{where}[{position}].simulated.seeds"), int(sim.get("scans", 1)),
-                float(sim.get("speed_mps", 8.0)), float(sim.get("yaw_rate", 0.0)), option=f"{where}[{position}].simulated",
-                sensor=sensor,
-            )]
-        elif dataset == "nuscenes":
-            version = entry.get("version", "v1.0-trainval")
-            sequences = [open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split"))]
-        else:
-            names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
-            sequences = [open_folder(dataset, root / "sequences" / name, entry.get("scans"), option=option) for name in names]
+        try:
+            if "simulated" in entry:
+                sim = dict(entry["simulated"])
+                sequences: list[ScanSequence] = [SimulatedSequence(
+                    parse_seed_range(sim["seeds"], f"{here}.simulated.seeds"), int(sim.get("scans", 1)),
+                    float(sim.get("speed_mps", 8.0)), float(sim.get("yaw_rate", 0.0)), option=f"{here}.simulated",
+                    sensor=sensor,
+                )]
+            elif dataset == "nuscenes":
+                _check_root(root)
+                version = entry.get("version", "v1.0-trainval")
+                sequences = [open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split"))]
+            else:
+                names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
+                sequences = [open_folder(dataset, _sequence_folder(root, name, here), entry.get("scans"), option=option)
+                             for name in names]
+        except DataError as err:  # a scan range, seeds, a folder without scans: named as the config's key
+            text = str(err)
+            raise ConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
         out += sequences * repeat
     return out
+
+
+def _relative(path: Path) -> str:
+    return f"{path}" if path.is_absolute() else f"{path} (from {Path.cwd()})"
+
+
+def _check_root(root: Path) -> None:
+    if not root.is_dir():
+        raise config_error("data.root", f"{_relative(root)} is not a folder; set data.root to the dataset's folder")
+
+
+def _sequence_folder(root: Path, name: str, where: str) -> Path:
+    """``<root>/sequences/<name>``, or a ConfigError naming the folder and the sequences there are."""
+    _check_root(root)
+    folder = root / "sequences" / name
+    if not folder.is_dir():
+        have = sorted(p.name for p in (root / "sequences").iterdir() if p.is_dir()) if (root / "sequences").is_dir() else []
+        raise config_error(where, f"names sequence {name!r}, but there is no folder {_relative(folder)}; "
+                           + (f"sequences there: {', '.join(have)}" if have else "check data.root"))
+    return folder
+
+
+#: what :meth:`Trainer.checkpoint` writes and a resumed run reads back
+RESUME_KEYS = ("model", "arch", "dataset", "pipeline", "optimizer", "scheduler", "scaler", "rng", "step", "epoch",
+               "epoch_sums", "history", "class_weights")
+RESUME_FIX = "resume with the config the run was started with, or choose a new run.out_dir to start afresh"
+
+
+def read_checkpoint(path: Path, what: str, keys: Sequence[str], device: torch.device | str = "cpu") -> dict[str, Any]:
+    """A training checkpoint (``torch.load``, weights only) holding ``keys``, or a ConfigError
+    naming ``what`` (``model.init``, ``--resume``) and the file."""
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError) as err:
+        raise ConfigError(f"{what} {path}: not a checkpoint torch can read ({' '.join(str(err).split())[:200]}); "
+                          "give the last.pt of a training run") from err
+    missing = [key for key in keys if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise ConfigError(f"{what} {path}: not a training checkpoint of fmvnet (no {', '.join(missing)}); "
+                          "give the last.pt of a training run")
+    return state
+
+
+def _rank_batch(batch: int, world: int) -> int:
+    """Each rank's share of ``optim.batch_size`` (>= 2, checked when read) over ``world`` ranks."""
+    if batch % world:
+        raise config_error("optim.batch_size", f"{batch} does not split evenly over the {world} ranks; "
+                           f"make it a multiple of {world}")
+    if batch // world < 2:
+        # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
+        raise config_error("optim.batch_size", f"{batch} leaves {batch // world} sample per rank over {world} ranks, "
+                           f"and BatchNorm needs 2; make it at least {2 * world}")
+    return batch // world
 
 
 # -- distributed helpers ---------------------------------------------------------------------
@@ -127,6 +183,8 @@ def init_distributed(device_name: str) -> DistContext:
     rank = int(os.environ.get("RANK", "0"))
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
     use_cuda = torch.cuda.is_available() if device_name == "auto" else device_name == "cuda"
+    if use_cuda and not torch.cuda.is_available():
+        raise config_error("run.device", "is cuda, but torch sees no CUDA GPU; set run.device to auto or cpu")
     device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
     if use_cuda:
         torch.cuda.set_device(device)
@@ -182,6 +240,12 @@ class Trainer:
         self.seed = run.seed
         torch.manual_seed(self.seed)
 
+        resumed = self._resume_state(resume)
+        if config.model.init and not Path(config.model.init).is_file():
+            raise config_error("model.init", f"{config.model.init}: no such checkpoint file; give the last.pt of "
+                               "an earlier run to start from its weights, or leave model.init unset")
+        self.rank_batch = _rank_batch(optim.batch_size, self.ctx.world)
+
         self.dataset_name = data.dataset
         self.train_set = RangeImageDataset(
             open_sequences(self.dataset_name, data.root, data.train, sensor=data.sensor), data.setting,
@@ -193,21 +257,13 @@ class Trainer:
         self.val_sequences = open_sequences(self.dataset_name, data.root, data.val, "data.val", data.sensor)
         self.sensor = data.sensor
 
-        batch = optim.batch_size
-        if batch % self.ctx.world:
-            raise ValueError(f"batch_size {batch} is not divisible by the {self.ctx.world} ranks")
-        self.rank_batch = batch // self.ctx.world
-        if self.rank_batch < 2:
-            # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
-            raise ValueError(f"batch_size {batch} over {self.ctx.world} rank(s) leaves {self.rank_batch} per rank; need >= 2")
         self.sampler: DistributedSampler = DistributedSampler(
             self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
         )
         self.steps_per_epoch = len(self.sampler) // self.rank_batch
         if self.steps_per_epoch == 0:
-            raise ValueError(
-                f"{len(self.train_set)} training scans are fewer than one batch of {batch}; lower optim.batch_size"
-            )
+            raise config_error("data.train", f"gives {len(self.train_set)} training scans, fewer than one batch of "
+                               f"{optim.batch_size} (optim.batch_size); lower optim.batch_size or list more scans")
         self.epochs = optim.epochs
         self.total_steps = self.epochs * self.steps_per_epoch
 
@@ -216,10 +272,7 @@ class Trainer:
         model = create_model(self.arch, self.classes.num_classes, in_channels=len(INPUT_CHANNELS), stem=self.stem,
                              drop_path_rate=model_config.drop_path_rate)
         if model_config.init:  # start from another run's weights (fine-tuning), not a resume
-            init = torch.load(model_config.init, map_location="cpu", weights_only=True)
-            if (init["arch"], init["num_classes"]) != (self.arch, self.classes.num_classes):
-                raise ValueError(f"model.init {model_config.init}: a {init['arch']} of {init['num_classes']} classes")
-            model.load_state_dict(init["model"])
+            self._load_init(model, Path(model_config.init))
         # channels-last: oneDNN's depthwise 7x7 convolutions run 2-3x faster in NHWC on CPU
         # (measured here: 11 vs 25-33 CPU-s per 2x6x64x256 step); also the fast layout for AMP on GPU.
         self.memory_format = torch.channels_last if run.channels_last else torch.contiguous_format
@@ -241,27 +294,50 @@ class Trainer:
         self.step, self.epoch = 0, 0
         self.epoch_sums: dict[str, float] = {}
         self.history: list[dict[str, Any]] = []
-        weights = None
-        resume_path = self.out_dir / "checkpoints" / "last.pt" if resume == "auto" else resume
-        if resume_path is not None and Path(resume_path).is_file():
-            weights = self._load(Path(resume_path))
-        elif resume not in (None, "auto"):
-            raise FileNotFoundError(f"--resume {resume}: no such checkpoint")
-        if weights is None:
-            weights = self._class_weights(config.loss.weight_power)
-        self.class_weights = weights
-        self.criterion = SegmentationLoss(weights, config.loss).to(self.ctx.device)  # a LossConfig is LossWeights
+        self.class_weights = (
+            self._load(*resumed) if resumed is not None else self._class_weights(config.loss.weight_power)
+        )
+        self.criterion = SegmentationLoss(self.class_weights, config.loss).to(self.ctx.device)  # a LossConfig is LossWeights
 
     def _amp_dtype(self, amp: str) -> torch.dtype | None:
+        """The autocast type of ``run.amp`` (one of train_config.AMP_MODES, checked when read)."""
         if amp == "none":
             return None
         if amp == "auto":
             if self.ctx.device.type != "cuda":
                 return None
             return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-        if amp in ("bf16", "fp16"):
-            return torch.bfloat16 if amp == "bf16" else torch.float16
-        raise ValueError(f"run.amp {amp!r}: expected auto, none, bf16 or fp16")
+        return torch.bfloat16 if amp == "bf16" else torch.float16
+
+    def _resume_state(self, resume: str | Path | None) -> tuple[Path, dict[str, Any]] | None:
+        """The checkpoint ``--resume`` continues and what it holds: ``"auto"``:
+        ``<out_dir>/checkpoints/last.pt`` if there is one; a path: that file, which must exist
+        and hold a run of the config's model.arch on its data.dataset."""
+        if resume is None:
+            return None
+        path = self.out_dir / "checkpoints" / "last.pt" if resume == "auto" else Path(resume)
+        if not path.is_file():
+            if resume == "auto":
+                return None
+            raise ConfigError(f"--resume {resume}: no such checkpoint file; give the last.pt of the run to continue, "
+                              f"or --resume alone for {self.out_dir / 'checkpoints' / 'last.pt'} (run.out_dir)")
+        state = read_checkpoint(path, "--resume", RESUME_KEYS, self.ctx.device)
+        arch, dataset = self.config.model.arch, self.config.data.dataset
+        if (state["arch"], state["dataset"]) != (arch, dataset):
+            raise ConfigError(f"--resume {path}: a checkpoint of {state['arch']} on {state['dataset']}, but the config "
+                              f"trains {arch} on {dataset} (model.arch, data.dataset); {RESUME_FIX}")
+        return path, state
+
+    def _load_init(self, model: torch.nn.Module, path: Path) -> None:
+        """``model.init``'s weights into ``model``: a checkpoint of the same architecture, stem and classes."""
+        init = read_checkpoint(path, "model.init", ("model", "arch", "num_classes"))
+        have = (init["arch"], init.get("stem", "fmvnet"), init["num_classes"])
+        want = (self.arch, self.stem, self.classes.num_classes)
+        if have != want:
+            raise config_error("model.init", f"{path} holds a {have[0]} (stem {have[1]}) of {have[2]} classes, but the "
+                               f"config trains a {want[0]} (stem {want[1]}) of {want[2]} classes ({self.dataset_name}); "
+                               "give a checkpoint of that model.arch, model.stem and dataset, or leave model.init unset")
+        model.load_state_dict(init["model"])
 
     def _class_weights(self, power: float) -> np.ndarray:
         """WCE weights from the training labels, counted on rank 0 and shared with the others."""
@@ -320,12 +396,14 @@ class Trainer:
             save_atomic(self.checkpoint(), path)
         return path
 
-    def _load(self, path: Path) -> np.ndarray:
-        state = torch.load(path, map_location=self.ctx.device, weights_only=True)
-        if state["arch"] != self.arch or state["dataset"] != self.dataset_name:
-            raise ValueError(f"{path}: checkpoint of {state['arch']}/{state['dataset']}, config wants {self.arch}/{self.dataset_name}")
-        if state["pipeline"] != self.pipeline_config.to_dict():
-            raise ValueError(f"{path}: checkpoint pipeline {state['pipeline']} differs from the config's")
+    def _load(self, path: Path, state: dict[str, Any]) -> np.ndarray:
+        """Continue the run of ``state`` (:meth:`_resume_state`); returns its class weights."""
+        pipeline, stored = self.pipeline_config.to_dict(), state["pipeline"]
+        differ = [f"{key} {stored.get(key)!r} vs {pipeline.get(key)!r}" for key in {**stored, **pipeline}
+                  if stored.get(key) != pipeline.get(key)]
+        if differ:
+            raise ConfigError(f"--resume {path}: the checkpoint's range images differ from the config's "
+                              f"({', '.join(differ)}); {RESUME_FIX}")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])
