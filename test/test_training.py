@@ -267,7 +267,8 @@ def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path, capsys):
     assert len(csv_rows) == 2 and "loss_total" in csv_rows[0]
     # fmvnet eval on the checkpoint: per-point IoU of all 19 classes on a real labelled scan.
     args = argparse.Namespace(source=tmp_path / "split" / "checkpoints" / "last.pt", data=kitti_sequence,
-                              scans="2", json=True, setting=None, providers=None, precision="auto")
+                              scans="2", json=True, setting=None, providers=None, precision="auto",
+                              simulated=None)
     capsys.readouterr()
     assert run_model(args) == 0
     scores = json.loads(capsys.readouterr().out)
