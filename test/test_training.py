@@ -165,7 +165,8 @@ def test_config_overrides_and_errors():
     data = apply_overrides({"optim": {"epochs": 50}}, ["optim.epochs=2", "data.crop_width=256", "run.amp=bf16"])
     assert data == {"optim": {"epochs": 2}, "data": {"crop_width": 256}, "run": {"amp": "bf16"}}
     with pytest.raises(ValueError, match="unknown keys in optim"):
-        TrainConfig.from_dict({"data": {"dataset": "x", "root": "x", "train": [], "setting": "su_sk"}, "optim": {"lr0": 1}})
+        TrainConfig.from_dict({"data": {"dataset": "semantickitti", "root": "x", "train": ["00"], "setting": "su_sk"},
+                               "optim": {"lr0": 1}})
     with pytest.raises(ValueError, match="data.setting is required"):
         TrainConfig.from_dict({"data": {"dataset": "x", "root": "x", "train": []}})
 
@@ -266,7 +267,8 @@ def test_resumed_run_equals_uninterrupted_run(kitti_sequence, tmp_path, capsys):
     assert len(csv_rows) == 2 and "loss_total" in csv_rows[0]
     # fmvnet eval on the checkpoint: per-point IoU of all 19 classes on a real labelled scan.
     args = argparse.Namespace(source=tmp_path / "split" / "checkpoints" / "last.pt", data=kitti_sequence,
-                              scans="2", json=True, setting=None, providers=None, precision="auto")
+                              scans="2", json=True, setting=None, providers=None, precision="auto",
+                              simulated=None)
     capsys.readouterr()
     assert run_model(args) == 0
     scores = json.loads(capsys.readouterr().out)

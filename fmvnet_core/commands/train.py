@@ -13,8 +13,8 @@ from pathlib import Path
 import torch
 import yaml
 
-from ..config import ConfigError
-from ..training.train_config import TrainConfig, apply_overrides
+from ..config import ConfigError, load_yaml
+from ..training.train_config import CONFIG_ERROR_PREFIX, TrainConfig, apply_overrides
 from ..training.trainer import Trainer
 
 
@@ -30,14 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_config(path: Path, overrides: list[str]) -> TrainConfig:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError as err:
-        raise ConfigError(f"{path}: no such config file") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not YAML: {err}") from err
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of sections")
+    """The training config of a YAML file with ``section.key=value`` overrides applied; every
+    mistake a :class:`ConfigError` naming the file and ``section.key``."""
+    data = load_yaml(path)
     try:
         return TrainConfig.from_dict(apply_overrides(data, overrides))
     except ConfigError as err:
@@ -46,7 +41,12 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
 
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config, args.overrides + ([f"data.sensor={args.sensor}"] if args.sensor else []))
-    trainer = Trainer(config, resume=args.resume)
+    try:
+        trainer = Trainer(config, resume=args.resume)
+    except ConfigError as err:  # what only the run can check (folders, checkpoints, ranks): named as load_config names it
+        if str(err).startswith(CONFIG_ERROR_PREFIX):
+            raise ConfigError(f"{args.config}: {err}") from err
+        raise
     if trainer.ctx.main:
         trainer.out_dir.mkdir(parents=True, exist_ok=True)
         (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
