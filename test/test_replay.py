@@ -111,7 +111,7 @@ def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losse
     (stamps start over each time), then scans with stray stamps (0, negative, 2033) among ones
     that go on: every scan received, none lost by stamp gaps, one jump per restart and two per
     stray stamp (away and back)."""
-    from fmvnet_core import bags
+    from fmvnet_core.data import bags
     from fmvnet_ros.live import live_node, record_diagnostics, wait_for_totals
     from fmvnet_ros.messages import array_message
 
