@@ -16,6 +16,7 @@ import pytest
 import torch
 import yaml
 
+from fmvnet_core.models import model_names
 from fmvnet_core.commands.eval import run_model
 from fmvnet_core.commands.train import load_config
 from fmvnet_core.config import ConfigError, dataset_config
@@ -306,5 +307,5 @@ def test_shipped_training_configs_are_valid(path):
     names = dataset_config(config.data.dataset).classes.names
     augment = config.augment or AugmentConfig()
     assert set(augment.polarmix_classes) <= set(names)
-    assert config.model.arch in ("fast_fmvnet", "fmvnet", "fmvnet_bn")
+    assert config.model.arch in model_names()
     assert config.optim.batch_size >= 2
