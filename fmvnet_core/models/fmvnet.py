@@ -7,6 +7,8 @@ The variants are named configurations of one network (``ARCHITECTURES``):
 - ``fmvnet_bn``: the same with BatchNorm, channels-first throughout (Sec. VI-C).
 - ``fast_fmvnet``: BatchNorm, depths [3,4,6,3], dims [128]*4, UPer width 128
   (Table III, 4.31 M parameters).
+- ``cpu_fmvnet_*``: Fast FMVNet narrowed for CPUs (equal or growing stage widths, a 1x1 head
+  fusion); ``python -m fmvnet_core.benchmarks.complexity`` gives their sizes.
 
 Auxiliary FCN heads on stages 3 and 4 (Sec. VII-D1) only run in training;
 they are not part of the inference graph (``create_model(..., aux_heads=False)`` leaves them out).
@@ -35,6 +37,14 @@ class ArchConfig:
     # does not give Fast FMVNet's drop path; 0.1 is our choice for the small model.
     drop_path_rate: float = 0.4
     layer_scale_init: float = 1.0
+    fuse_kernel: int = 3  # the UPer head's fpn_bottleneck (UPerHead.fuse_kernel)
+
+
+def _cpu_variant(depths: tuple[int, ...], dims: tuple[int, ...], head: int) -> ArchConfig:
+    """A CPU-sized Fast FMVNet: the same blocks, full-resolution FMVNet-Stem (Sec. VII-D: a 4x4
+    stem cost 8.5 mIoU points) and UPer head, narrower stages, and a 1x1 fusion in the head."""
+    return ArchConfig(depths, dims, "bn", head_channels=head, aux_channels=max(head, dims[2] // 2),
+                      drop_path_rate=0.1, fuse_kernel=1)
 
 
 ARCHITECTURES: dict[str, ArchConfig] = {
@@ -43,6 +53,13 @@ ARCHITECTURES: dict[str, ArchConfig] = {
     "fast_fmvnet": ArchConfig(
         (3, 4, 6, 3), (128, 128, 128, 128), "bn", head_channels=128, aux_channels=128, drop_path_rate=0.1
     ),
+    # The CPU family (issue 18), explored as Table III explored depths and widths for GPU speed,
+    # for two AVX2 cores at 64x512: "u" keeps Fast FMVNet's equal stage widths, "p" widens with
+    # depth as FIDNet and CENet do, where the pixels are fewer.
+    "cpu_fmvnet_u32": _cpu_variant((3, 4, 6, 3), (32, 32, 32, 32), head=32),
+    "cpu_fmvnet_u40": _cpu_variant((3, 4, 6, 3), (40, 40, 40, 40), head=40),
+    "cpu_fmvnet_p24": _cpu_variant((2, 2, 6, 2), (24, 48, 96, 192), head=32),
+    "cpu_fmvnet_p32": _cpu_variant((2, 3, 6, 2), (32, 64, 96, 128), head=32),
 }
 
 
@@ -61,7 +78,7 @@ class FMVNet(nn.Module):
         self.backbone = ConvNeXt(
             in_channels, config.depths, config.dims, config.norm, stem, config.drop_path_rate, config.layer_scale_init
         )
-        self.decode_head = UPerHead(config.dims, config.head_channels, num_classes)
+        self.decode_head = UPerHead(config.dims, config.head_channels, num_classes, fuse_kernel=config.fuse_kernel)
         self.aux_heads = nn.ModuleList(
             [FCNHead(config.dims[i], config.aux_channels, num_classes) for i in config.aux_stages] if aux_heads else []
         )
