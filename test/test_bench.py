@@ -95,3 +95,31 @@ def test_compare_times_two_checkouts_interleaved_and_says_whether_their_inputs_a
     assert "network input: DIFFERS between the two" in changed.stdout
     missing = _compare(kitti_sequence, tmp_path)
     assert missing.returncode == 1 and "no fmvnet_core/pipeline.py" in missing.stderr
+
+
+def _compare_node(kitti_sequence, model, other) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "fmvnet_ros.compare_node", "--model", str(model), "--kitti", str(kitti_sequence),
+               "--other", str(other), "--scans", "0-0", "--repeats", "1", "--clock", "cpu"]
+    return subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
+
+
+def test_compare_node_times_the_node_stages_of_two_checkouts_and_checks_their_clouds(kitti_sequence, tmp_path_factory,
+                                                                                   tmp_path):
+    model = random_model(tmp_path_factory, kitti_sequence)
+    same = _compare_node(kitti_sequence, model, REPO)
+    assert same.returncode == 0, same.stderr
+    assert "interleaved, cpu clock" in same.stdout and "byte-identical on every scan" in same.stdout
+    assert all(f" {stage} " in same.stdout for stage in ("convert", "project", "knni", "nla", "publish", "overhead"))
+    # another "checkout" that colours every point one step off: its clouds must differ
+    other = tmp_path / "other"
+    for folder in ("fmvnet_core", "fmvnet_ros", "config"):
+        shutil.copytree(REPO / folder, other / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    scan_io = other / "fmvnet_ros" / "scan_io.py"
+    text = scan_io.read_text()
+    assert "rgb[i] = packed_colors[label]" in text
+    scan_io.write_text(text.replace("rgb[i] = packed_colors[label]", "rgb[i] = packed_colors[label] + 1"))
+    changed = _compare_node(kitti_sequence, model, other)
+    assert changed.returncode == 0, changed.stderr
+    assert "labelled clouds: DIFFER" in changed.stdout
+    missing = _compare_node(kitti_sequence, model, tmp_path / "nothing")
+    assert missing.returncode == 1 and "no fmvnet_ros/__init__.py" in missing.stderr

@@ -14,38 +14,111 @@ the two give the same network input. Pin it to one core (``taskset -c 1 python -
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.abc
+import importlib.machinery
 import importlib.util
 import sys
+import tempfile
 import time
 from pathlib import Path
-from types import ModuleType
-from typing import Any, Callable
+from types import CodeType, ModuleType
+from typing import Any, Callable, Sequence
 
 import numpy as np
+from numba.core import config as _numba_config
 
 from ..allocator import retain_freed_memory
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
 
-OTHER_PACKAGE = "fmvnet_core_other"
+#: The project's packages, and the suffix their copies from another checkout are imported under.
+PACKAGES = ("fmvnet_core", "fmvnet_ros")
+OTHER_SUFFIX = "_other"
+OTHER_PACKAGE = "fmvnet_core" + OTHER_SUFFIX
+#: numba's settings, set at run time (mypy sees none of them).
+numba_config: Any = _numba_config
+#: numba's cache of the other checkout's kernels (under it, a folder per source folder).
+OTHER_NUMBA_CACHE = Path(tempfile.gettempdir()) / "fmvnet-other-checkout-numba-cache"
+
+
+def _other_name(name: str) -> str | None:
+    """``fmvnet_ros.scan_io`` -> ``fmvnet_ros_other.scan_io``; None for other modules."""
+    top, dot, rest = name.partition(".")
+    return f"{top}{OTHER_SUFFIX}{dot}{rest}" if top in PACKAGES else None
+
+
+class _OtherLoader(importlib.machinery.SourceFileLoader):
+    """A module of the other checkout, its absolute imports of the project's packages renamed
+    (``from fmvnet_core import x`` -> ``from fmvnet_core_other import x``). No bytecode is read
+    or written: the cached one is of the unrenamed source."""
+
+    def get_code(self, fullname: str) -> CodeType:
+        tree = ast.parse(self.get_data(self.path), self.path)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                node.module = _other_name(node.module) or node.module
+            elif isinstance(node, ast.Import) and any(_other_name(alias.name) for alias in node.names):
+                raise DataError(f"{self.path}:{node.lineno}: `import fmvnet_...` cannot be renamed; use `from ... import`")
+        return compile(tree, self.path, "exec", dont_inherit=True)
+
+
+class _OtherFinder(importlib.abc.MetaPathFinder):
+    """Finds ``fmvnet_core_other.*`` and ``fmvnet_ros_other.*`` in the other checkout."""
+
+    def __init__(self, checkout: Path) -> None:
+        self.checkout = checkout
+
+    def find_spec(self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None) -> Any:
+        top, _, rest = fullname.partition(".")
+        if not top.endswith(OTHER_SUFFIX) or top[: -len(OTHER_SUFFIX)] not in PACKAGES:
+            return None
+        base = self.checkout / top[: -len(OTHER_SUFFIX)] / Path(*rest.split(".")) if rest else self.checkout / top[: -len(OTHER_SUFFIX)]
+        package = base / "__init__.py"
+        source = package if package.is_file() else base.with_suffix(".py")
+        if not source.is_file():
+            return None
+        return importlib.util.spec_from_file_location(
+            fullname, source, loader=_OtherLoader(fullname, str(source)),
+            submodule_search_locations=[str(base)] if source == package else None,
+        )
+
+
+def import_other(checkout: Path, modules: Sequence[str]) -> dict[str, ModuleType]:
+    """``modules`` of another checkout of this repository (``fmvnet_ros.labeller``, ...), imported
+    as ``fmvnet_ros_other.labeller`` and so on, with that checkout's ``fmvnet_core`` and
+    ``fmvnet_ros`` behind them; keyed by the names asked for.
+
+    Under their own names because numba names each compiled kernel after its module: two
+    ``fmvnet_core.rings._to_degrees`` in one process would resolve to one of them (and crash, or
+    quietly run the other's code). For the same reason their kernels are cached apart
+    (:data:`OTHER_NUMBA_CACHE`): numba's cache is keyed by file, not module name, so a checkout
+    compared with itself would otherwise leave kernels named ``fmvnet_core_other`` in its own.
+    """
+    checkout = Path(checkout).resolve()
+    for package in {name.split(".")[0] for name in modules}:
+        if not (checkout / package / "__init__.py").is_file():
+            raise DataError(f"{checkout}: no {package}/__init__.py (expected a checkout of this repository)")
+    if not any(isinstance(finder, _OtherFinder) for finder in sys.meta_path):
+        sys.meta_path.insert(0, _OtherFinder(checkout))
+    elif next(f for f in sys.meta_path if isinstance(f, _OtherFinder)).checkout != checkout:
+        raise DataError(f"{checkout}: another checkout is imported already in this process")
+    # numba reads the cache folder where each kernel is decorated, i.e. while its module is imported.
+    own_cache = numba_config.CACHE_DIR
+    numba_config.CACHE_DIR = str(OTHER_NUMBA_CACHE)
+    try:
+        return {name: importlib.import_module(_other_name(name) or name) for name in modules}
+    finally:
+        numba_config.CACHE_DIR = own_cache
 
 
 def load_other_pipeline(checkout: Path) -> ModuleType:
-    """``fmvnet_core.pipeline`` of another checkout, imported as ``fmvnet_core_other.pipeline``
-    (its modules import each other relatively, so they stay within that checkout)."""
-    package = Path(checkout) / "fmvnet_core"
-    if not (package / "pipeline.py").is_file():
+    """``fmvnet_core.pipeline`` of another checkout, imported as ``fmvnet_core_other.pipeline``."""
+    if not (Path(checkout) / "fmvnet_core" / "pipeline.py").is_file():
         raise DataError(f"{checkout}: no fmvnet_core/pipeline.py (expected a checkout of this repository)")
-    spec = importlib.util.spec_from_file_location(
-        OTHER_PACKAGE, package / "__init__.py", submodule_search_locations=[str(package)]
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[OTHER_PACKAGE] = module
-    spec.loader.exec_module(module)
-    return importlib.import_module(f"{OTHER_PACKAGE}.pipeline")
+    return import_other(checkout, ["fmvnet_core.pipeline"])["fmvnet_core.pipeline"]
 
 
 def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list, repeats: int) -> dict[str, list[float]]:

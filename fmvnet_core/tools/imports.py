@@ -5,7 +5,7 @@
     python -m fmvnet_core.tools.imports --longest 15  # the longest functions
 
 Function-local imports count like top-level ones. A *command* is a module under
-``fmvnet_core.commands`` or ``fmvnet_ros.commands`` (plus ``fmvnet_ros.bench_node``); a
+``fmvnet_core.commands`` or ``fmvnet_ros.commands`` (plus ``fmvnet_ros.bench_node`` and ``fmvnet_ros.compare_node``); a
 *benchmark* is one under ``fmvnet_core.benchmarks``. The layering rule (checked by
 ``test/test_layering.py``): no command or benchmark imports a command.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 PACKAGES = ("fmvnet_core", "fmvnet_ros")
 ROOT = Path(__file__).resolve().parents[2]
 COMMAND_PREFIXES = ("fmvnet_core.commands.", "fmvnet_ros.commands.")
-COMMAND_MODULES = ("fmvnet_ros.bench_node",)
+COMMAND_MODULES = ("fmvnet_ros.bench_node", "fmvnet_ros.compare_node")
 
 
 def module_files(root: Path = ROOT) -> dict[str, Path]:
