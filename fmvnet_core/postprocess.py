@@ -17,7 +17,12 @@ A pixel whose range is 0 is empty and never chosen.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from .compiled import kernel
 from .projection import Projection
@@ -38,12 +43,21 @@ def _check(range_image: np.ndarray, projection: Projection, window: int, who: st
     check_odd_window(who, window)
 
 
+#: Candidates :func:`_nearest_in_window` compares at once: one window row of up to 8 pixels
+#: (windows up to 7 wide, the paper's 7x7 included) in one vector (AVX2: one register).
+_LANES = 8
+#: Bits of float32 +inf: packed distances at or above it mean "no candidate".
+_INF_BITS = 0x7F800000
+
+
 class _Windows:
     """``window x window`` neighbourhoods of pixels, as flat indices into a padded image.
 
     Padding the image with ``window // 2`` rows above and below (filled with ``fill``: never
     chosen) and the same number of columns wrapped around from the other side turns every
-    neighbourhood into ``base + offsets`` with no bounds checks or modulo per candidate.
+    neighbourhood into ``base + offsets`` with no bounds checks or modulo per candidate. The
+    flat image ends with ``_LANES`` more ``fill`` values, so that a vector of ``_LANES``
+    pixels may start anywhere in a window's last row.
     """
 
     def __init__(self, height: int, width: int, window: int):
@@ -57,13 +71,15 @@ class _Windows:
     def pad(self, image: np.ndarray, fill: float | int, keep: np.ndarray | None = None) -> np.ndarray:
         """Flat padded copy of an (H, W) image; pixels where ``keep`` is False also get ``fill``."""
         half, width = self.half, self.width
-        padded = np.full((self.height + 2 * half, self.padded_width), fill, dtype=image.dtype)
+        rows = self.height + 2 * half
+        flat = np.full(rows * self.padded_width + _LANES, fill, dtype=image.dtype)
+        padded = flat[: rows * self.padded_width].reshape(rows, self.padded_width)
         inner = padded[half : half + self.height]
         np.copyto(inner[:, half : half + width], image, where=True if keep is None else keep)
         if half:
             inner[:, :half] = inner[:, width : width + half]
             inner[:, half + width :] = inner[:, half : 2 * half]
-        return padded.reshape(-1)
+        return flat
 
 
 def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
@@ -113,6 +129,100 @@ def _nla(
             pixels[i] = row * width + column
 
 
+def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_range, size):
+    """``(distance bits << 32) | (row * _LANES + column)`` of the window pixel whose range is
+    closest to ``own_range`` (first in row-major order on ties), row and column counted in the
+    ``size x size`` window (``size <= _LANES``) whose top-left pixel is ``padded_range[start]``.
+    The distance is +inf (or more: NaN) when no pixel of the window is closer than +inf.
+
+    The NLA search of Sec. III (FIDNet's ``NN_filter``) with one vector per window row: each
+    lane keeps the nearest range of its column so far and the first row that reached it
+    (strictly closer replaces), then the lane with the smallest distance, and of equal ones the
+    smallest ``row * _LANES + column``, wins. Non-negative float32 distances order as their
+    bits do, which makes that two integer minima. numba's own loops stay scalar here (its
+    LLVM pipeline fully unrolls a loop over the 8 lanes and then has no SLP vectoriser).
+    """
+    signature = types.int64(padded_range, types.intp, types.intp, types.float32, types.intp)
+
+    def codegen(context, builder, sig, args):
+        image, first, row_step, point_range, window = args
+        data = context.make_array(sig.args[0])(context, builder, image).data
+        f32, i32, i64 = ir.FloatType(), ir.IntType(32), ir.IntType(64)
+        floats, ints = ir.VectorType(f32, _LANES), ir.VectorType(i32, _LANES)
+        module = builder.module
+        fabs = cgutils.get_or_insert_function(module, ir.FunctionType(floats, [floats]), f"llvm.fabs.v{_LANES}f32")
+        umin = cgutils.get_or_insert_function(module, ir.FunctionType(i32, [ints]), f"llvm.vector.reduce.umin.v{_LANES}i32")
+        smin = cgutils.get_or_insert_function(module, ir.FunctionType(i32, [ints]), f"llvm.vector.reduce.smin.v{_LANES}i32")
+
+        def splat(value, vector_type):
+            one = builder.insert_element(ir.Constant(vector_type, ir.Undefined), value, ir.Constant(i32, 0))
+            return builder.shuffle_vector(one, one, ir.Constant(ints, [0] * _LANES))
+
+        infinity = ir.Constant(floats, [float("inf")] * _LANES)
+        lanes = ir.Constant(ints, list(range(_LANES)))
+        in_window = builder.icmp_signed("<", lanes, splat(builder.trunc(window, i32), ints))
+        own = splat(point_range, floats)
+        nearest = cgutils.alloca_once_value(builder, infinity)
+        nearest_row = cgutils.alloca_once_value(builder, ir.Constant(ints, [0] * _LANES))
+        for row in range(_LANES):
+            with builder.if_then(builder.icmp_signed("<", ir.Constant(window.type, row), window), likely=True):
+                index = builder.add(first, builder.mul(row_step, ir.Constant(row_step.type, row)))
+                pointer = builder.bitcast(builder.gep(data, [index]), floats.as_pointer())
+                distance = builder.call(fabs, [builder.fsub(builder.load(pointer, align=4), own)])
+                distance = builder.select(in_window, distance, infinity)
+                so_far = builder.load(nearest)
+                closer = builder.fcmp_ordered("<", distance, so_far)  # NaN (inf - inf) is never closer
+                builder.store(builder.select(closer, distance, so_far), nearest)
+                row_key = ir.Constant(ints, [row * _LANES] * _LANES)
+                builder.store(builder.select(closer, row_key, builder.load(nearest_row)), nearest_row)
+        bits = builder.bitcast(builder.load(nearest), ints)
+        smallest = builder.call(umin, [bits])
+        keys = builder.add(builder.load(nearest_row), lanes)
+        ties = builder.icmp_unsigned("==", bits, splat(smallest, ints))
+        key = builder.call(smin, [builder.select(ties, keys, ir.Constant(ints, [2**31 - 1] * _LANES))])
+        return builder.or_(builder.shl(builder.zext(smallest, i64), ir.Constant(i64, 32)), builder.zext(key, i64))
+
+    return signature, codegen
+
+
+# Any: numba's stubs type an intrinsic's call with the typing context as its first argument.
+_nearest_in_window: Any = intrinsic(_nearest_in_window_ir)
+
+
+@kernel
+def _nla_lanes(
+    padded_range: np.ndarray,
+    padded_width: int,
+    point_range: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    half: int,
+    pixels: np.ndarray,
+) -> None:
+    """:func:`_nla` for windows up to ``_LANES`` wide, one window row per vector
+    (:func:`_nearest_in_window`); ``pixels`` is written whole (no own pixels on entry)."""
+    width = padded_width - 2 * half
+    size = 2 * half + 1
+    for i in range(point_range.shape[0]):
+        own_range = point_range[i]
+        own = v[i] * width + u[i]
+        pixels[i] = own
+        centre = (v[i] + half) * padded_width + u[i] + half
+        if padded_range[centre] == own_range:
+            continue  # the point owns its pixel
+        packed = _nearest_in_window(padded_range, centre - half * padded_width - half, padded_width, own_range, size)
+        if (packed >> 32) >= _INF_BITS:
+            continue  # no non-empty pixel around: the own pixel
+        key = packed & 0xFFFFFFFF
+        row = v[i] + key // _LANES - half
+        column = u[i] + key % _LANES - half
+        if column < 0:
+            column += width
+        elif column >= width:
+            column -= width
+        pixels[i] = row * width + column
+
+
 def nla_pixels(
     range_image: np.ndarray,
     projection: Projection,
@@ -128,8 +238,13 @@ def nla_pixels(
     """
     _check(range_image, projection, window, "nla_pixels")
     windows = _Windows(projection.height, projection.width, window)
-    pixels = projection.pixel_index.copy()
-    _nla(
+    if window <= _LANES:
+        pixels = np.empty(projection.num_points, dtype=np.int64)
+        search = _nla_lanes
+    else:
+        pixels = projection.pixel_index.copy()
+        search = _nla
+    search(
         _padded_range(windows, range_image),
         windows.padded_width,
         projection.point_range,

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fmvnet_core import postprocess
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.postprocess import knn_vote, lut_pixels, nla_pixels
 from fmvnet_core.projection import Projection, scan_unfolding
 from fmvnet_core.range_image import build_range_image
@@ -99,3 +101,52 @@ def test_real_scan_round_trip_kept_points_exact_and_nla_beats_lut(kitti_sequence
     assert (nla == labels).mean() > (lut == labels).mean()
     knn = knn_vote(image.values[0], image.labels, projection, 20, 7, 7, 1.0, 2.0)
     assert (knn == labels).mean() > 0.97
+
+
+def _scalar_nla(range_image: np.ndarray, projection: Projection, window: int) -> np.ndarray:
+    """NLA by the scalar kernel, one candidate after the other: the implementation before the
+    vector search, and still the one of windows wider than a vector."""
+    windows = postprocess._Windows(projection.height, projection.width, window)
+    pixels = projection.pixel_index.copy()
+    postprocess._nla(postprocess._padded_range(windows, range_image), windows.padded_width, projection.point_range,
+                     projection.v, projection.u, windows.half, pixels)
+    return pixels
+
+
+@pytest.mark.parametrize("window", [1, 3, 5, 7])
+def test_nla_vector_search_equals_the_scalar_one_on_ties_empty_pixels_and_edges(window):
+    # Ranges on a coarse grid: many pixels equally close to a point, on both sides of its range,
+    # empty pixels (0) everywhere, windows over the top and bottom rows and across the wrap.
+    rng = np.random.default_rng(window)
+    for _ in range(40):
+        height, width = int(rng.integers(1, 10)), int(rng.integers(max(1, window // 2), 30))
+        range_image = (rng.integers(0, 7, (height, width)) * 0.5).astype(np.float32)
+        count = int(rng.integers(1, 4 * height * width))
+        v, u = rng.integers(0, height, count), rng.integers(0, width, count)
+        point_range = (rng.integers(0, 16, count) * 0.25).astype(np.float32)
+        owners = rng.random(count) < 0.3
+        point_range[owners] = range_image[v[owners], u[owners]]
+        point_range[rng.random(count) < 0.02] = np.float32(3e38)  # |pixel - point| near overflow
+        point_range[rng.random(count) < 0.02] = np.inf  # a point too far for float32: inf - inf is NaN
+        projection = _projection(v, u, point_range, height, width, np.full((height, width), -1))
+        np.testing.assert_array_equal(nla_pixels(range_image, projection, window),
+                                      _scalar_nla(range_image, projection, window))
+
+
+def test_nla_vector_search_equals_the_scalar_one_on_real_scans(kitti_sequence):
+    sequence = SemanticKittiSequence(kitti_sequence)
+    for width in (512, 2048):
+        pipeline = Pipeline(PipelineConfig.from_dataset("semantickitti", width=width))
+        for index in range(len(sequence)):
+            prepared = pipeline.preprocess(sequence[index].points)
+            for window in (5, 7):
+                np.testing.assert_array_equal(nla_pixels(prepared.range_image, prepared.projection, window),
+                                              _scalar_nla(prepared.range_image, prepared.projection, window))
+
+
+def test_nla_windows_wider_than_a_vector_take_the_scalar_search():
+    range_image = np.arange(1, 9 * 12 + 1, dtype=np.float32).reshape(9, 12)
+    projection = _projection([4, 4], [0, 6], [100.2, 3.4], 9, 12, np.full((9, 12), -1))
+    # 9 x 9 around (4, 0) wraps to columns 8..11 and reaches row 8 (100 at (8, 3)); the point
+    # at range 3.4 is nearest 3 at (0, 2)
+    assert nla_pixels(range_image, projection, window=9).tolist() == [8 * 12 + 3, 2]
