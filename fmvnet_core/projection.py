@@ -94,26 +94,90 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
     return pixel_point.reshape(height, width)
 
 
+#: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 80 float32
+#: ulps at pi, far beyond the error of any float32 arctan2 (glibc's 1 ulp, numpy's SVML loops
+#: a few) and of the float32 steps from radians to a column (below 2e-6 rad).
+AZIMUTH_MARGIN_RAD = 2e-5
+_TAN_PI_8 = float(np.tan(np.pi / 8))
+# atan(t) ~ t * P(t^2) on |t| <= tan(pi/8), least squares at Chebyshev nodes: 3.7e-9 rad off at
+# most (on 4e6 points of the interval), against the 2e-5 above.
+_ATAN_0, _ATAN_1, _ATAN_2, _ATAN_3, _ATAN_4 = (
+    0.9999999030343603, -0.33332184265313924, 0.19961549539553491, -0.13751577271635754, 0.07726177754433323)
+
+
+@kernel
+def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) int32 column of Eq. (7) of each point of the flat (N * 4,) x, y, z, intensity
+    ``xyzi``, and (N,) bool: the points whose column this does not decide, as their azimuth
+    lies within AZIMUTH_MARGIN_RAD of a column edge (the 0/360 deg seam included; signed zeros
+    and points on an axis always do) or is not finite.
+
+    ``u = floor(theta / 360 * W)`` from a float64 arctan2 of the point's float32 x, y that is
+    exact to 4e-9 rad and vectorises, where numpy's float32 arctan2 calls libm per point on
+    CPUs without AVX-512. A column decided here is the one of ``azimuth_deg``'s: the two
+    angles are closer than the margin. The caller computes the others as ``azimuth_deg`` does.
+    """
+    num_points = xyzi.shape[0] // 4
+    columns = np.empty(num_points, dtype=np.int32)
+    unsure = np.empty(num_points, dtype=np.bool_)
+    columns_per_radian = width / (2.0 * np.pi)
+    margin = AZIMUTH_MARGIN_RAD * columns_per_radian
+    # Without branches, so that it vectorises: both sides of every choice are computed and
+    # selected, and there is one division (LLVM's cost model keeps a loop with two scalar); the
+    # points come flat, as a 2-D array's row stride is known only at run time, and LLVM then
+    # runs the vector loop only where that stride is one float.
+    for i in range(num_points):
+        x, y = np.float64(xyzi[4 * i]), np.float64(xyzi[4 * i + 1])
+        ax, ay = abs(x), abs(y)
+        steep = ay > ax
+        big = ay if steep else ax
+        small = ax if steep else ay
+        # atan(small / big) in [0, pi/4]; above tan(pi/8) as pi/4 + atan((small - big) / (small + big))
+        high = small > _TAN_PI_8 * big
+        numerator = small - big if high else small
+        denominator = small + big if high else big
+        t = numerator / (denominator if denominator > 0 else 1.0)  # 0 at the origin
+        s = t * t
+        angle = t * (_ATAN_0 + s * (_ATAN_1 + s * (_ATAN_2 + s * (_ATAN_3 + s * _ATAN_4))))
+        angle = angle + np.pi / 4 if high else angle
+        angle = np.pi / 2 - angle if steep else angle
+        angle = np.pi - angle if x < 0 else angle
+        angle = 2.0 * np.pi - angle if y < 0 else angle
+        column = angle * columns_per_radian
+        whole = np.floor(column)
+        fraction = column - whole
+        unsure[i] = not ((fraction > margin) & (fraction < 1.0 - margin) & (column >= 0) & (column < width))
+        columns[i] = np.int32(whole if (whole >= 0) & (whole < width) else 0.0)
+    return columns, unsure
+
+
+def _exact_columns(points: np.ndarray, width: int) -> np.ndarray:
+    """Eq. (7)'s columns as :func:`_unfold` computes them from ``azimuth_deg``, numpy's float32 arctan2."""
+    return np.minimum((azimuth_deg(points) * np.float32(width / 360.0)).astype(np.int32), width - 1)
+
+
 @kernel
 def _unfold(
-    points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, height: int, width: int
+    points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, columns: np.ndarray, height: int, width: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point, -1), or
     at the first point whose ring index is not a row of the image, (..., that point's index).
 
-    The same results as ``point_ranges`` + Eq. (7) + ``_owners``, without their
-    scan-sized passes and temporaries: at 64x2048 every pass costs, as the scan (2 MB) and
-    its images outgrow the core's 2 MB cache.
+    The column of each point is ``columns[i]``, or where ``columns`` is empty Eq. (7) of its
+    azimuth ``theta[i]`` (degrees). The same results as ``point_ranges`` + Eq. (7) +
+    ``_owners``, without their scan-sized passes and temporaries: at 64x2048 every pass costs,
+    as the scan (2 MB) and its images outgrow the core's 2 MB cache.
     """
     num_points = points.shape[0]
     u = np.empty(num_points, dtype=np.int32)
     point_range = np.empty(num_points, dtype=np.float32)
     pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
     columns_per_degree = np.float32(width / 360.0)
+    given = columns.shape[0] > 0
     for i in range(num_points):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         distance = np.sqrt(x * x + y * y + z * z)
-        column = min(np.int32(theta[i] * columns_per_degree), width - 1)
+        column = columns[i] if given else min(np.int32(theta[i] * columns_per_degree), width - 1)
         point_range[i] = distance
         u[i] = column
         if ring_index[i] < 0 or ring_index[i] >= height:
@@ -123,6 +187,10 @@ def _unfold(
         if owner == EMPTY or distance < point_range[owner]:  # _owners' rule
             pixel_point[pixel] = i
     return u, point_range, pixel_point.reshape(height, width), -1
+
+
+_NO_VALUES = np.zeros(0, dtype=np.float32)
+_NO_COLUMNS = np.zeros(0, dtype=np.int32)
 
 
 def _check_point_count(num_points: int) -> None:
@@ -175,7 +243,9 @@ def scan_unfolding(
 
     ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.rings.azimuth_deg`), computed here
     unless given (RIG computes it too: ``RingReport.azimuth``); the image has one row per
-    laser, so ``height`` must exceed every ring index.
+    laser, so ``height`` must exceed every ring index. Computed here, it comes from a vectorised
+    arctan2 wherever that decides the column and from ``azimuth_deg`` elsewhere: the columns
+    are ``azimuth_deg``'s.
     """
     who = "scan_unfolding"
     check_point_shape(points, who)
@@ -187,16 +257,22 @@ def scan_unfolding(
         )
     if not np.issubdtype(ring_index.dtype, np.integer):
         raise DataError(f"{who}: ring_index must be integers, got dtype {ring_index.dtype}")
-    if azimuth is None:
-        theta = azimuth_deg(points)
-    elif azimuth.shape != (points.shape[0],):
+    if azimuth is not None and azimuth.shape != (points.shape[0],):
         raise DataError(f"{who}: azimuth has shape {azimuth.shape}, expected ({points.shape[0]},)")
-    else:
-        theta = azimuth
     _check_point_count(points.shape[0])
     v = ring_index.astype(np.int32, copy=False)
+    theta, columns = _NO_VALUES, _NO_COLUMNS
+    if azimuth is not None:
+        theta = np.asarray(azimuth, dtype=np.float32)
+    elif points.dtype == np.float32 and points.shape[1] == 4 and points.flags.c_contiguous:
+        columns, unsure = _azimuth_columns(points.reshape(-1), width)
+        redo = np.flatnonzero(unsure)  # numpy's is SIMD, numba's a loop
+        if redo.size:
+            columns[redo] = _exact_columns(points[redo], width)
+    else:
+        theta = azimuth_deg(points)
     u, point_range, pixel_point, outside = _unfold(
-        np.asarray(points, dtype=np.float32), v, np.asarray(theta, dtype=np.float32), height, width
+        np.asarray(points, dtype=np.float32), v, theta, columns, height, width
     )
     if outside >= 0:  # the kernel checks the rings as it goes: numpy's min and max cost two passes
         lowest, highest = int(ring_index.min()), int(ring_index.max())

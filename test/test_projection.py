@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fmvnet_core import projection as projection_module
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.projection import EMPTY, scan_unfolding, spherical_projection
 from fmvnet_core.errors import DataError
-from fmvnet_core.rings import ring_indices
+from fmvnet_core.rings import azimuth_deg, ring_indices
 
 from helpers import points_xyzi
 
@@ -69,6 +70,50 @@ def test_scan_unfolding_reuses_the_azimuths_rig_computed(kitti_sequence):
     np.testing.assert_array_equal(given.pixel_point, computed.pixel_point)
     with pytest.raises(DataError, match=r"azimuth has shape \(3,\)"):
         scan_unfolding(points, rings.ring_index, 64, 2048, rings.azimuth[:3])
+
+
+def _columns_by_numpy(points: np.ndarray, width: int) -> np.ndarray:
+    """Eq. (7)'s columns from numpy's float32 arctan2 (``azimuth_deg``), as SU++ computed all of them before."""
+    return scan_unfolding(points, np.zeros(len(points), np.int32), 1, width, azimuth_deg(points)).u
+
+
+def _edge_points(width: int) -> np.ndarray:
+    """Points on every column edge of a ``width``-wide image and a float32 step to either side
+    of it, at ranges from 1e-30 to 1e30 m; on the axes; at signed zeros; and random ones."""
+    edges = 2 * np.pi * np.arange(width) / width
+    x, y = np.cos(edges).astype(np.float32), np.sin(edges).astype(np.float32)
+    xs, ys = [], []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            xs.append(np.nextafter(x, np.float32(np.sign(dx) * np.inf)) if dx else x)
+            ys.append(np.nextafter(y, np.float32(np.sign(dy) * np.inf)) if dy else y)
+    xy = np.stack([np.concatenate(xs), np.concatenate(ys)], axis=1)
+    xy = np.concatenate([xy * np.float32(scale) for scale in (1e-30, 1e-3, 1.0, 7.0, 1e30)])
+    special = np.array([[0, 0], [-0.0, 0], [0, -0.0], [-0.0, -0.0], [1, 0], [-1, 0], [0, 1], [0, -1],
+                        [1, -0.0], [-1, -0.0], [-1e-45, 1], [1e-45, -1], [3e38, 3e38], [-3e38, 1e-45]], np.float32)
+    rng = np.random.default_rng(width)
+    random = rng.normal(size=(20000, 2)) * 10.0 ** rng.uniform(-3, 3, (20000, 1))
+    xy = np.concatenate([xy, special, random.astype(np.float32)])
+    return np.column_stack([xy, np.ones(len(xy), np.float32), np.zeros(len(xy), np.float32)]).astype(np.float32)
+
+
+@pytest.mark.parametrize("width", [7, 512, 1000, 1024, 2048, 4096])
+def test_scan_unfolding_columns_are_numpys_arctan2_ones_at_every_edge(width):
+    points = _edge_points(width)
+    np.testing.assert_array_equal(scan_unfolding(points, np.zeros(len(points), np.int32), 1, width).u,
+                                  _columns_by_numpy(points, width))
+    # the columns it leaves to numpy are few: those within the margin of an edge
+    _, unsure = projection_module._azimuth_columns(points[-20000:].reshape(-1), width)
+    assert unsure.mean() < 2 * 2 * projection_module.AZIMUTH_MARGIN_RAD * width / (2 * np.pi) + 1e-3
+
+
+def test_scan_unfolding_columns_are_numpys_arctan2_ones_on_real_scans(kitti_sequence):
+    sequence = SemanticKittiSequence(kitti_sequence)
+    for index in range(len(sequence)):
+        points = sequence[index].points
+        for width in (512, 1024, 2048):
+            np.testing.assert_array_equal(scan_unfolding(points, np.zeros(len(points), np.int32), 1, width).u,
+                                          _columns_by_numpy(points, width))
 
 
 def test_projection_errors_name_the_problem():
