@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError, Normalization, SensorProfile, dataset_config, sensor_profile
-from .postprocess import knn_vote, lut_pixels, nla_pixels
+from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from .errors import DataError, odd_window_problem
@@ -221,7 +221,6 @@ class Pipeline:
             if image is not None and image.shape != size:
                 raise DataError(f"Pipeline.postprocess: {name} has shape {image.shape}, the range image is {size}")
         range_image = prepared.range_image
-        own_pixels = lut_pixels(projection)
         if config.postprocess == "knn":
             labels = knn_vote(
                 range_image,
@@ -233,15 +232,15 @@ class Pipeline:
                 sigma=KNN_SIGMA,
                 cutoff=KNN_CUTOFF,
             )
-            pixels = own_pixels
+            pixels = lut_pixels(projection)
         else:
             if config.postprocess == "nla":
                 pixels = nla_pixels(range_image, projection, config.nla_window)
             else:
-                pixels = own_pixels
-            labels = np.ascontiguousarray(label_image).ravel()[pixels].astype(np.uint16, copy=False)
+                pixels = lut_pixels(projection)
+            labels = read_pixels(label_image, pixels, np.uint16)
         confidence = None
         if confidence_image is not None:
-            confidence = np.ascontiguousarray(confidence_image).ravel()[pixels].astype(np.float32, copy=False)
+            confidence = read_pixels(confidence_image, pixels, np.float32)
         prepared.timings_ms["postprocess"] = (time.perf_counter() - start) * 1e3
         return labels, confidence

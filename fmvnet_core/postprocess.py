@@ -29,6 +29,20 @@ from .projection import Projection
 from .errors import DataError, check_odd_window
 
 
+@kernel
+def _take(flat_image: np.ndarray, pixels: np.ndarray, out: np.ndarray) -> None:
+    for i in range(pixels.shape[0]):
+        out[i] = flat_image[pixels[i]]
+
+
+def read_pixels(image: np.ndarray, pixels: np.ndarray, dtype: np.dtype | type) -> np.ndarray:
+    """(N,) ``image.ravel()[pixels]`` as ``dtype`` (integers wrap and floats round as numpy's
+    ``astype`` does), in one compiled pass: numpy's fancy indexing and cast take two."""
+    out = np.empty(pixels.shape[0], dtype=dtype)
+    _take(np.ascontiguousarray(image).reshape(-1), pixels, out)
+    return out
+
+
 def lut_pixels(projection: Projection) -> np.ndarray:
     """(N,) int64 flat pixel ``v * W + u`` of each point (the LUT, Eq. (7))."""
     return projection.pixel_index
@@ -160,7 +174,6 @@ def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_rang
 
         infinity = ir.Constant(floats, [float("inf")] * _LANES)
         lanes = ir.Constant(ints, list(range(_LANES)))
-        in_window = builder.icmp_signed("<", lanes, splat(builder.trunc(window, i32), ints))
         own = splat(point_range, floats)
         nearest = cgutils.alloca_once_value(builder, infinity)
         nearest_row = cgutils.alloca_once_value(builder, ir.Constant(ints, [0] * _LANES))
@@ -169,13 +182,15 @@ def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_rang
                 index = builder.add(first, builder.mul(row_step, ir.Constant(row_step.type, row)))
                 pointer = builder.bitcast(builder.gep(data, [index]), floats.as_pointer())
                 distance = builder.call(fabs, [builder.fsub(builder.load(pointer, align=4), own)])
-                distance = builder.select(in_window, distance, infinity)
                 so_far = builder.load(nearest)
                 closer = builder.fcmp_ordered("<", distance, so_far)  # NaN (inf - inf) is never closer
                 builder.store(builder.select(closer, distance, so_far), nearest)
                 row_key = ir.Constant(ints, [row * _LANES] * _LANES)
                 builder.store(builder.select(closer, row_key, builder.load(nearest_row)), nearest_row)
-        bits = builder.bitcast(builder.load(nearest), ints)
+        # Lanes right of the window read pixels outside it: left out here, once, not row by row.
+        in_window = builder.icmp_signed("<", lanes, splat(builder.trunc(window, i32), ints))
+        bits = builder.select(in_window, builder.bitcast(builder.load(nearest), ints),
+                              ir.Constant(ints, [2**32 - 1] * _LANES))
         smallest = builder.call(umin, [bits])
         keys = builder.add(builder.load(nearest_row), lanes)
         ties = builder.icmp_unsigned("==", bits, splat(smallest, ints))

@@ -9,7 +9,7 @@ from fmvnet_core import postprocess
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
-from fmvnet_core.postprocess import knn_vote, lut_pixels, nla_pixels
+from fmvnet_core.postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from fmvnet_core.projection import Projection, scan_unfolding
 from fmvnet_core.range_image import build_range_image
 from fmvnet_core.errors import DataError
@@ -150,3 +150,18 @@ def test_nla_windows_wider_than_a_vector_take_the_scalar_search():
     # 9 x 9 around (4, 0) wraps to columns 8..11 and reaches row 8 (100 at (8, 3)); the point
     # at range 3.4 is nearest 3 at (0, 2)
     assert nla_pixels(range_image, projection, window=9).tolist() == [8 * 12 + 3, 2]
+
+
+def test_read_pixels_is_numpys_fancy_indexing_and_astype():
+    rng = np.random.default_rng(0)
+    pixels = rng.integers(0, 12, 50)
+    for image, dtype in ((rng.integers(0, 20, (3, 4)).astype(np.uint16), np.uint16),
+                         (rng.integers(-70000, 70000, (3, 4)), np.uint16),  # wraps, as astype does
+                         (rng.random((3, 4)), np.float32), (rng.random((3, 4), dtype=np.float32), np.float32)):
+        expected = image.ravel()[pixels].astype(dtype)
+        got = read_pixels(image, pixels, dtype)
+        assert got.dtype == expected.dtype
+        np.testing.assert_array_equal(got, expected)
+    # a view that is not contiguous reads the same pixels
+    wide = rng.random((3, 8), dtype=np.float32)
+    np.testing.assert_array_equal(read_pixels(wide[:, ::2], pixels, np.float32), wide[:, ::2].ravel()[pixels])
