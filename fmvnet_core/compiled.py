@@ -17,3 +17,7 @@ from __future__ import annotations
 import numba
 
 kernel = numba.njit(cache=True, nogil=True)
+
+inline = numba.njit(inline="always", nogil=True)
+"""For small helpers of kernels: numba inlines them into each caller before LLVM sees it, so a
+loop that calls one can still vectorise (a call cannot) and nothing is compiled or cached apart."""

@@ -24,7 +24,7 @@ import numpy as np
 from .compiled import kernel
 from .errors import DataError
 from .readers import check_point_shape
-from .rings import azimuth_deg
+from .rings import _atan_octant, azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
@@ -96,13 +96,9 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
 
 #: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 80 float32
 #: ulps at pi, far beyond the error of any float32 arctan2 (glibc's 1 ulp, numpy's SVML loops
-#: a few) and of the float32 steps from radians to a column (below 2e-6 rad).
+#: a few), of the float32 steps from radians to a column (below 2e-6 rad) and of its own
+#: arctan2 (rings.ATAN_ERROR_RAD).
 AZIMUTH_MARGIN_RAD = 2e-5
-_TAN_PI_8 = float(np.tan(np.pi / 8))
-# atan(t) ~ t * P(t^2) on |t| <= tan(pi/8), least squares at Chebyshev nodes: 3.7e-9 rad off at
-# most (on 4e6 points of the interval), against the 2e-5 above.
-_ATAN_0, _ATAN_1, _ATAN_2, _ATAN_3, _ATAN_4 = (
-    0.9999999030343603, -0.33332184265313924, 0.19961549539553491, -0.13751577271635754, 0.07726177754433323)
 
 
 @kernel
@@ -123,23 +119,13 @@ def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarr
     columns_per_radian = width / (2.0 * np.pi)
     margin = AZIMUTH_MARGIN_RAD * columns_per_radian
     # Without branches, so that it vectorises: both sides of every choice are computed and
-    # selected, and there is one division (LLVM's cost model keeps a loop with two scalar); the
-    # points come flat, as a 2-D array's row stride is known only at run time, and LLVM then
-    # runs the vector loop only where that stride is one float.
+    # selected. The points come flat, as a 2-D array's row stride is known only at run time,
+    # and LLVM then runs the vector loop only where that stride is one float.
     for i in range(num_points):
         x, y = np.float64(xyzi[4 * i]), np.float64(xyzi[4 * i + 1])
         ax, ay = abs(x), abs(y)
         steep = ay > ax
-        big = ay if steep else ax
-        small = ax if steep else ay
-        # atan(small / big) in [0, pi/4]; above tan(pi/8) as pi/4 + atan((small - big) / (small + big))
-        high = small > _TAN_PI_8 * big
-        numerator = small - big if high else small
-        denominator = small + big if high else big
-        t = numerator / (denominator if denominator > 0 else 1.0)  # 0 at the origin
-        s = t * t
-        angle = t * (_ATAN_0 + s * (_ATAN_1 + s * (_ATAN_2 + s * (_ATAN_3 + s * _ATAN_4))))
-        angle = angle + np.pi / 4 if high else angle
+        angle = _atan_octant(ax if steep else ay, ay if steep else ax)
         angle = np.pi / 2 - angle if steep else angle
         angle = np.pi - angle if x < 0 else angle
         angle = 2.0 * np.pi - angle if y < 0 else angle

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .compiled import kernel
+from .compiled import inline, kernel
 from .errors import DataError
 
 #: Backward azimuth step (deg) that starts a new ring. Within a ring the largest backward step
@@ -68,6 +68,30 @@ def _to_degrees(theta: np.ndarray) -> None:
         if degrees >= _FULL_TURN:
             degrees = np.float32(0.0)
         theta[i] = degrees
+
+
+_TAN_PI_8 = float(np.tan(np.pi / 8))
+# atan(t) ~ t * P(t^2) on |t| <= tan(pi/8), least squares at Chebyshev nodes: 3.7e-9 rad off at
+# most (on 4e6 points of the interval). Exact enough to decide what needs no exact arctan2:
+# SU++'s columns (projection._azimuth_columns) and the order of the rings' elevations.
+_ATAN_0, _ATAN_1, _ATAN_2, _ATAN_3, _ATAN_4 = (
+    0.9999999030343603, -0.33332184265313924, 0.19961549539553491, -0.13751577271635754, 0.07726177754433323)
+#: Largest error (rad) of :func:`_atan_octant`, with room for the float64 arithmetic around it.
+ATAN_ERROR_RAD = 4e-9
+
+
+@inline
+def _atan_octant(small: float, big: float) -> float:
+    """atan(small / big) in [0, pi/4] for 0 <= small <= big (0 where both are 0), to
+    ATAN_ERROR_RAD, without branches: above tan(pi/8) as pi/4 + atan((small - big) / (small + big)).
+    One division, as LLVM's cost model keeps a loop with two scalar."""
+    high = small > _TAN_PI_8 * big
+    numerator = small - big if high else small
+    denominator = small + big if high else big
+    t = numerator / (denominator if denominator > 0 else 1.0)
+    s = t * t
+    angle = t * (_ATAN_0 + s * (_ATAN_1 + s * (_ATAN_2 + s * (_ATAN_3 + s * _ATAN_4))))
+    return angle + np.pi / 4 if high else angle
 
 
 def azimuth_deg(points: np.ndarray) -> np.ndarray:
@@ -179,8 +203,12 @@ def ring_elevations_deg(points: np.ndarray, ring_index: np.ndarray, num_values: 
     if stride < 1:
         raise ValueError(f"ring_elevations_deg: stride must be >= 1, got {stride}")
     xyz = np.asarray(points[::stride, :3], dtype=np.float64)
-    ring = np.asarray(ring_index[::stride], dtype=np.int64)
     elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
+    return _median_per_ring(elevation, np.asarray(ring_index[::stride], dtype=np.int64), num_values)
+
+
+def _median_per_ring(elevation: np.ndarray, ring: np.ndarray, num_values: int) -> np.ndarray:
+    """(num_values,) median of ``elevation`` per ``ring`` value, NaN for a value without any."""
     # One sort of (ring, elevation) keys instead of a sort per ring or a lexsort.
     keys = np.sort(ring * _RING_KEY_SPAN + elevation)
     counts = np.bincount(ring, minlength=num_values)
@@ -194,6 +222,30 @@ def ring_elevations_deg(points: np.ndarray, ring_index: np.ndarray, num_values: 
     high = keys[starts[has] + counts[has] // 2]
     medians[has] = (low + high) / 2 - np.flatnonzero(has) * _RING_KEY_SPAN
     return medians
+
+
+#: How far (deg) :func:`_approximate_elevations_deg`, and so the medians of its values, may be
+#: from numpy's: its arctan2's error (ATAN_ERROR_RAD, 2.3e-7 deg) with room for the rounding.
+ELEVATION_MARGIN_DEG = 1e-5
+
+
+@kernel
+def _approximate_elevations_deg(points: np.ndarray, stride: int) -> tuple[np.ndarray, bool]:
+    """(elevation of every ``stride``-th point as :func:`ring_elevations_deg` computes it, to
+    within ELEVATION_MARGIN_DEG; whether all were finite), from :func:`_atan_octant` instead of
+    numpy's float64 arctan2 and hypot (libm calls, point by point, on CPUs without AVX-512)."""
+    elevations = np.empty((points.shape[0] + stride - 1) // stride, dtype=np.float64)
+    finite = True
+    for j in range(elevations.shape[0]):
+        i = j * stride
+        x, y, z = np.float64(points[i, 0]), np.float64(points[i, 1]), np.float64(points[i, 2])
+        horizontal, height = np.sqrt(x * x + y * y), abs(z)
+        steep = height > horizontal
+        angle = _atan_octant(horizontal if steep else height, height if steep else horizontal)
+        angle = np.pi / 2 - angle if steep else angle
+        elevations[j] = np.degrees(-angle if z < 0 else angle)
+        finite = finite and np.isfinite(elevations[j])
+    return elevations, finite
 
 
 def _check_ring_values(ring_index: np.ndarray, num_rings: int, source: str) -> None:
@@ -253,8 +305,18 @@ class RingOrder:
         ring_index = np.asarray(ring_index)
         if ring_index.size and (int(ring_index.min()) < 0 or int(ring_index.max()) >= self.num_rings):
             return False
+        if stride < 1:
+            raise ValueError(f"RingOrder.consistent: stride must be >= 1, got {stride}")
+        # Only the medians' order counts, and a median moves by no more than the values it is the
+        # median of: approximate ones order as numpy's do wherever no two lie within twice the
+        # approximation's error of each other, as real rings (a tenth of a degree apart) do not.
+        elevation, finite = _approximate_elevations_deg(points, stride)
+        medians = _median_per_ring(elevation, np.asarray(ring_index[::stride], dtype=np.int64), self.num_rings)
+        measured = np.sort(medians[np.isfinite(medians)])
+        if not (finite and (np.diff(measured) > 2 * ELEVATION_MARGIN_DEG).all()):
+            medians = ring_elevations_deg(points, ring_index, self.num_rings, stride)
         by_row = np.empty(self.num_rings)
-        by_row[self.lut] = ring_elevations_deg(points, ring_index, self.num_rings, stride)
+        by_row[self.lut] = medians
         populated = np.isfinite(by_row)
         return bool(_rank_correlation(np.flatnonzero(populated), by_row[populated]) <= -MONOTONIC_RANK_CORRELATION)
 

@@ -264,7 +264,8 @@ class ScanLabeller:
         loading from numba's cache) the per-point loops nor ONNX Runtime's first run.
 
         The scan: one ring per sensor ring, one point per image column, on a cylinder, in the
-        configured field names; skewed by a small twist when skewing is on. Unless ring-less
+        configured field names; skewed by a small twist when skewing is on; its ring order is
+        learned and checked as a sensor's would be. Unless ring-less
         clouds are rejected, the same scan without its ring field is then made ready for the
         model too, down the path such clouds take (RIG or SP). Returns the seconds it took.
         """
@@ -285,6 +286,8 @@ class ScanLabeller:
         try:
             result = self.label(pc.CloudBuffer.of_array(cloud), twist)
             write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
+            if self._ring_order is not None and result.scan.ring_index is not None:
+                self._ring_order.consistent(result.scan.points, result.scan.ring_index)  # as on every later scan
             if settings.missing_ring != "reject":
                 self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
         except (ScanRejected, ModelError) as err:  # a graph whose size disagrees with its metadata, NaN weights

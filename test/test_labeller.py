@@ -35,7 +35,7 @@ from fmvnet_ros.labeller import ScanLabeller
 
 model, sequence_dir = sys.argv[1:]
 kernels = {
-    "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
+    "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "elevations": rings._approximate_elevations_deg, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
     "knni": range_image._knni, "nla": postprocess._nla_lanes, "take": postprocess._take,
     "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
 }

@@ -16,7 +16,9 @@ from fmvnet_core.engine import InferenceEngine, ModelMetadata, read_metadata
 from fmvnet_core.errors import DataError
 from fmvnet_core.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.readers import read_nuscenes_scan
-from fmvnet_core.rings import RING_ORDERS, learn_ring_order, ring_elevations_deg, ring_indices, top_first_rows
+from fmvnet_core import rings as rings_module
+from fmvnet_core.rings import (MONOTONIC_RANK_CORRELATION, RING_ORDERS, RingOrder, learn_ring_order, ring_elevations_deg,
+                               ring_indices, top_first_rows)
 from fmvnet_core.simulator import SensorModel, simulate_sequence
 from fmvnet_ros.cli import main as fmvnet
 
@@ -40,6 +42,65 @@ def test_ring_elevations_are_the_medians_of_each_ring(kitti_scan):
     elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
     expected = [np.median(elevation[rings == ring]) for ring in range(64)]
     np.testing.assert_allclose(ring_elevations_deg(points, rings, 66), [*expected, np.nan, np.nan], atol=1e-9)
+
+
+def _consistent_by_numpy(order: RingOrder, points: np.ndarray, ring_index: np.ndarray, stride: int) -> bool:
+    """RingOrder.consistent as it was before the approximate elevations: numpy's medians throughout."""
+    by_row = np.empty(order.num_rings)
+    by_row[order.lut] = ring_elevations_deg(points, ring_index, order.num_rings, stride)
+    populated = np.isfinite(by_row)
+    return rings_module._rank_correlation(np.flatnonzero(populated), by_row[populated]) <= -MONOTONIC_RANK_CORRELATION
+
+
+def test_approximate_elevations_are_numpys_to_the_margin(kitti_sequence):
+    sequence = SemanticKittiSequence(kitti_sequence)
+    rng = np.random.default_rng(5)
+    odd = rng.normal(size=(5000, 4)) * 10.0 ** rng.uniform(-30, 30, (5000, 1))
+    odd[:8, :3] = [[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [1, 1, 1e-30], [0, 0, 0], [-0.0, 0, -0.0], [3e38, 3e38, 3e38]]
+    for points in [sequence[index].points for index in range(len(sequence))] + [odd.astype(np.float32)]:
+        for stride in (1, 13):
+            xyz = points[::stride, :3].astype(np.float64)
+            expected = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
+            elevation, finite = rings_module._approximate_elevations_deg(points, stride)
+            assert finite
+            assert np.abs(elevation - expected).max() < rings_module.ELEVATION_MARGIN_DEG / 10
+
+
+def test_consistent_decides_as_numpys_medians_do(kitti_sequence):
+    # top-first, bottom-first, a shuffle, and orders two, three, four... rings off the true one
+    sequence = SemanticKittiSequence(kitti_sequence)
+    rng = np.random.default_rng(7)
+    luts = [np.arange(64), np.arange(64)[::-1], rng.permutation(64)]
+    for swaps in range(1, 40, 3):
+        lut = np.arange(64)
+        for _ in range(swaps):
+            a, b = rng.integers(0, 64, 2)
+            lut[[a, b]] = lut[[b, a]]
+        luts.append(lut)
+    seen = set()
+    for index in range(len(sequence)):
+        points = sequence[index].points
+        ring_index = ring_indices(points).ring_index
+        for lut in luts:
+            order = RingOrder(lut.astype(np.int32), "interleaved", np.zeros(64))
+            for stride in (1, 13):
+                verdict = order.consistent(points, ring_index, stride)
+                assert verdict == _consistent_by_numpy(order, points, ring_index, stride)
+                seen.add(verdict)
+    assert seen == {True, False}
+
+
+def test_consistent_falls_back_to_numpy_where_rings_lie_too_close():
+    # rings 0 and 1 at the same elevation: their order is numpy's to decide, and the answer is its
+    rng = np.random.default_rng(3)
+    azimuth = rng.uniform(0, 2 * np.pi, 400)
+    elevation = np.radians(np.repeat([10.0, 10.0, 5.0, 0.0], 100))
+    points = np.column_stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                              np.sin(elevation), np.zeros(400)]).astype(np.float32) * 20
+    ring_index = np.repeat(np.arange(4), 100)
+    for lut in (np.arange(4), np.array([1, 0, 2, 3]), np.arange(4)[::-1]):
+        order = RingOrder(lut.astype(np.int32), "interleaved", np.zeros(4))
+        assert order.consistent(points, ring_index, 1) == _consistent_by_numpy(order, points, ring_index, 1)
 
 
 def test_kitti_rings_stay_top_first(kitti_scan):
