@@ -24,7 +24,7 @@ import numpy as np
 from .compiled import kernel
 from .errors import DataError
 from .readers import check_point_shape
-from .rings import _atan_octant, azimuth_deg
+from .rings import _atan_octant32, azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
@@ -94,11 +94,13 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
     return pixel_point.reshape(height, width)
 
 
-#: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 80 float32
-#: ulps at pi, far beyond the error of any float32 arctan2 (glibc's 1 ulp, numpy's SVML loops
-#: a few), of the float32 steps from radians to a column (below 2e-6 rad) and of its own
-#: arctan2 (rings.ATAN_ERROR_RAD).
-AZIMUTH_MARGIN_RAD = 2e-5
+#: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 125 float32
+#: ulps at pi. Its float32 azimuth is within 2e-6 rad (rings.ATAN32_ERROR_RAD, the float32 pi
+#: and 2 pi and their subtractions, the product with the columns per radian); numpy's float32
+#: arctan2 within a few ulps (glibc's 1, its SVML loops' a few), its degrees and the product
+#: with the columns per degree within 1.5e-6 rad more.
+AZIMUTH_MARGIN_RAD = 3e-5
+_PI_2_32, _PI_32, _TWO_PI_32 = np.float32(np.pi / 2), np.float32(np.pi), np.float32(2 * np.pi)
 
 
 @kernel
@@ -108,32 +110,32 @@ def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarr
     lies within AZIMUTH_MARGIN_RAD of a column edge (the 0/360 deg seam included; signed zeros
     and points on an axis always do) or is not finite.
 
-    ``u = floor(theta / 360 * W)`` from a float64 arctan2 of the point's float32 x, y that is
-    exact to 4e-9 rad and vectorises, where numpy's float32 arctan2 calls libm per point on
-    CPUs without AVX-512. A column decided here is the one of ``azimuth_deg``'s: the two
+    ``u = floor(theta / 360 * W)`` from a float32 arctan2 of the point's x, y that vectorises
+    (:func:`fmvnet_core.rings._atan_octant32`), where numpy's float32 arctan2 calls libm per
+    point on CPUs without AVX-512. A column decided here is the one of ``azimuth_deg``'s: the two
     angles are closer than the margin. The caller computes the others as ``azimuth_deg`` does.
     """
     num_points = xyzi.shape[0] // 4
     columns = np.empty(num_points, dtype=np.int32)
     unsure = np.empty(num_points, dtype=np.bool_)
-    columns_per_radian = width / (2.0 * np.pi)
-    margin = AZIMUTH_MARGIN_RAD * columns_per_radian
+    columns_per_radian = np.float32(width / (2.0 * np.pi))
+    margin = np.float32(AZIMUTH_MARGIN_RAD * width / (2.0 * np.pi))
     # Without branches, so that it vectorises: both sides of every choice are computed and
     # selected. The points come flat, as a 2-D array's row stride is known only at run time,
     # and LLVM then runs the vector loop only where that stride is one float.
     for i in range(num_points):
-        x, y = np.float64(xyzi[4 * i]), np.float64(xyzi[4 * i + 1])
+        x, y = xyzi[4 * i], xyzi[4 * i + 1]
         ax, ay = abs(x), abs(y)
         steep = ay > ax
-        angle = _atan_octant(ax if steep else ay, ay if steep else ax)
-        angle = np.pi / 2 - angle if steep else angle
-        angle = np.pi - angle if x < 0 else angle
-        angle = 2.0 * np.pi - angle if y < 0 else angle
+        angle = _atan_octant32(ax if steep else ay, ay if steep else ax)
+        angle = _PI_2_32 - angle if steep else angle
+        angle = _PI_32 - angle if x < 0 else angle
+        angle = _TWO_PI_32 - angle if y < 0 else angle
         column = angle * columns_per_radian
         whole = np.floor(column)
         fraction = column - whole
-        unsure[i] = not ((fraction > margin) & (fraction < 1.0 - margin) & (column >= 0) & (column < width))
-        columns[i] = np.int32(whole if (whole >= 0) & (whole < width) else 0.0)
+        unsure[i] = not ((fraction > margin) & (fraction < 1 - margin) & (column >= 0) & (column < width))
+        columns[i] = np.int32(whole if (whole >= 0) & (whole < width) else np.float32(0.0))
     return columns, unsure
 
 
