@@ -104,4 +104,6 @@ def test_unknown_names_are_refused_with_the_known_ones():
         create_model("fmvnet_xl", NUM_CLASSES)
     with pytest.raises(ValueError, match="unknown stem 'resnet'.*mm_c"):
         create_model("fast_fmvnet", NUM_CLASSES, stem="resnet")
-    assert model_names() == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
+    names = model_names()  # the paper's three, then the CPU-sized family (issue 18)
+    assert names[:3] == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
+    assert names[3:] and all(name.startswith("cpu_fmvnet_") for name in names[3:])
