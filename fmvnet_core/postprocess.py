@@ -31,6 +31,7 @@ from .errors import DataError, check_odd_window
 
 @kernel
 def _take(flat_image: np.ndarray, pixels: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = flat_image[pixels[i]]``, cast to ``out``'s dtype on the way."""
     for i in range(pixels.shape[0]):
         out[i] = flat_image[pixels[i]]
 

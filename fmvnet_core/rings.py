@@ -72,8 +72,8 @@ def _to_degrees(theta: np.ndarray) -> None:
 
 _TAN_PI_8 = float(np.tan(np.pi / 8))
 # atan(t) ~ t * P(t^2) on |t| <= tan(pi/8), least squares at Chebyshev nodes: 3.7e-9 rad off at
-# most (on 4e6 points of the interval). Exact enough to decide what needs no exact arctan2:
-# SU++'s columns (projection._azimuth_columns) and the order of the rings' elevations.
+# most (on 4e6 points of the interval). Exact enough to decide what needs no exact arctan2: the
+# order of the rings' elevations (float64) and SU++'s columns (float32, projection._azimuth_columns).
 _ATAN_0, _ATAN_1, _ATAN_2, _ATAN_3, _ATAN_4 = (
     0.9999999030343603, -0.33332184265313924, 0.19961549539553491, -0.13751577271635754, 0.07726177754433323)
 #: Largest error (rad) of :func:`_atan_octant`, with room for the float64 arithmetic around it.
