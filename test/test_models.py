@@ -104,7 +104,9 @@ def test_unknown_names_are_refused_with_the_known_ones():
         create_model("fmvnet_xl", NUM_CLASSES)
     with pytest.raises(ValueError, match="unknown stem 'resnet'.*mm_c"):
         create_model("fast_fmvnet", NUM_CLASSES, stem="resnet")
-    assert model_names() == ["fmvnet", "fmvnet_bn", "fast_fmvnet", *CPU_FAMILY]
+    names = model_names()  # the paper's three, then the CPU-sized family (issue 18)
+    assert names[:3] == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
+    assert names[3:] == CPU_FAMILY
 
 
 CPU_FAMILY = ["cpu_fmvnet_u32", "cpu_fmvnet_u40", "cpu_fmvnet_p24", "cpu_fmvnet_p32"]

@@ -24,7 +24,7 @@ import numpy as np
 from ..support.compiled import kernel
 from ..errors import DataError
 from ..scan.readers import check_point_shape
-from ..scan.rings import azimuth_deg
+from ..scan.rings import _atan_octant32, azimuth_deg
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
@@ -94,26 +94,78 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
     return pixel_point.reshape(height, width)
 
 
+#: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 125 float32
+#: ulps at pi. Its float32 azimuth is within 2e-6 rad (rings.ATAN32_ERROR_RAD, the float32 pi
+#: and 2 pi and their subtractions, the product with the columns per radian); numpy's float32
+#: arctan2 within a few ulps (glibc's 1, its SVML loops' a few), its degrees and the product
+#: with the columns per degree within 1.5e-6 rad more.
+AZIMUTH_MARGIN_RAD = 3e-5
+_PI_2_32, _PI_32, _TWO_PI_32 = np.float32(np.pi / 2), np.float32(np.pi), np.float32(2 * np.pi)
+
+
+@kernel
+def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) int32 column of Eq. (7) of each point of the flat (N * 4,) x, y, z, intensity
+    ``xyzi``, and (N,) bool: the points whose column this does not decide, as their azimuth
+    lies within AZIMUTH_MARGIN_RAD of a column edge (the 0/360 deg seam included; signed zeros
+    and points on an axis always do) or is not finite.
+
+    ``u = floor(theta / 360 * W)`` from a float32 arctan2 of the point's x, y that vectorises
+    (:func:`fmvnet_core.scan.rings._atan_octant32`), where numpy's float32 arctan2 calls libm per
+    point on CPUs without AVX-512. A column decided here is the one of ``azimuth_deg``'s: the two
+    angles are closer than the margin. The caller computes the others as ``azimuth_deg`` does.
+    """
+    num_points = xyzi.shape[0] // 4
+    columns = np.empty(num_points, dtype=np.int32)
+    unsure = np.empty(num_points, dtype=np.bool_)
+    columns_per_radian = np.float32(width / (2.0 * np.pi))
+    margin = np.float32(AZIMUTH_MARGIN_RAD * width / (2.0 * np.pi))
+    # Without branches, so that it vectorises: both sides of every choice are computed and
+    # selected. The points come flat, as a 2-D array's row stride is known only at run time,
+    # and LLVM then runs the vector loop only where that stride is one float.
+    for i in range(num_points):
+        x, y = xyzi[4 * i], xyzi[4 * i + 1]
+        ax, ay = abs(x), abs(y)
+        steep = ay > ax
+        angle = _atan_octant32(ax if steep else ay, ay if steep else ax)
+        angle = _PI_2_32 - angle if steep else angle
+        angle = _PI_32 - angle if x < 0 else angle
+        angle = _TWO_PI_32 - angle if y < 0 else angle
+        column = angle * columns_per_radian
+        whole = np.floor(column)
+        fraction = column - whole
+        unsure[i] = not ((fraction > margin) & (fraction < 1 - margin) & (column >= 0) & (column < width))
+        columns[i] = np.int32(whole if (whole >= 0) & (whole < width) else np.float32(0.0))
+    return columns, unsure
+
+
+def _exact_columns(points: np.ndarray, width: int) -> np.ndarray:
+    """Eq. (7)'s columns as :func:`_unfold` computes them from ``azimuth_deg``, numpy's float32 arctan2."""
+    return np.minimum((azimuth_deg(points) * np.float32(width / 360.0)).astype(np.int32), width - 1)
+
+
 @kernel
 def _unfold(
-    points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, height: int, width: int
+    points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, columns: np.ndarray, height: int, width: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point, -1), or
     at the first point whose ring index is not a row of the image, (..., that point's index).
 
-    The same results as ``point_ranges`` + Eq. (7) + ``_owners``, without their
-    scan-sized passes and temporaries: at 64x2048 every pass costs, as the scan (2 MB) and
-    its images outgrow the core's 2 MB cache.
+    The column of each point is ``columns[i]``, or where ``columns`` is empty Eq. (7) of its
+    azimuth ``theta[i]`` (degrees). The same results as ``point_ranges`` + Eq. (7) +
+    ``_owners``, without their scan-sized passes and temporaries: at 64x2048 every pass costs,
+    as the scan (2 MB) and its images outgrow the core's 2 MB cache.
     """
     num_points = points.shape[0]
     u = np.empty(num_points, dtype=np.int32)
     point_range = np.empty(num_points, dtype=np.float32)
     pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
     columns_per_degree = np.float32(width / 360.0)
+    given = columns.shape[0] > 0
     for i in range(num_points):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         distance = np.sqrt(x * x + y * y + z * z)
-        column = min(np.int32(theta[i] * columns_per_degree), width - 1)
+        column = columns[i] if given else min(np.int32(theta[i] * columns_per_degree), width - 1)
         point_range[i] = distance
         u[i] = column
         if ring_index[i] < 0 or ring_index[i] >= height:
@@ -123,6 +175,10 @@ def _unfold(
         if owner == EMPTY or distance < point_range[owner]:  # _owners' rule
             pixel_point[pixel] = i
     return u, point_range, pixel_point.reshape(height, width), -1
+
+
+_NO_VALUES = np.zeros(0, dtype=np.float32)
+_NO_COLUMNS = np.zeros(0, dtype=np.int32)
 
 
 def _check_point_count(num_points: int) -> None:
@@ -175,7 +231,9 @@ def scan_unfolding(
 
     ``theta`` is the azimuth in [0, 360) (:func:`fmvnet_core.scan.rings.azimuth_deg`), computed here
     unless given (RIG computes it too: ``RingReport.azimuth``); the image has one row per
-    laser, so ``height`` must exceed every ring index.
+    laser, so ``height`` must exceed every ring index. Computed here, it comes from a vectorised
+    arctan2 wherever that decides the column and from ``azimuth_deg`` elsewhere: the columns
+    are ``azimuth_deg``'s.
     """
     who = "scan_unfolding"
     check_point_shape(points, who)
@@ -187,16 +245,22 @@ def scan_unfolding(
         )
     if not np.issubdtype(ring_index.dtype, np.integer):
         raise DataError(f"{who}: ring_index must be integers, got dtype {ring_index.dtype}")
-    if azimuth is None:
-        theta = azimuth_deg(points)
-    elif azimuth.shape != (points.shape[0],):
+    if azimuth is not None and azimuth.shape != (points.shape[0],):
         raise DataError(f"{who}: azimuth has shape {azimuth.shape}, expected ({points.shape[0]},)")
-    else:
-        theta = azimuth
     _check_point_count(points.shape[0])
     v = ring_index.astype(np.int32, copy=False)
+    theta, columns = _NO_VALUES, _NO_COLUMNS
+    if azimuth is not None:
+        theta = np.asarray(azimuth, dtype=np.float32)
+    elif points.dtype == np.float32 and points.shape[1] == 4 and points.flags.c_contiguous:
+        columns, unsure = _azimuth_columns(points.reshape(-1), width)
+        redo = np.flatnonzero(unsure)  # numpy's is SIMD, numba's a loop
+        if redo.size:
+            columns[redo] = _exact_columns(points[redo], width)
+    else:
+        theta = azimuth_deg(points)
     u, point_range, pixel_point, outside = _unfold(
-        np.asarray(points, dtype=np.float32), v, np.asarray(theta, dtype=np.float32), height, width
+        np.asarray(points, dtype=np.float32), v, theta, columns, height, width
     )
     if outside >= 0:  # the kernel checks the rings as it goes: numpy's min and max cost two passes
         lowest, highest = int(ring_index.min()), int(ring_index.max())
