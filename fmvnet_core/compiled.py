@@ -7,8 +7,7 @@ over scan-sized temporaries (gathers, masks, copies), which at 64x2048 cost more
 
 Kernels are compiled on first call and cached on disk (``cache=True``: next to the source, or
 in numba's user cache where the install is read-only), and release the GIL (``nogil=True``),
-so that the node's worker thread never blocks its ROS executor (``parallel_kernel``: on all
-the process's cores, where the iterations are independent). They take arrays of fixed
+so that the node's worker thread never blocks its ROS executor. They take arrays of fixed
 dtypes; the public functions around them check and convert their inputs, so each kernel is
 compiled once per array layout.
 """
@@ -22,8 +21,3 @@ kernel = numba.njit(cache=True, nogil=True)
 inline = numba.njit(inline="always", nogil=True)
 """For small helpers of kernels: numba inlines them into each caller before LLVM sees it, so a
 loop that calls one can still vectorise (a call cannot) and nothing is compiled or cached apart."""
-
-parallel_kernel = numba.njit(cache=True, nogil=True, parallel=True)
-"""``kernel`` whose ``numba.prange`` loop is shared out among numba's threads, as many as the
-cores this process may run on: for the one loop (NLA's search) that is both long enough to
-repay waking them and made of independent iterations. Idle, those threads sleep."""

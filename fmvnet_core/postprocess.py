@@ -21,11 +21,10 @@ from typing import Any
 
 import numpy as np
 from llvmlite import ir
-from numba import prange
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
-from .compiled import kernel, parallel_kernel
+from .compiled import kernel
 from .projection import Projection
 from .errors import DataError, check_odd_window
 
@@ -206,7 +205,7 @@ def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_rang
 _nearest_in_window: Any = intrinsic(_nearest_in_window_ir)
 
 
-@parallel_kernel
+@kernel
 def _nla_lanes(
     padded_range: np.ndarray,
     padded_width: int,
@@ -217,11 +216,10 @@ def _nla_lanes(
     pixels: np.ndarray,
 ) -> None:
     """:func:`_nla` for windows up to ``_LANES`` wide, one window row per vector
-    (:func:`_nearest_in_window`), the points shared out among the cores (each point's search
-    reads the image and writes only its own pixel); ``pixels`` is written whole."""
+    (:func:`_nearest_in_window`); ``pixels`` is written whole (no own pixels on entry)."""
     width = padded_width - 2 * half
     size = 2 * half + 1
-    for i in prange(point_range.shape[0]):
+    for i in range(point_range.shape[0]):
         own_range = point_range[i]
         own = v[i] * width + u[i]
         pixels[i] = own
