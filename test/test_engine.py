@@ -29,7 +29,7 @@ from fmvnet_core.inference.engine import (
     ModelError,
     ModelMetadata,
     read_metadata,
-    choose_precision,
+    eligible_precisions,
     fastest,
     plugin_cpu_devices,
     precision_problem,
@@ -225,22 +225,24 @@ def test_auto_precision_follows_the_agreement_recorded_at_export():
             {"provider": openvino.name, "precision": "bf16", "argmax_agreement": agreement, "passed": True}]})
     def capable(spec, precision):  # a CPU with bf16, as data: the rule, whatever this machine has
         return None
-    assert choose_precision(openvino, "auto", recorded(0.995), capable) == ("bf16", [])
-    low, why = choose_precision(openvino, "auto", recorded(0.98), capable)
-    assert low == "fp32" and why == ["bf16: labels agreed with fp32 on 98.00 % < 99 %"]
+    # auto allows fp32 and the faster precisions verified at export; the engine times them.
+    assert eligible_precisions(openvino, "auto", recorded(0.995), capable) == (["bf16", "fp32"], [])
+    assert eligible_precisions(openvino, "auto", recorded(0.98), capable) == (
+        ["fp32"], ["bf16: labels agreed with fp32 on 98.00 % < 99 %"])
     def no_bf16(spec, precision):
         return "this CPU has no bf16 support" if precision == "bf16" else None
-    assert choose_precision(openvino, "auto", recorded(0.995), no_bf16) == ("fp32", ["bf16: this CPU has no bf16 support"])
-    here = choose_precision(openvino, "auto", recorded(0.995))  # what this machine reports
-    assert here == (("bf16", []) if precision_problem(openvino, "bf16") is None
-                    else ("fp32", [f"bf16: {precision_problem(openvino, 'bf16')}"]))
-    assert choose_precision(provider("cpu"), "auto", recorded(0.995)) == ("fp32", [])
-    assert choose_precision(openvino, "fp16", recorded(0.5)) == ("fp16", [])  # explicit: the user's choice
-    assert choose_precision(openvino, "auto", metadata(precision="int8")) == ("int8", [])
+    assert eligible_precisions(openvino, "auto", recorded(0.995), no_bf16) == (
+        ["fp32"], ["bf16: this CPU has no bf16 support"])
+    here = eligible_precisions(openvino, "auto", recorded(0.995))  # what this machine reports
+    assert here == ((["bf16", "fp32"], []) if precision_problem(openvino, "bf16") is None
+                    else (["fp32"], [f"bf16: {precision_problem(openvino, 'bf16')}"]))
+    assert eligible_precisions(provider("cpu"), "auto", recorded(0.995)) == (["fp32"], [])
+    assert eligible_precisions(openvino, "fp16", recorded(0.5)) == (["fp16"], [])  # explicit: the user's choice
+    assert eligible_precisions(openvino, "auto", metadata(precision="int8")) == (["int8"], [])
     with pytest.raises(ModelError, match="the model file is int8 already; precision bf16 applies to fp32 files"):
-        choose_precision(openvino, "bf16", metadata(precision="int8"))
+        eligible_precisions(openvino, "bf16", metadata(precision="int8"))
     with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16, fp16, got 'fp8'"):
-        choose_precision(openvino, "fp8", metadata())
+        eligible_precisions(openvino, "fp8", metadata())
 
 
 def test_a_precision_no_provider_offers_is_refused_naming_each(model_path):

@@ -382,18 +382,6 @@ def eligible_precisions(
     return allowed, passed_over
 
 
-def choose_precision(
-    spec: Provider,
-    requested: str,
-    metadata: ModelMetadata,
-    capability: Callable[[Provider, str], str | None] = precision_problem,
-) -> tuple[str, list[str]]:
-    """The provider's preferred precision among :func:`eligible_precisions`, and why faster ones
-    were passed over (the choice where no measurement decides)."""
-    allowed, passed_over = eligible_precisions(spec, requested, metadata, capability)
-    return allowed[0], passed_over
-
-
 @dataclass(frozen=True)
 class RuntimeTiming:
     """One provider x precision that ran the model at start-up, and its median warm-up time."""
@@ -426,7 +414,7 @@ def create_session(
     model: str | bytes, spec: Provider, precision: str, threads: int | None = None
 ) -> ort.InferenceSession:
     """An ONNX Runtime session of ``model`` (a path or the serialised graph) on ``spec``, CPU
-    taking whatever it does not run; ``precision`` as :func:`choose_precision` chose it."""
+    taking whatever it does not run; ``precision`` one of :func:`eligible_precisions`."""
     options = ort.SessionOptions()
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     # Idle intra-op threads otherwise spin after every run and take the CPU from the
