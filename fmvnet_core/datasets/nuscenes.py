@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -40,7 +40,7 @@ def read_lidarseg_labels(path: str | Path, num_points: int) -> np.ndarray:
     return labels.astype(np.uint32)
 
 
-def _load_table(path: Path) -> list[dict]:
+def _load_table(path: Path) -> list[dict[str, Any]]:
     try:
         return json.loads(path.read_text())
     except FileNotFoundError as err:

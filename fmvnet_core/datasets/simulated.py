@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+from pathlib import Path
 from functools import lru_cache
 
 import numpy as np
 
 from ..config import sensor_profile
 from ..errors import DataError
-from ..simulation.simulator import SensorModel, simulate_sequence
+from ..simulation.simulator import SensorModel, SimulatedScan, simulate_sequence
 from . import Scan, parse_inclusive_range
 
 #: The seed ``fmvnet demo`` simulates by default (``fmvnet_ros/commands/demo.py``).
@@ -94,7 +95,7 @@ class SimulatedSequence:
         if sensor is not None:
             sensor_profile(sensor)  # an unknown name fails here, naming the known ones
         self._scan_ids = [f"s{seed}_{i}" for seed in self.seeds for i in range(self.scans_per_seed)]
-        self._streets: dict[int, list] = {}
+        self._streets: dict[int, list[SimulatedScan]] = {}
 
     @property
     def description(self) -> str:
@@ -116,7 +117,7 @@ class SimulatedSequence:
             raise IndexError(index)
         return self.seeds[index // self.scans_per_seed], index % self.scans_per_seed
 
-    def simulated(self, index: int):
+    def simulated(self, index: int) -> SimulatedScan:
         """The :class:`fmvnet_core.simulation.simulator.SimulatedScan` of scan ``index``."""
         seed, i = self._locate(index)
         if seed not in self._streets:
@@ -140,11 +141,11 @@ class SimulatedSequence:
         """(N, 4) the true raw (skewed) sweep, in the order of ``self[index].points``."""
         return self.simulated(index).raw_points
 
-    def source_files(self, index: int) -> list:
+    def source_files(self, index: int) -> list[Path]:
         """None: the scans are computed (see :meth:`cache_identity`)."""
         return []
 
-    def cache_identity(self, index: int) -> dict:
+    def cache_identity(self, index: int) -> dict[str, object]:
         """What scan ``index`` is made from, for cache keys in place of file stats."""
         seed, i = self._locate(index)
         return {

@@ -17,6 +17,7 @@ A pixel whose range is 0 is empty and never chosen.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -144,7 +145,9 @@ def _nla(
             pixels[i] = row * width + column
 
 
-def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_range, size):
+def _nearest_in_window_ir(
+    typingctx: Any, padded_range: Any, start: Any, padded_width: Any, own_range: Any, size: Any
+) -> tuple[Any, Callable[..., Any]]:
     """``(distance bits << 32) | (row * _LANES + column)`` of the window pixel whose range is
     closest to ``own_range`` (first in row-major order on ties), row and column counted in the
     ``size x size`` window (``size <= _LANES``) whose top-left pixel is ``padded_range[start]``.
@@ -159,7 +162,7 @@ def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_rang
     """
     signature = types.int64(padded_range, types.intp, types.intp, types.float32, types.intp)
 
-    def codegen(context, builder, sig, args):
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
         image, first, row_step, point_range, window = args
         data = context.make_array(sig.args[0])(context, builder, image).data
         f32, i32, i64 = ir.FloatType(), ir.IntType(32), ir.IntType(64)
@@ -169,7 +172,7 @@ def _nearest_in_window_ir(typingctx, padded_range, start, padded_width, own_rang
         umin = cgutils.get_or_insert_function(module, ir.FunctionType(i32, [ints]), f"llvm.vector.reduce.umin.v{_LANES}i32")
         smin = cgutils.get_or_insert_function(module, ir.FunctionType(i32, [ints]), f"llvm.vector.reduce.smin.v{_LANES}i32")
 
-        def splat(value, vector_type):
+        def splat(value: Any, vector_type: Any) -> Any:
             one = builder.insert_element(ir.Constant(vector_type, ir.Undefined), value, ir.Constant(i32, 0))
             return builder.shuffle_vector(one, one, ir.Constant(ints, [0] * _LANES))
 

@@ -14,10 +14,25 @@ compiled once per array layout.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar, cast
+
 import numba
 
-kernel = numba.njit(cache=True, nogil=True)
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
-inline = numba.njit(inline="always", nogil=True)
-"""For small helpers of kernels: numba inlines them into each caller before LLVM sees it, so a
-loop that calls one can still vectorise (a call cannot) and nothing is compiled or cached apart."""
+_cached = numba.njit(cache=True, nogil=True)
+_inlined = numba.njit(inline="always", nogil=True)
+
+
+def kernel(function: Callable[_P, _R]) -> Callable[_P, _R]:
+    """``function`` compiled, cached and without the GIL. Typed as the function itself, so that
+    type checkers see a kernel's signature through numba's dispatcher (which has no types)."""
+    return cast(Callable[_P, _R], _cached(function))
+
+
+def inline(function: Callable[_P, _R]) -> Callable[_P, _R]:
+    """For small helpers of kernels: numba inlines them into each caller before LLVM sees it, so a
+    loop that calls one can still vectorise (a call cannot) and nothing is compiled or cached apart."""
+    return cast(Callable[_P, _R], _inlined(function))

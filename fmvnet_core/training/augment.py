@@ -10,6 +10,7 @@ destroy. All randomness comes from the ``numpy.random.Generator`` passed in.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -146,7 +147,7 @@ def augment(
     scan: LabelledPoints,
     rng: np.random.Generator,
     config: AugmentConfig,
-    draw_other,
+    draw_other: Callable[[], LabelledPoints],
     instance_classes: np.ndarray,
 ) -> LabelledPoints:
     """The training-time chain: mixing (with scans from ``draw_other()``), then the rigid transforms."""

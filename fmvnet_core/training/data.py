@@ -32,6 +32,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -48,15 +49,15 @@ from .setting import parse_setting, scan_points, setting_pipeline_config
 CACHE_FORMAT = 1
 
 
-def _file_stats(paths: list[Path]) -> list[list]:
+def _file_stats(paths: list[Path]) -> list[tuple[str, int, int]]:
     out = []
     for path in paths:
         stat = os.stat(path)
-        out.append([str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns])
+        out.append((str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns))
     return out
 
 
-class RangeImageDataset(Dataset):
+class RangeImageDataset(Dataset[dict[str, Any]]):
     """Range images + label images of the scans of one or more sequences, for one setting.
 
     Items: ``{"input": (6, H, W') float32, "labels": (H, W') int64, "index": int}`` where W' is
@@ -132,7 +133,7 @@ class RangeImageDataset(Dataset):
         return LabelledPoints(points.points, points.labels, rings)
 
     # -- images ---------------------------------------------------------------------------
-    def cache_key(self, item: int) -> dict:
+    def cache_key(self, item: int) -> dict[str, Any]:
         seq_index, index = self.items[item]
         sequence = self.sequences[seq_index]
         key = {
@@ -188,7 +189,7 @@ class RangeImageDataset(Dataset):
             labels = labels[:, start : start + self.crop_width]
         return np.ascontiguousarray(tensor), np.ascontiguousarray(labels)
 
-    def __getitem__(self, item: int) -> dict:
+    def __getitem__(self, item: int) -> dict[str, Any]:
         tensor, labels = self.sample(item)
         return {
             "input": torch.from_numpy(tensor),

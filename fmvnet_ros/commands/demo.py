@@ -37,7 +37,8 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.simulation.simulator import simulate_sequence
 from fmvnet_ros.live import replay_live
-from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL, parse_overrides, print_summary, resolve_model
+from fmvnet_ros.parameters import SHIPPED_MODEL
+from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4

@@ -13,7 +13,7 @@ Written with launch_ros's ChangeState events, which Jazzy has (its LifecycleNode
 ``autostart`` argument).
 """
 
-from launch import LaunchDescription
+from launch import Action, LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -38,7 +38,7 @@ ARGUMENTS = (
 OPTIONAL_PARAMETERS = {"model_path": str, "intensity_scale": float}
 
 
-def _true(context, name: str) -> bool:
+def _true(context: LaunchContext, name: str) -> bool:
     return LaunchConfiguration(name).perform(context).strip().lower() in ("true", "1", "yes")
 
 
@@ -46,7 +46,7 @@ def _change_state(node: LifecycleNode, transition_id: int) -> EmitEvent:
     return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition_id))
 
 
-def _node(context):
+def _node(context: LaunchContext) -> list[Action]:
     overrides = {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}
     for name, value_type in OPTIONAL_PARAMETERS.items():
         if LaunchConfiguration(name).perform(context):
