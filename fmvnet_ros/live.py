@@ -1,12 +1,12 @@
 """``fmvnet_node`` as its own process, fed and recorded by an rclpy peer (``fmvnet replay --live``,
-``fmvnet demo``, ``fmvnet_ros.bench_node``).
+``fmvnet demo``, the live-node benchmarks of :mod:`fmvnet_ros.benchmarks`).
 
 :func:`live_node` starts the node (the installed executable beside ``sys.executable``,
 ``config/fmvnet_node.yaml`` plus reliable QoS overrides) and a :class:`Recorder` that publishes
-raw clouds and records what the node publishes; :func:`replay_live` publishes a bag's clouds at
-the recorded rate (``rate`` scales it; ``lockstep`` sends each scan once the previous result
-came back, so a slow CPU drops nothing) and reports received / dropped scans and the
-end-to-end latency (receive time minus publish time of each scan, matched by header stamp).
+raw clouds and records what the node publishes; :func:`replay_live` publishes a bag's clouds
+(:class:`~fmvnet_ros.pacing.PacedSender`) at the recorded rate (``rate`` scales it;
+``lockstep`` sends each scan once the previous result came back, so a slow CPU drops nothing)
+and reports received / dropped scans and the end-to-end latency (receive time minus publish time of each scan, matched by header stamp).
 rclpy is imported only when a node is started.
 """
 
@@ -21,8 +21,10 @@ import tempfile
 import threading
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 from fmvnet_core.data import bags
 from fmvnet_core.scan.cdr import header_stamp_ns
@@ -31,6 +33,7 @@ from fmvnet_core.support.progress import Progress
 from fmvnet_core.support.timing import SCAN_STAGES
 from fmvnet_ros import health
 from fmvnet_ros.parameters import NODE_NAME
+from fmvnet_ros.pacing import PacedSender, as_recorded
 from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
 
 STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"
@@ -72,7 +75,7 @@ class Recorder:
     """rclpy side of a live replay: publishes raw clouds, records raw outputs (or, without
     ``keep_outputs``, only when each arrived) and stage timings."""
 
-    def __init__(self, node, reliable_qos, keep_outputs: bool = True):
+    def __init__(self, node: Any, reliable_qos: Any, keep_outputs: bool = True) -> None:  # rclpy Node, QoSProfile
         from sensor_msgs.msg import PointCloud2
         from std_msgs.msg import Float64
 
@@ -81,9 +84,8 @@ class Recorder:
         self.lock = threading.Condition()
         self.outputs: dict[int, tuple[float, bytes]] = {}  # header stamp -> (receive time, raw)
         self.stages: dict[str, list[float]] = {}
-        self.publisher = node.create_publisher(PointCloud2, INPUT_TOPIC, reliable_qos)
-        self.subscription = node.create_subscription(PointCloud2, OUTPUT_TOPIC, self._on_output, reliable_qos, raw=True)
-        self.float_type = Float64
+        self.publisher: Any = node.create_publisher(PointCloud2, INPUT_TOPIC, reliable_qos)
+        self.subscription: Any = node.create_subscription(PointCloud2, OUTPUT_TOPIC, self._on_output, reliable_qos, raw=True)
 
         self.stage_names = SCAN_STAGES
         for stage in SCAN_STAGES:
@@ -95,8 +97,8 @@ class Recorder:
             self.outputs[header_stamp_ns(raw)] = (now, bytes(raw) if self.keep_outputs else b"")
             self.lock.notify_all()
 
-    def _stage_callback(self, stage: str):
-        def record(msg) -> None:
+    def _stage_callback(self, stage: str) -> Callable[[Any], None]:
+        def record(msg: Any) -> None:  # std_msgs Float64
             with self.lock:
                 self.stages.setdefault(stage, []).append(float(msg.data))
                 self.lock.notify_all()
@@ -104,7 +106,7 @@ class Recorder:
         return record
 
     def ready(self) -> bool:
-        return self.publisher.get_subscription_count() > 0 and self.subscription.get_publisher_count() > 0
+        return bool(self.publisher.get_subscription_count() > 0 and self.subscription.get_publisher_count() > 0)
 
     def wait_for_stages(self, timeout: float) -> None:
         """Wait until every stage topic has one figure per labelled cloud received (or timeout)."""
@@ -131,7 +133,7 @@ def record_diagnostics(recorder: Recorder, into: dict[str, str]) -> None:
     """Keep the latest values of the node's /diagnostics status in ``into`` (under ``recorder.lock``)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    def record(msg) -> None:
+    def record(msg: Any) -> None:  # diagnostic_msgs DiagnosticArray
         for status in msg.status:
             if status.name.startswith(NODE_NAME):
                 with recorder.lock:
@@ -160,22 +162,25 @@ def live_node(
     node_log: Path,
     peer_name: str = "fmvnet_replay",
     keep_outputs: bool = True,
-) -> Iterator[tuple[Recorder, subprocess.Popen]]:
+) -> Iterator[tuple[Recorder, subprocess.Popen[bytes]]]:
     """``fmvnet_node`` (:func:`node_command`) in its own process on ROS domain ``domain``,
     writing to ``node_log``, and an rclpy peer node ``peer_name`` with a :class:`Recorder`
     spun in a thread (``keep_outputs``: whether it keeps the labelled clouds). Yields (recorder, process) once the node's input and output topics are
     matched (a :class:`NodeProcessError` if the node exits or takes over :data:`STARTUP_TIMEOUT_S`); stops
     the node (SIGINT) and the peer on the way out."""
     import rclpy
+    from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
 
     command = node_command(model, params, overrides)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
-    context = rclpy.Context()
+    context = Context()
     rclpy.init(context=context, domain_id=domain)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    node = rclpy.create_node(peer_name, context=context)
+    qos = QoSProfile(  # type: ignore[no-untyped-call]  # rclpy's QoSProfile takes untyped **kwargs
+        history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node: Any = rclpy.create_node(peer_name, context=context)
     recorder = Recorder(node, qos, keep_outputs)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -203,61 +208,82 @@ def live_node(
                 process.wait()
         executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        try_shutdown(context=context)
         spinner.join(timeout=5)
 
 
-def replay_live(
-    bag: Path,
-    out: Path,
-    model: Path,
-    topic: str | None = None,
-    rate: float = 1.0,
-    lockstep: bool = False,
-    params: Path | None = None,
-    domain_id: int | None = None,
-    timeout: float = 30.0,
-    storage: str = "mcap",
-    log_dir: Path | None = None,
-    overrides: dict[str, object] | None = None,
-) -> ReplaySummary:
-    if rate <= 0:
-        raise DataError(f"--rate must be > 0, got {rate}")
-    topic = input_topic(bag, topic)
-    messages = bags.read_raw_messages(bag)
+@dataclass(frozen=True)
+class LiveReplay:
+    """What ``fmvnet replay --live`` replays and how: ``bag``'s clouds on ``topic`` (default: its
+    only one) through the node with ``model`` into the bag ``out``, at ``rate`` times the recorded
+    rate or, with ``lockstep``, each once the previous result came back (``timeout`` s at most);
+    ``params`` / ``overrides``: the node's parameter file and overrides; ``domain_id``: the ROS
+    domain (default ``$ROS_DOMAIN_ID``); ``log_dir``: where the node's log goes (default a
+    temporary folder)."""
+
+    bag: Path
+    out: Path
+    model: Path
+    topic: str | None = None
+    rate: float = 1.0
+    lockstep: bool = False
+    params: Path | None = None
+    domain_id: int | None = None
+    timeout: float = 30.0
+    storage: str = "mcap"
+    log_dir: Path | None = None
+    overrides: dict[str, object] | None = None
+
+
+def replay_live(replay: LiveReplay) -> ReplaySummary:
+    """Replay the bag through the node (see :class:`LiveReplay`) and write the input and the
+    labelled clouds back into ``replay.out``."""
+    if replay.rate <= 0:
+        raise DataError(f"--rate must be > 0, got {replay.rate}")
+    topic = input_topic(replay.bag, replay.topic)
+    messages = bags.read_raw_messages(replay.bag)
     clouds = [m for m in messages if m.topic == topic]
-    domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="fmvnet-replay-"))
+    domain = replay.domain_id if replay.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    log_dir = Path(replay.log_dir) if replay.log_dir is not None else Path(tempfile.mkdtemp(prefix="fmvnet-replay-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     node_log = log_dir / "fmvnet_node.log"
-    summary = ReplaySummary(mode="live", published=0, received=0, out=str(out), node_log=str(node_log))
+    summary = ReplaySummary(mode="live", published=0, received=0, out=str(replay.out), node_log=str(node_log))
 
-    published_at: dict[int, float] = {}
-    with live_node(model, params, overrides, domain, node_log) as (recorder, process):
-        progress = Progress(len(clouds), f"replay --live {bag.name}")
-        start_wall = time.perf_counter()
-        first_log = clouds[0].log_time_ns if clouds else 0
-        for message in clouds:
-            if not lockstep:
-                due = start_wall + (message.log_time_ns - first_log) * 1e-9 / rate
-                time.sleep(max(0.0, due - time.perf_counter()))
-            stamp = header_stamp_ns(message.data)
-            published_at[stamp] = time.perf_counter()
-            recorder.publisher.publish(message.data)
-            summary.published += 1
-            if lockstep and not recorder.wait_for(stamp, timeout) and process.poll() is not None:
-                raise NodeProcessError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
-                                   f"{node_log.read_text()[-3000:]}")
-            with recorder.lock:
-                progress.update(len(recorder.outputs))
-        if clouds:  # the last results may still be on their way
-            last = header_stamp_ns(clouds[-1].data)
-            recorder.wait_for(last, timeout)
-        recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
+    with live_node(replay.model, replay.params, replay.overrides, domain, node_log) as (recorder, process):
+        sender = _send_clouds(replay, clouds, recorder, process, node_log)
+        summary.published = sender.sent
         with recorder.lock:
             outputs = dict(recorder.outputs)
             summary.stage_ms = {k: list(v) for k, v in recorder.stages.items()}
 
+    labelled = _labelled_messages(clouds, outputs, sender.published_at, summary)
+    bags.write_raw_bag(replay.out, sorted(messages + labelled, key=lambda m: m.log_time_ns), replay.storage)
+    return summary
+
+
+def _send_clouds(replay: LiveReplay, clouds: list[bags.RawMessage], recorder: Recorder,
+                 process: subprocess.Popen[bytes], node_log: Path) -> PacedSender:
+    """Publish ``clouds`` paced as ``replay`` says and wait for the last results and timings;
+    returns the sender (what it sent, and when)."""
+    progress = Progress(len(clouds), f"replay --live {replay.bag.name}")
+    schedule = None if replay.lockstep else as_recorded([m.log_time_ns for m in clouds], replay.rate)
+    sender = PacedSender(recorder.publisher.publish, schedule)
+    for stamp in sender.send(len(clouds), lambda index: (header_stamp_ns(clouds[index].data), clouds[index].data)):
+        if replay.lockstep and not recorder.wait_for(stamp, replay.timeout) and process.poll() is not None:
+            raise NodeProcessError(f"fmvnet_node exited with code {process.returncode} during the replay:\n"
+                                   f"{node_log.read_text()[-3000:]}")
+        with recorder.lock:
+            progress.update(len(recorder.outputs))
+    if clouds:  # the last results may still be on their way
+        recorder.wait_for(header_stamp_ns(clouds[-1].data), replay.timeout)
+    recorder.wait_for_stages(STAGE_WAIT_S)  # the node publishes its timings after the labels
+    return sender
+
+
+def _labelled_messages(clouds: list[bags.RawMessage], outputs: dict[int, tuple[float, bytes]],
+                       published_at: dict[int, float], summary: ReplaySummary) -> list[bags.RawMessage]:
+    """The node's labelled clouds of the scans published, at their input's log time, in stamp
+    order; their latencies and count go into ``summary``."""
     log_times = {header_stamp_ns(m.data): m.log_time_ns for m in clouds}
     labelled = []
     for stamp, (received, raw) in sorted(outputs.items()):
@@ -267,5 +293,4 @@ def replay_live(
         summary.latency_ms.append(latency * 1e3)
         labelled.append(bags.RawMessage(OUTPUT_TOPIC, bags.CLOUD_TYPE, log_times[stamp], raw))
     summary.received = len(labelled)
-    bags.write_raw_bag(out, sorted(messages + labelled, key=lambda m: m.log_time_ns), storage)
-    return summary
+    return labelled

@@ -36,8 +36,9 @@ from fmvnet_core.support.progress import Progress
 from fmvnet_core.errors import DataError
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.simulation.simulator import simulate_sequence
-from fmvnet_ros.live import replay_live
-from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL, parse_overrides, print_summary, resolve_model
+from fmvnet_ros.live import LiveReplay, replay_live
+from fmvnet_ros.offline import OUTPUT_TOPIC, parse_overrides, print_summary, resolve_model
+from fmvnet_ros.parameters import SHIPPED_MODEL
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4
@@ -116,8 +117,8 @@ def run(args: argparse.Namespace) -> int:
         source = f"{count} simulated HDL-64E scans (seed {args.seed})"
     write_scan_bag(input_bag, scans, on_scan=Progress(count, "writing bag").update)
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    summary = replay_live(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
-                          log_dir=out, overrides=overrides, timeout=120.0)
+    summary = replay_live(LiveReplay(input_bag, labelled_bag, model, lockstep=True, domain_id=domain,
+                                     log_dir=out, overrides=overrides, timeout=120.0))
     has_truth = "label" in (next(iter(read_clouds(input_bag))).cloud.dtype.names or ())
     matrix, scored = evaluate_bags(input_bag, labelled_bag, read_metadata(model).dataset) if has_truth else (None, 0)
     images = write_images(input_bag, labelled_bag, out, model)

@@ -27,7 +27,7 @@ import argparse
 from pathlib import Path
 
 from fmvnet_core.data import bags
-from fmvnet_ros.live import replay_live
+from fmvnet_ros.live import LiveReplay, replay_live
 from fmvnet_ros.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
 from fmvnet_ros.parameters import SHIPPED_MODEL
 
@@ -55,8 +55,9 @@ def run(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.param)
     settings = node_parameters(args.params_file, overrides)  # the node's own checks, in both modes
     if args.live:
-        summary = replay_live(args.bag, out, model, args.topic, args.rate, args.lockstep, args.params_file,
-                              args.domain_id, args.timeout, args.storage, overrides=overrides)
+        summary = replay_live(LiveReplay(args.bag, out, model, topic=args.topic, rate=args.rate, lockstep=args.lockstep,
+                                         params=args.params_file, domain_id=args.domain_id, timeout=args.timeout,
+                                         storage=args.storage, overrides=overrides))
     else:
         summary = replay_offline(args.bag, out, model, settings, args.topic, args.storage)
     print_summary(summary, args.json)
