@@ -98,7 +98,7 @@ def test_compare_times_two_checkouts_interleaved_and_says_whether_their_inputs_a
 
 
 def _compare_node(kitti_sequence, model, other) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "fmvnet_ros.compare_node", "--model", str(model), "--kitti", str(kitti_sequence),
+    command = [sys.executable, "-m", "fmvnet_ros.benchmarks.compare_node", "--model", str(model), "--kitti", str(kitti_sequence),
                "--other", str(other), "--scans", "0-0", "--repeats", "1", "--clock", "cpu"]
     return subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
 

@@ -1,4 +1,4 @@
-"""The soak benchmark (``python -m fmvnet_ros.soak``): its arithmetic, and a short run against
+"""The soak benchmark (``python -m fmvnet_ros.benchmarks.soak``): its arithmetic, and a short run against
 the installed node whose printed counters must account for every scan sent."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from fmvnet_ros import health
-from fmvnet_ros.soak import SoakResult, minute_medians, report, rss_slope
+from fmvnet_ros.benchmarks.soak import SoakResult, minute_medians, report, rss_slope
 from ros_helpers import domain_id
 
 
@@ -59,7 +59,7 @@ def _count(text: str, pattern: str) -> int:
 @pytest.mark.slow
 def test_a_short_soak_prints_counters_that_account_for_every_scan(kitti_sequence):
     run = subprocess.run(
-        [sys.executable, "-m", "fmvnet_ros.soak", "--minutes", "0.1", "--kitti", str(kitti_sequence),
+        [sys.executable, "-m", "fmvnet_ros.benchmarks.soak", "--minutes", "0.1", "--kitti", str(kitti_sequence),
          "--domain-id", str(domain_id())],
         capture_output=True, text=True, timeout=240,
     )

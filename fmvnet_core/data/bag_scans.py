@@ -1,7 +1,7 @@
 """Dataset scans as the clouds of ``fmvnet kitti2bag`` bags: :class:`~fmvnet_core.data.bags.BagScan`
 with x, y, z, intensity, ``ring`` from RIG (Alg. 1), ``time`` from the azimuth and, where labels
 exist, the raw ``label``; used by ``fmvnet kitti2bag``, ``fmvnet demo``, ``fmvnet bench`` and
-``fmvnet_ros.bench_node``.
+``fmvnet_ros.benchmarks.node_stages``.
 """
 
 from __future__ import annotations

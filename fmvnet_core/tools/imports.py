@@ -5,8 +5,8 @@
     python -m fmvnet_core.tools.imports --longest 15  # the longest functions
 
 Function-local imports count like top-level ones. A *command* is a module under
-``fmvnet_core.commands`` or ``fmvnet_ros.commands`` (plus ``fmvnet_ros.bench_node`` and ``fmvnet_ros.compare_node``); a
-*benchmark* is one under ``fmvnet_core.benchmarks``. The layering rule (checked by
+``fmvnet_core.commands`` or ``fmvnet_ros.commands``; a *benchmark* is one under
+``fmvnet_core.benchmarks`` or ``fmvnet_ros.benchmarks``. The layering rule (checked by
 ``test/test_layering.py``): no command or benchmark imports a command.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 PACKAGES = ("fmvnet_core", "fmvnet_ros")
 ROOT = Path(__file__).resolve().parents[2]
 COMMAND_PREFIXES = ("fmvnet_core.commands.", "fmvnet_ros.commands.")
-COMMAND_MODULES = ("fmvnet_ros.bench_node", "fmvnet_ros.compare_node")
+BENCHMARK_PREFIXES = ("fmvnet_core.benchmarks.", "fmvnet_ros.benchmarks.")
 
 
 def module_files(root: Path = ROOT) -> dict[str, Path]:
@@ -62,11 +62,11 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
 
 
 def is_command(module: str) -> bool:
-    return module.startswith(COMMAND_PREFIXES) or module in COMMAND_MODULES
+    return module.startswith(COMMAND_PREFIXES)
 
 
 def is_benchmark(module: str) -> bool:
-    return module.startswith("fmvnet_core.benchmarks.")
+    return module.startswith(BENCHMARK_PREFIXES)
 
 
 def layering_violations(graph: dict[str, set[str]]) -> list[str]:

@@ -1,6 +1,6 @@
 """Interleaved A/B of the node's per-scan work around the model: this checkout's against another's.
 
-    python -m fmvnet_ros.compare_node --model MODEL.onnx --kitti SEQUENCE_DIR --other CHECKOUT
+    python -m fmvnet_ros.benchmarks.compare_node --model MODEL.onnx --kitti SEQUENCE_DIR --other CHECKOUT
         [--scans 0-5] [--repeats 20] [--clock wall|cpu] [--no-ring] [--json]
 
 What ``fmvnet_node`` does to a scan besides inference, stage by stage as it reports them
@@ -8,7 +8,7 @@ What ``fmvnet_node`` does to a scan besides inference, stage by stage as it repo
 :func:`~fmvnet_ros.scan_io.read_scan`), ``project``, ``knni``, ``nla``, ``publish``, and
 ``overhead``: the whole scan minus inference. ``publish`` here is
 :func:`~fmvnet_ros.scan_io.write_labelled`, the message and rclpy's serialization of it (what
-happens in the process before DDS delivers it; ``bench_node`` times the real one).
+happens in the process before DDS delivers it; ``node_stages`` times the real one).
 
 Two versions timed minutes apart compare the minutes (the development VMs change speed by up to
 1.7x), so both run in this process on the same scans, call by call, in alternating order
@@ -18,7 +18,7 @@ scan, untimed, and both versions then replay its output, so that inference neith
 nor varies between them (ONNX Runtime's threads need not give the same bits twice); the two
 must make the same network input and publish byte-identical labelled clouds, and the report
 says whether they did. Scans are in the ``fmvnet kitti2bag`` layout, as
-``bench_node`` publishes them. ``--clock cpu`` counts the thread's CPU time instead of wall
+``node_stages`` publishes them. ``--clock cpu`` counts the thread's CPU time instead of wall
 time: steadier where other processes share the cores, but blind to waiting. Pin it to one core
 (``taskset -c 1 python -m ...``) unless the code under test is multi-threaded.
 """
@@ -171,7 +171,7 @@ def compare(model: Path, sequence_dir: Path, other: Path, scans: str = "0-5", re
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmvnet_ros.compare_node", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m fmvnet_ros.benchmarks.compare_node", description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, required=True)
     parser.add_argument("--kitti", type=Path, required=True, metavar="SEQUENCE_DIR")
     parser.add_argument("--other", type=Path, required=True, help="the other checkout (its root folder)")

@@ -1,6 +1,6 @@
 """Soak benchmark of the running ``fmvnet_node``: real scans at a sensor's rate for minutes.
 
-    python -m fmvnet_ros.soak --minutes N [--rate HZ] [--reliable] [--kitti SEQUENCE_DIR]
+    python -m fmvnet_ros.benchmarks.soak --minutes N [--rate HZ] [--reliable] [--kitti SEQUENCE_DIR]
         [--model MODEL.onnx] [--domain-id ID]
 
 Starts the installed ``fmvnet_node`` in its own process on its own ROS domain
@@ -31,6 +31,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,9 +40,10 @@ from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.support.timing import cpu_description
 from fmvnet_ros import health
-from fmvnet_ros.live import NodeProcessError, live_node, record_diagnostics
+from fmvnet_ros.live import NodeProcessError, Recorder, live_node, record_diagnostics
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.offline import INPUT_TOPIC, resolve_model
+from fmvnet_ros.pacing import PacedSender, at_rate
 
 #: Seconds between two samples of the node's resident memory (a tenth of shorter runs, so that
 #: they too have samples to fit after warm-up).
@@ -162,9 +164,6 @@ def report(result: SoakResult) -> str:
 def soak(sequence_dir: Path, model: Path, minutes: float, rate_hz: float, reliable: bool, domain: int,
          log_dir: Path) -> SoakResult:
     """Run the node under a soak of ``minutes`` at ``rate_hz`` (see the module doc)."""
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import PointCloud2
-
     clouds = [cloud for _, cloud in kitti_clouds(sequence_dir, None)]
     period_ns = int(round(dataset_config("semantickitti").sensor.scan_period_s * 1e9))
     overrides: dict[str, object] = {"diagnostics.period_s": DIAGNOSTICS_PERIOD_S}
@@ -172,55 +171,72 @@ def soak(sequence_dir: Path, model: Path, minutes: float, rate_hz: float, reliab
         overrides["qos.input.reliability"] = "best_effort"
     result = SoakResult(rate_hz=rate_hz, seconds=minutes * 60.0, reliable=reliable)
     diagnostics: dict[str, str] = {}
-    published_at: dict[int, float] = {}
-    with live_node(model, None, overrides, domain, log_dir / "fmvnet_node.log", "fmvnet_soak",
-                   keep_outputs=False) as (recorder, process):
+    node_log = log_dir / "fmvnet_node.log"
+    with live_node(model, None, overrides, domain, node_log, "fmvnet_soak", keep_outputs=False) as (recorder, process):
         record_diagnostics(recorder, diagnostics)
-        publisher = recorder.publisher if reliable else recorder.node.create_publisher(
-            PointCloud2, INPUT_TOPIC, qos_profile_sensor_data)
-        matched_by = time.monotonic() + DRAIN_S
-        while publisher.get_subscription_count() == 0:
-            if time.monotonic() > matched_by:
-                raise NodeProcessError(f"the node's input did not match the soak's publisher within {DRAIN_S:g} s")
-            time.sleep(0.05)
-        start = time.perf_counter()
+        sender = PacedSender(_matched_publisher(recorder, reliable).publish, at_rate(rate_hz))
         done = threading.Event()
-
-        def sample_rss() -> None:
-            while not done.is_set():
-                rss = vm_rss_mib(process.pid)
-                if rss is not None:
-                    result.rss.append((time.perf_counter() - start, rss))
-                done.wait(min(RSS_PERIOD_S, result.seconds / 10))
-
-        sampler = threading.Thread(target=sample_rss, daemon=True)
+        sampler = threading.Thread(target=_sample_rss, args=(process.pid, sender.start, result, done), daemon=True)
         sampler.start()
         first_stamp = time.time_ns()
-        for _ in range(max(1, round(result.seconds * rate_hz))):
-            time.sleep(max(0.0, start + result.sent / rate_hz - time.perf_counter()))
+
+        def scan(index: int) -> tuple[int, Any]:
             if process.poll() is not None:
                 raise NodeProcessError(f"fmvnet_node exited with code {process.returncode} during the soak "
-                                  f"(log: {log_dir / 'fmvnet_node.log'})")
-            stamp = first_stamp + result.sent * period_ns
-            message = array_message(clouds[result.sent % len(clouds)], stamp, "velodyne")
-            published_at[stamp] = time.perf_counter()
-            publisher.publish(message)
-            result.sent += 1
+                                       f"(log: {node_log})")
+            stamp = first_stamp + index * period_ns
+            return stamp, array_message(clouds[index % len(clouds)], stamp, "velodyne")
+
+        for _ in sender.send(max(1, round(result.seconds * rate_hz)), scan):
+            pass  # nothing to wait for between scans: the sensor's rate sets the pace
+        result.sent = sender.sent
         result.totals = _settled_totals(recorder, diagnostics)
         done.set()
         sampler.join()
         with recorder.lock:
             outputs = {stamp: received for stamp, (received, _) in recorder.outputs.items()}
             result.provider = diagnostics.get("execution provider", "?")
+    _record_outputs(result, outputs, sender, first_stamp, period_ns)
+    return result
+
+
+def _matched_publisher(recorder: Recorder, reliable: bool) -> Any:
+    """The recorder's reliable publisher, or a best-effort one as a driver's; once the node's input matched it."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import PointCloud2
+
+    publisher = recorder.publisher if reliable else recorder.node.create_publisher(
+        PointCloud2, INPUT_TOPIC, qos_profile_sensor_data)
+    matched_by = time.monotonic() + DRAIN_S
+    while publisher.get_subscription_count() == 0:
+        if time.monotonic() > matched_by:
+            raise NodeProcessError(f"the node's input did not match the soak's publisher within {DRAIN_S:g} s")
+        time.sleep(0.05)
+    return publisher
+
+
+def _sample_rss(pid: int, start: float, result: SoakResult, done: threading.Event) -> None:
+    """Append process ``pid``'s resident memory to ``result.rss`` every :data:`RSS_PERIOD_S` until ``done``."""
+    while not done.is_set():
+        rss = vm_rss_mib(pid)
+        if rss is not None:
+            result.rss.append((time.perf_counter() - start, rss))
+        done.wait(min(RSS_PERIOD_S, result.seconds / 10))
+
+
+def _record_outputs(result: SoakResult, outputs: dict[int, float], sender: PacedSender, first_stamp: int,
+                    period_ns: int) -> None:
+    """Into ``result``: the labelled clouds back (``outputs``: stamp -> receive time), the first
+    and last scans among them, and each one's latency by when it was published."""
+    published_at, start = sender.published_at, sender.start
     result.labelled = len(outputs)
     indices = sorted((stamp - first_stamp) // period_ns for stamp in outputs if stamp in published_at)
     result.labelled_span = (indices[0], indices[-1]) if indices else None
     result.latency = [(published_at[stamp] - start, (received - published_at[stamp]) * 1e3)
                       for stamp, received in sorted(outputs.items()) if stamp in published_at]
-    return result
 
 
-def _settled_totals(recorder, diagnostics: dict[str, str]) -> dict[str, int]:
+def _settled_totals(recorder: Recorder, diagnostics: dict[str, str]) -> dict[str, int]:
     """The node's totals once two reports a period apart agree and every scan received has its
     fate counted, and the labelled clouds of the processed ones are back (or after DRAIN_S)."""
     deadline = time.perf_counter() + DRAIN_S
