@@ -14,4 +14,5 @@ def test_the_graph_sees_the_commands_and_their_libraries():
     graph = import_graph()
     assert is_command("fmvnet_ros.commands.replay") and not is_command("fmvnet_ros.offline")
     assert {"fmvnet_ros.offline", "fmvnet_ros.live"} <= graph["fmvnet_ros.commands.replay"]
+    assert "fmvnet_ros.benchmarks.offline_stages" in graph["fmvnet_ros.commands.bench"]  # the command is glue over it
     assert "fmvnet_core.data.bag_scans" in graph["fmvnet_ros.commands.demo"]  # function-level and top-level imports alike
