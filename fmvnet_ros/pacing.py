@@ -54,3 +54,8 @@ class PacedSender:
             self.publish(message)
             self.sent += 1
             yield stamp
+
+    def send_all(self, count: int, scan: ScanSource) -> None:
+        """:meth:`send` with nothing to wait for between scans: the schedule alone sets the pace."""
+        for _ in self.send(count, scan):
+            pass

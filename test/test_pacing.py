@@ -38,3 +38,5 @@ def test_without_a_schedule_the_caller_sets_the_pace_between_scans():
     for stamp in sender.send(2, lambda index: (index, index)):
         assert published[-1] == stamp and sender.sent == stamp + 1  # published before the caller waits
     assert published == [0, 1]
+    sender.send_all(2, lambda index: (10 + index, 10 + index))
+    assert published == [0, 1, 10, 11] and sender.sent == 4 and list(sender.published_at) == [0, 1, 10, 11]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -112,8 +111,10 @@ def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losse
     that go on: every scan received, none lost by stamp gaps, one jump per restart and two per
     stray stamp (away and back)."""
     from fmvnet_core.data import bags
+    from fmvnet_core.scan.cdr import header_stamp_ns
     from fmvnet_ros.live import live_node, record_diagnostics, wait_for_totals
     from fmvnet_ros.messages import array_message
+    from fmvnet_ros.pacing import PacedSender
 
     clouds = list(read_clouds(scan_bag))
     raw = [m for m in bags.read_raw_messages(scan_bag) if m.msgtype == bags.CLOUD_TYPE]
@@ -124,21 +125,19 @@ def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losse
     diagnostics: dict[str, str] = {}
     with live_node(model, None, overrides, domain_id(), tmp_path / "node.log") as (recorder, process):
         record_diagnostics(recorder, diagnostics)
-        start, first = time.perf_counter(), raw[0].log_time_ns
+        first = raw[0].log_time_ns
         span = raw[-1].log_time_ns - first + period_ns
-        for loop in range(loops):
-            for message in raw:
-                time.sleep(max(0.0, start + (loop * span + message.log_time_ns - first) * 1e-9 - time.perf_counter()))
-                recorder.publisher.publish(message.data)
+        looped = PacedSender(recorder.publisher.publish,
+                             lambda i: ((i // len(raw)) * span + raw[i % len(raw)].log_time_ns - first) * 1e-9)
+        looped.send_all(loops * len(raw), lambda i: (header_stamp_ns(raw[i % len(raw)].data), raw[i % len(raw)].data))
         last = clouds[-1].stamp_ns
         strays = (0, -3_000_000_000, 2_000_000_000_000_000_000)
         stamps = [last + period_ns]
         for index, stray in enumerate(strays):
             stamps += [stray, last + (index + 2) * period_ns]
-        for stamp in stamps:
-            time.sleep(period_ns * 1e-9)
-            recorder.publisher.publish(array_message(clouds[0].cloud, stamp, clouds[0].frame_id))
-        sent = loops * len(raw) + len(stamps)
+        stray_sender = PacedSender(recorder.publisher.publish, lambda i: (i + 1) * period_ns * 1e-9)
+        stray_sender.send_all(len(stamps), lambda i: (stamps[i], array_message(clouds[0].cloud, stamps[i], clouds[0].frame_id)))
+        sent = looped.sent + stray_sender.sent
         wait_for_totals(recorder, diagnostics, sent, timeout=30)
 
         def total(counter: str) -> int:

@@ -187,8 +187,7 @@ def soak(sequence_dir: Path, model: Path, minutes: float, rate_hz: float, reliab
             stamp = first_stamp + index * period_ns
             return stamp, array_message(clouds[index % len(clouds)], stamp, "velodyne")
 
-        for _ in sender.send(max(1, round(result.seconds * rate_hz)), scan):
-            pass  # nothing to wait for between scans: the sensor's rate sets the pace
+        sender.send_all(max(1, round(result.seconds * rate_hz)), scan)
         result.sent = sender.sent
         result.totals = _settled_totals(recorder, diagnostics)
         done.set()
