@@ -26,12 +26,14 @@ from __future__ import annotations
 import hashlib
 import inspect
 from functools import lru_cache
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..config import sensor_profile
 from ..errors import DataError
-from ..simulation.simulator import SensorModel, simulate_sequence
+from ..simulation.simulator import SensorModel, SimulatedScan, simulate_sequence
 from . import Scan, parse_inclusive_range
 
 #: The seed ``fmvnet demo`` simulates by default (``fmvnet_ros/commands/demo.py``).
@@ -55,11 +57,11 @@ def check_seeds(seeds: list[int], forbidden: tuple[int, ...] = (DEMO_SEED,), opt
 
 @lru_cache(maxsize=1)
 def simulator_version() -> str:
-    """Hash of the simulator's source and of its default sensor model: a cached image of a
-    simulated scan is valid only while both are unchanged."""
-    from ..simulation import simulator
+    """Hash of the simulator's source (the sensor, the street and its solids) and of its default
+    sensor model: a cached image of a simulated scan is valid only while both are unchanged."""
+    from ..simulation import simulator, solids, street
 
-    text = inspect.getsource(simulator) + repr(simulator.SensorModel())
+    text = "".join(inspect.getsource(module) for module in (simulator, street, solids)) + repr(simulator.SensorModel())
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -94,7 +96,7 @@ class SimulatedSequence:
         if sensor is not None:
             sensor_profile(sensor)  # an unknown name fails here, naming the known ones
         self._scan_ids = [f"s{seed}_{i}" for seed in self.seeds for i in range(self.scans_per_seed)]
-        self._streets: dict[int, list] = {}
+        self._streets: dict[int, list[SimulatedScan]] = {}
 
     @property
     def description(self) -> str:
@@ -116,7 +118,7 @@ class SimulatedSequence:
             raise IndexError(index)
         return self.seeds[index // self.scans_per_seed], index % self.scans_per_seed
 
-    def simulated(self, index: int):
+    def simulated(self, index: int) -> SimulatedScan:
         """The :class:`fmvnet_core.simulation.simulator.SimulatedScan` of scan ``index``."""
         seed, i = self._locate(index)
         if seed not in self._streets:
@@ -140,11 +142,11 @@ class SimulatedSequence:
         """(N, 4) the true raw (skewed) sweep, in the order of ``self[index].points``."""
         return self.simulated(index).raw_points
 
-    def source_files(self, index: int) -> list:
+    def source_files(self, index: int) -> list[Path]:
         """None: the scans are computed (see :meth:`cache_identity`)."""
         return []
 
-    def cache_identity(self, index: int) -> dict:
+    def cache_identity(self, index: int) -> dict[str, Any]:
         """What scan ``index`` is made from, for cache keys in place of file stats."""
         seed, i = self._locate(index)
         return {
