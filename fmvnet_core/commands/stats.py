@@ -14,13 +14,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..config import dataset_config
-from ..datasets import ScanSequence
+from ..config import DatasetConfig, SensorProfile, dataset_config
+from ..datasets import Scan, ScanSequence
 from ..datasets.registry import open_folder
 from ..evaluation.metrics import ConfusionMatrix, upper_bound_labels
 from ..support.options import parse_widths
@@ -47,47 +48,71 @@ def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
     """The numbers of Table V for ``sequence`` (classes and sensor of its dataset); SK
     settings need poses and times."""
     config = dataset_config(sequence.dataset)
-    sensor = config.sensor
-    classes = config.classes
     poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)
     can_skew = poses is not None and times is not None
     settings = [name for name in SETTINGS if can_skew or not parse_setting(name).skewed]
-    kept = {(s, w): 0 for s in settings for w in widths}
-    matrices = {(s, w): ConfusionMatrix(classes.num_classes) for s in settings for w in widths}
-    total_points = 0
-    labelled = 0
+    tally = _Tally.empty(settings, widths, config.classes.num_classes)
     scans = []
     for index in range(len(sequence)):
         scan = sequence[index]
-        if scan.ring_index is not None:  # stored by the dataset
-            ring_index = scan.ring_index
-            per_ring = np.bincount(ring_index)
-            num_rings, max_ring_points = len(per_ring), int(per_ring.max(initial=0))
-        else:
-            rings = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, f"scan {scan.scan_id}")
-            ring_index, num_rings, max_ring_points = rings.ring_index, rings.num_rings, rings.max_ring_points
-        scans.append(
-            {
-                "scan": scan.scan_id,
-                "num_points": int(len(scan.points)),
-                "num_rings": num_rings,
-                "max_ring_points": max_ring_points,
-                "labelled": scan.labels is not None,
-            }
-        )
-        total_points += len(scan.points)
-        labels = classes.to_train(scan.labels) if scan.labels is not None else None
-        labelled += labels is not None
+        ring_index, summary = _rings(scan, config.sensor)
+        scans.append(summary)
         skewed = None
         if can_skew:
             assert poses is not None and times is not None
             number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
-            skewed = skew_sequence_scan(scan.points, poses, times, number, sensor.scan_period_s)
-        for setting in settings:
+            skewed = skew_sequence_scan(scan.points, poses, times, number, config.sensor.scan_period_s)
+        tally.add(scan, ring_index, skewed, config)
+    return tally.result(scans)
+
+
+def _rings(scan: Scan, sensor: SensorProfile) -> tuple[np.ndarray, dict[str, Any]]:
+    """The scan's ring indices (the dataset's where it stores them, else RIG's) and its line of
+    the ``scans`` list."""
+    if scan.ring_index is not None:  # stored by the dataset
+        ring_index = scan.ring_index
+        per_ring = np.bincount(ring_index)
+        num_rings, max_ring_points = len(per_ring), int(per_ring.max(initial=0))
+    else:
+        rings = checked_ring_indices(scan.points, sensor.num_rings, sensor.max_ring_points, f"scan {scan.scan_id}")
+        ring_index, num_rings, max_ring_points = rings.ring_index, rings.num_rings, rings.max_ring_points
+    summary = {
+        "scan": scan.scan_id,
+        "num_points": int(len(scan.points)),
+        "num_rings": num_rings,
+        "max_ring_points": max_ring_points,
+        "labelled": scan.labels is not None,
+    }
+    return ring_index, summary
+
+
+@dataclass
+class _Tally:
+    """Kept points and upper-bound confusion per (setting, width), over the scans added so far."""
+
+    settings: list[str]
+    widths: list[int]
+    kept: dict[tuple[str, int], int]
+    matrices: dict[tuple[str, int], ConfusionMatrix]
+    total_points: int = 0
+    labelled: int = 0
+
+    @classmethod
+    def empty(cls, settings: list[str], widths: list[int], num_classes: int) -> _Tally:
+        return cls(settings, widths, {(s, w): 0 for s in settings for w in widths},
+                   {(s, w): ConfusionMatrix(num_classes) for s in settings for w in widths})
+
+    def add(self, scan: Scan, ring_index: np.ndarray, skewed: np.ndarray | None, config: DatasetConfig) -> None:
+        """One scan, projected in every setting at every width (``skewed``: its re-skewed points)."""
+        sensor = config.sensor
+        self.total_points += len(scan.points)
+        labels = config.classes.to_train(scan.labels) if scan.labels is not None else None
+        self.labelled += labels is not None
+        for setting in self.settings:
             parsed = parse_setting(setting)
             points = skewed if parsed.skewed else scan.points
             assert points is not None  # SK settings only when the scan could be skewed
-            for width in widths:
+            for width in self.widths:
                 projection: Projection
                 if parsed.projection == "sp":
                     projection = spherical_projection(
@@ -96,20 +121,25 @@ def compute(sequence: ScanSequence, widths: list[int]) -> dict[str, Any]:
                 else:
                     # The laser of a point does not change when it is re-skewed: same rings.
                     projection = scan_unfolding(points, ring_index, sensor.num_rings, width)
-                kept[setting, width] += int(np.count_nonzero(projection.pixel_point != EMPTY))
+                self.kept[setting, width] += int(np.count_nonzero(projection.pixel_point != EMPTY))
                 if labels is not None:
-                    matrices[setting, width].update(labels, upper_bound_labels(labels, projection))
-    result: dict[str, Any] = {"settings": {}, "scans": scans}
-    for setting in settings:
-        result["settings"][setting] = {
-            str(width): {
-                "k_ratio": 100.0 * kept[setting, width] / total_points,
-                "upper_bound_miou": 100.0 * matrices[setting, width].miou(present_only=True) if labelled else None,
-                "upper_bound_miou_all_classes": 100.0 * matrices[setting, width].miou() if labelled else None,
+                    self.matrices[setting, width].update(labels, upper_bound_labels(labels, projection))
+
+    def result(self, scans: list[dict[str, Any]]) -> dict[str, Any]:
+        """``--json``'s object: K_ratio and upper-bound mIoU per setting and width, and the scans."""
+        result: dict[str, Any] = {"settings": {}, "scans": scans}
+        for setting in self.settings:
+            result["settings"][setting] = {
+                str(width): {
+                    "k_ratio": 100.0 * self.kept[setting, width] / self.total_points,
+                    "upper_bound_miou": (100.0 * self.matrices[setting, width].miou(present_only=True)
+                                         if self.labelled else None),
+                    "upper_bound_miou_all_classes": (100.0 * self.matrices[setting, width].miou()
+                                                     if self.labelled else None),
+                }
+                for width in self.widths
             }
-            for width in widths
-        }
-    return result
+        return result
 
 
 def format_table(result: dict[str, Any], widths: list[int], height: int = 64) -> str:
