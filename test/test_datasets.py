@@ -178,7 +178,7 @@ def test_simulated_training_entries_avoid_the_demo_seed():
     import yaml
 
     from fmvnet_core.datasets.simulated import DEMO_SEED, SimulatedSequence, parse_seed_range
-    from fmvnet_core.training.trainer import open_sequences
+    from fmvnet_core.training.sequences import open_sequences
 
     with pytest.raises(DataError, match="demo"):
         SimulatedSequence([DEMO_SEED, 1000])

@@ -14,6 +14,8 @@ import yaml
 
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.training import trainer
+from fmvnet_core.training.checkpoints import RESUME_KEYS
+from fmvnet_core.training.distributed import DistContext
 from fmvnet_ros.cli import main as fmvnet
 
 REPO = Path(__file__).resolve().parent.parent
@@ -139,7 +141,7 @@ def test_unlabelled_training_scans(kitti_sequence, tmp_path, capsys):
     (4, 4, "optim.batch_size 4 leaves 1 sample per rank over 4 ranks, and BatchNorm needs 2; make it at least 8"),
 ])
 def test_a_batch_the_ranks_cannot_share(world, batch, message, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(trainer, "init_distributed", lambda device: trainer.DistContext(0, world, torch.device("cpu")))
+    monkeypatch.setattr(trainer, "init_distributed", lambda device: DistContext(0, world, torch.device("cpu")))
     config = _write_config(tmp_path, tmp_path / "data")
     assert _one_line(capsys, [str(config), f"optim.batch_size={batch}"]) == f"{config}: training config: {message}"
 
@@ -167,7 +169,7 @@ def test_a_resume_checkpoint_that_does_not_exist_or_is_not_one(tmp_path, capsys)
 
 def _checkpoint(path: Path, **fields) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {key: {} for key in trainer.RESUME_KEYS}
+    state = {key: {} for key in RESUME_KEYS}
     state.update({"arch": "fast_fmvnet", "stem": "fmvnet", "num_classes": 20, "dataset": "semantickitti",
                   "pipeline": PipelineConfig.from_dataset("semantickitti", width=512).to_dict()})
     torch.save({**state, **fields}, path)
@@ -188,7 +190,7 @@ def test_a_resume_checkpoint_of_another_model_or_image(kitti_sequence, tmp_path,
     partial = tmp_path / "weights.pt"
     torch.save({"model": {}}, partial)
     assert _one_line(capsys, [str(config), "--resume", str(partial)]) == (
-        f"--resume {partial}: not a training checkpoint of fmvnet (no {', '.join(trainer.RESUME_KEYS[1:])}); "
+        f"--resume {partial}: not a training checkpoint of fmvnet (no {', '.join(RESUME_KEYS[1:])}); "
         "give the last.pt of a training run")
 
 

@@ -23,15 +23,11 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
-import math
-import os
-import pickle
 import sys
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections import Counter
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, TextIO
 
 import numpy as np
 import torch
@@ -40,199 +36,30 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from .. import __version__
-from ..config import ConfigError, dataset_config
+from ..config import ConfigError
 from ..datasets import ScanSequence
-from ..datasets.registry import open_folder
-from ..datasets.simulated import SimulatedSequence, parse_seed_range
-from ..errors import DataError
 from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
 from ..projection.pipeline import PipelineConfig
 from ..projection.range_image import INPUT_CHANNELS
 from ..support.progress import Progress
+from .checkpoints import RESUME_FIX, read_checkpoint, resumed_checkpoint, rng_states, save_atomic, set_rng_states
 from .data import RangeImageDataset
-from .evaluate import evaluate_sequences
+from .distributed import init_distributed, rank_batch
+from .evaluate import Predictor, evaluate_sequences
 from .losses import SegmentationLoss, class_weights
-from .train_config import CONFIG_ERROR_PREFIX, SequenceEntry, TrainConfig, check_sequence_entry, config_error
+from .optimization import amp_dtype, warmup_cosine
+from .sequences import open_sequences
+from .train_config import DataConfig, ModelConfig, OptimConfig, RunConfig, TrainConfig, config_error
 
 
-def open_sequences(
-    dataset: str, root: str | Path, entries: Sequence[SequenceEntry], where: str = "data.train",
-    sensor: str | None = None,
-) -> list[ScanSequence]:
-    """Sequences named in a config: ``"NN"``, ``{sequence: NN, scans: "A-B"}``, ``{split: name}``
-    or ``{simulated: {seeds: "A-B", scans: K}}``; any entry may add ``repeat: R``.
-
-    SemanticKITTI / SemanticPOSS read ``<root>/sequences/NN``; a split name expands to the
-    sequences of ``config/datasets/<dataset>.yaml``. nuScenes takes ``{split: name, version: ...}``.
-    ``simulated`` (SemanticKITTI only) is :class:`~fmvnet_core.datasets.simulated.SimulatedSequence`:
-    K sweeps of each seed's simulated street (optional ``speed_mps``, ``yaw_rate``); the demo's
-    seed is refused. ``repeat: R`` lists the entry's sequences R times (each copy augmented
-    apart), to weigh a few real scans against many simulated ones. ``where`` names the config
-    list, for error messages; ``sensor`` (a profile of config/sensors.yaml) is the simulated LiDAR.
-    """
-    root = Path(root)
-    out: list[ScanSequence] = []
-    for position, entry in enumerate(entries):
-        here = f"{where}[{position}]"
-        check_sequence_entry(dataset, entry, here)
-        entry = {"sequence": entry} if isinstance(entry, str) else dict(entry)
-        option = f"{here}.scans"
-        repeat = int(entry.pop("repeat", 1))
-        try:
-            if "simulated" in entry:
-                sim = dict(entry["simulated"])
-                sequences: list[ScanSequence] = [SimulatedSequence(
-                    parse_seed_range(sim["seeds"], f"{here}.simulated.seeds"), int(sim.get("scans", 1)),
-                    float(sim.get("speed_mps", 8.0)), float(sim.get("yaw_rate", 0.0)), option=f"{here}.simulated",
-                    sensor=sensor,
-                )]
-            elif dataset == "nuscenes":
-                _check_root(root)
-                version = entry.get("version", "v1.0-trainval")
-                sequences = [open_folder(dataset, root, entry.get("scans"), option=option, version=version, split=entry.get("split"))]
-            else:
-                names = dataset_config(dataset).splits[entry["split"]] if "split" in entry else [str(entry["sequence"])]
-                sequences = [open_folder(dataset, _sequence_folder(root, name, here), entry.get("scans"), option=option)
-                             for name in names]
-        except DataError as err:  # a scan range, seeds, a folder without scans: named as the config's key
-            text = str(err)
-            raise ConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
-        out += sequences * repeat
-    return out
-
-
-def _relative(path: Path) -> str:
-    return f"{path}" if path.is_absolute() else f"{path} (from {Path.cwd()})"
-
-
-def _check_root(root: Path) -> None:
-    if not root.is_dir():
-        raise config_error("data.root", f"{_relative(root)} is not a folder; set data.root to the dataset's folder")
-
-
-def _sequence_folder(root: Path, name: str, where: str) -> Path:
-    """``<root>/sequences/<name>``, or a ConfigError naming the folder and the sequences there are."""
-    _check_root(root)
-    folder = root / "sequences" / name
-    if not folder.is_dir():
-        have = sorted(p.name for p in (root / "sequences").iterdir() if p.is_dir()) if (root / "sequences").is_dir() else []
-        raise config_error(where, f"names sequence {name!r}, but there is no folder {_relative(folder)}; "
-                           + (f"sequences there: {', '.join(have)}" if have else "check data.root"))
-    return folder
-
-
-#: what :meth:`Trainer.checkpoint` writes and a resumed run reads back
-RESUME_KEYS = ("model", "arch", "dataset", "pipeline", "optimizer", "scheduler", "scaler", "rng", "step", "epoch",
-               "epoch_sums", "history", "class_weights")
-RESUME_FIX = "resume with the config the run was started with, or choose a new run.out_dir to start afresh"
-
-
-def read_checkpoint(path: Path, what: str, keys: Sequence[str], device: torch.device | str = "cpu") -> dict[str, Any]:
-    """A training checkpoint (``torch.load``, weights only) holding ``keys``, or a ConfigError
-    naming ``what`` (``model.init``, ``--resume``) and the file."""
-    try:
-        state = torch.load(path, map_location=device, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError) as err:
-        raise ConfigError(f"{what} {path}: not a checkpoint torch can read ({' '.join(str(err).split())[:200]}); "
-                          "give the last.pt of a training run") from err
-    missing = [key for key in keys if not isinstance(state, dict) or key not in state]
-    if missing:
-        raise ConfigError(f"{what} {path}: not a training checkpoint of fmvnet (no {', '.join(missing)}); "
-                          "give the last.pt of a training run")
-    return state
-
-
-def _rank_batch(batch: int, world: int) -> int:
-    """Each rank's share of ``optim.batch_size`` (>= 2, checked when read) over ``world`` ranks."""
-    if batch % world:
-        raise config_error("optim.batch_size", f"{batch} does not split evenly over the {world} ranks; "
-                           f"make it a multiple of {world}")
-    if batch // world < 2:
-        # BatchNorm after the PPM's 1x1 pooling sees one value per channel with one sample.
-        raise config_error("optim.batch_size", f"{batch} leaves {batch // world} sample per rank over {world} ranks, "
-                           f"and BatchNorm needs 2; make it at least {2 * world}")
-    return batch // world
-
-
-# -- distributed helpers ---------------------------------------------------------------------
-@dataclass(frozen=True)
-class DistContext:
-    rank: int
-    world: int
-    device: torch.device
-
-    @property
-    def distributed(self) -> bool:
-        return self.world > 1
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    def all_sum(self, values: np.ndarray) -> np.ndarray:
-        if not self.distributed:
-            return values
-        tensor = torch.as_tensor(values, dtype=torch.float64, device=self.device)
-        dist.all_reduce(tensor)
-        return tensor.cpu().numpy()
-
-
-def init_distributed(device_name: str) -> DistContext:
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
-    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    use_cuda = torch.cuda.is_available() if device_name == "auto" else device_name == "cuda"
-    if use_cuda and not torch.cuda.is_available():
-        raise config_error("run.device", "is cuda, but torch sees no CUDA GPU; set run.device to auto or cpu")
-    device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
-    if use_cuda:
-        torch.cuda.set_device(device)
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if use_cuda else "gloo", init_method="env://")
-    return DistContext(rank, world, device)
-
-
-# -- schedule, checkpoints -------------------------------------------------------------------
-def warmup_cosine(total_steps: int, warmup_steps: int, min_ratio: float) -> Callable[[int], float]:
-    """LR factor at a step: linear warm-up from 1/warmup to 1, then cosine down to ``min_ratio``."""
-    warmup_steps = min(warmup_steps, max(total_steps - 1, 0))
-
-    def factor(step: int) -> float:
-        if step < warmup_steps:
-            return (step + 1) / warmup_steps
-        progress = min((step - warmup_steps) / max(total_steps - warmup_steps, 1), 1.0)
-        return min_ratio + (1.0 - min_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
-
-    return factor
-
-
-def save_atomic(obj: dict, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def rng_states() -> dict[str, Any]:
-    states: dict[str, Any] = {"torch": torch.get_rng_state()}
-    if torch.cuda.is_available():
-        states["cuda"] = torch.cuda.get_rng_state_all()
-    return states
-
-
-def set_rng_states(states: dict[str, Any]) -> None:
-    torch.set_rng_state(states["torch"])
-    if "cuda" in states and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(states["cuda"])
-
-
-# -- the trainer -----------------------------------------------------------------------------
 class Trainer:
-    def __init__(self, config: TrainConfig, resume: str | Path | None = None, stream=sys.stderr):
+    def __init__(self, config: TrainConfig, resume: str | Path | None = None, stream: TextIO = sys.stderr):
+        """Set up a run of ``config`` in its phases: the ranks, the data, the model, the optimizer,
+        then a fresh start or the state ``resume`` (``"auto"`` or a checkpoint) continues."""
         self.config = config
         self.stream = stream
-        run, optim, data = config.run, config.optim, config.data
+        run = config.run
         self.ctx = init_distributed(run.device)
         if run.threads:
             torch.set_num_threads(run.threads)
@@ -240,24 +67,37 @@ class Trainer:
         self.seed = run.seed
         torch.manual_seed(self.seed)
 
-        resumed = self._resume_state(resume)
+        resumed = resumed_checkpoint(resume, self.out_dir, config.model.arch, config.data.dataset, self.ctx.device)
         if config.model.init and not Path(config.model.init).is_file():
             raise config_error("model.init", f"{config.model.init}: no such checkpoint file; give the last.pt of "
                                "an earlier run to start from its weights, or leave model.init unset")
-        self.rank_batch = _rank_batch(optim.batch_size, self.ctx.world)
+        self.rank_batch = rank_batch(config.optim.batch_size, self.ctx.world)
+        self._open_data(config.data, config.optim)
+        self._build_model(config.model, run)
+        self._build_optimizer(config.optim, run)
+        self.step, self.epoch = 0, 0
+        self.epoch_sums: dict[str, float] = {}
+        self.history: list[dict[str, Any]] = []
+        self.class_weights = (
+            self._load(*resumed) if resumed is not None else self._class_weights(config.loss.weight_power)
+        )
+        self.criterion = SegmentationLoss(self.class_weights, config.loss).to(self.ctx.device)  # a LossConfig is LossWeights
 
+    def _open_data(self, data: DataConfig, optim: OptimConfig) -> None:
+        """The training scans as range images, the validation sequences, and each rank's share of
+        every epoch (a ConfigError where they do not fill one batch)."""
         self.dataset_name = data.dataset
         self.train_set = RangeImageDataset(
             open_sequences(self.dataset_name, data.root, data.train, sensor=data.sensor), data.setting,
             PipelineConfig.from_dataset(self.dataset_name, width=data.width, sensor=data.sensor),
-            config.augment, data.crop_width, data.cache_dir, self.seed, data.repeat,
+            self.config.augment, data.crop_width, data.cache_dir, self.seed, data.repeat,
         )
         self.classes, self.setting = self.train_set.classes, self.train_set.setting
         self.pipeline_config = self.train_set.pipeline_config
         self.val_sequences = open_sequences(self.dataset_name, data.root, data.val, "data.val", data.sensor)
         self.sensor = data.sensor
 
-        self.sampler: DistributedSampler = DistributedSampler(
+        self.sampler: DistributedSampler[int] = DistributedSampler(
             self.train_set, num_replicas=self.ctx.world, rank=self.ctx.rank, shuffle=True, seed=self.seed, drop_last=True
         )
         self.steps_per_epoch = len(self.sampler) // self.rank_batch
@@ -267,7 +107,9 @@ class Trainer:
         self.epochs = optim.epochs
         self.total_steps = self.epochs * self.steps_per_epoch
 
-        model_config = config.model
+    def _build_model(self, model_config: ModelConfig, run: RunConfig) -> None:
+        """The network (from ``model.init``'s weights where given) on the rank's device, wrapped
+        for DistributedDataParallel when there are several ranks."""
         self.arch, self.stem = model_config.arch, model_config.stem
         model = create_model(self.arch, self.classes.num_classes, in_channels=len(INPUT_CHANNELS), stem=self.stem,
                              drop_path_rate=model_config.drop_path_rate)
@@ -278,55 +120,22 @@ class Trainer:
         self.memory_format = torch.channels_last if run.channels_last else torch.contiguous_format
         model.to(self.ctx.device, memory_format=self.memory_format)  # type: ignore[call-overload]  # Module.to takes it; the stubs do not say so
         if self.ctx.distributed and self.ctx.device.type == "cuda":
-            model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
+            model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)  # type: ignore[no-untyped-call]  # torch leaves it unannotated
         self.model = model
         self.ddp = (
             DistributedDataParallel(model, device_ids=[self.ctx.device] if self.ctx.device.type == "cuda" else None)
             if self.ctx.distributed else model
         )
-        self.optimizer = torch.optim.AdamW(model.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
+
+    def _build_optimizer(self, optim: OptimConfig, run: RunConfig) -> None:
+        """AdamW on the model's parameters, its warm-up + cosine schedule, the autocast type and
+        the grad scaler (enabled for fp16 only)."""
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
             self.optimizer, warmup_cosine(self.total_steps, optim.warmup_steps, optim.min_lr_ratio)
         )
-        self.amp_dtype = self._amp_dtype(run.amp)
+        self.amp_dtype = amp_dtype(run.amp, self.ctx.device)
         self.scaler = torch.amp.GradScaler(self.ctx.device.type, enabled=self.amp_dtype == torch.float16)
-
-        self.step, self.epoch = 0, 0
-        self.epoch_sums: dict[str, float] = {}
-        self.history: list[dict[str, Any]] = []
-        self.class_weights = (
-            self._load(*resumed) if resumed is not None else self._class_weights(config.loss.weight_power)
-        )
-        self.criterion = SegmentationLoss(self.class_weights, config.loss).to(self.ctx.device)  # a LossConfig is LossWeights
-
-    def _amp_dtype(self, amp: str) -> torch.dtype | None:
-        """The autocast type of ``run.amp`` (one of train_config.AMP_MODES, checked when read)."""
-        if amp == "none":
-            return None
-        if amp == "auto":
-            if self.ctx.device.type != "cuda":
-                return None
-            return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-        return torch.bfloat16 if amp == "bf16" else torch.float16
-
-    def _resume_state(self, resume: str | Path | None) -> tuple[Path, dict[str, Any]] | None:
-        """The checkpoint ``--resume`` continues and what it holds: ``"auto"``:
-        ``<out_dir>/checkpoints/last.pt`` if there is one; a path: that file, which must exist
-        and hold a run of the config's model.arch on its data.dataset."""
-        if resume is None:
-            return None
-        path = self.out_dir / "checkpoints" / "last.pt" if resume == "auto" else Path(resume)
-        if not path.is_file():
-            if resume == "auto":
-                return None
-            raise ConfigError(f"--resume {resume}: no such checkpoint file; give the last.pt of the run to continue, "
-                              f"or --resume alone for {self.out_dir / 'checkpoints' / 'last.pt'} (run.out_dir)")
-        state = read_checkpoint(path, "--resume", RESUME_KEYS, self.ctx.device)
-        arch, dataset = self.config.model.arch, self.config.data.dataset
-        if (state["arch"], state["dataset"]) != (arch, dataset):
-            raise ConfigError(f"--resume {path}: a checkpoint of {state['arch']} on {state['dataset']}, but the config "
-                              f"trains {arch} on {dataset} (model.arch, data.dataset); {RESUME_FIX}")
-        return path, state
 
     def _load_init(self, model: torch.nn.Module, path: Path) -> None:
         """``model.init``'s weights into ``model``: a checkpoint of the same architecture, stem and classes."""
@@ -374,13 +183,12 @@ class Trainer:
     def training_data(self) -> str:
         """What the weights were trained on, for checkpoints and the ONNX metadata: each distinct
         sequence once (``x R`` where ``repeat`` lists it R times) and the ``model.init`` start."""
-        seen: dict[int, list] = {}
-        for s in self.train_set.sequences:
-            seen.setdefault(id(s), [s, 0])[1] += 1
+        distinct = {id(s): s for s in self.train_set.sequences}  # in the order they first appear
+        repeats = Counter(id(s) for s in self.train_set.sequences)
         scans = ", ".join(
             f"{getattr(s, 'description', None) or getattr(s, 'path', s.dataset)} [{s.scan_ids[0]}..{s.scan_ids[-1]}]"
-            + (f" x {count}" if count > 1 else "")
-            for s, count in seen.values()
+            + (f" x {repeats[key]}" if repeats[key] > 1 else "")
+            for key, s in distinct.items()
         )
         init = self.config.model.init
         return (
@@ -413,7 +221,8 @@ class Trainer:
         self.epoch_sums = dict(state["epoch_sums"])
         self.history = list(state["history"])
         self.log(f"resumed from {path} at epoch {self.epoch}, step {self.step}")
-        return state["class_weights"].cpu().numpy()
+        weights: np.ndarray = state["class_weights"].cpu().numpy()
+        return weights
 
     # -- logging -------------------------------------------------------------------------
     def log(self, text: str) -> None:
@@ -439,12 +248,13 @@ class Trainer:
         )
 
     # -- training ------------------------------------------------------------------------
-    def train_step(self, batch: dict) -> dict[str, float]:
+    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         inputs = batch["input"].to(self.ctx.device, non_blocking=True).contiguous(memory_format=self.memory_format)
         labels = batch["labels"].to(self.ctx.device, non_blocking=True)
         self.ddp.train()
         with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
             logits, aux = self.ddp(inputs)
+        parts: dict[str, float]
         loss, parts = self.criterion(logits, aux, labels)
         self.optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
@@ -454,7 +264,7 @@ class Trainer:
         self.step += 1
         return parts
 
-    def _loader(self, skip_batches: int) -> DataLoader:
+    def _loader(self, skip_batches: int) -> DataLoader[dict[str, torch.Tensor]]:
         self.sampler.set_epoch(self.epoch)
         self.train_set.set_epoch(self.epoch)
         indices = list(self.sampler)[: self.steps_per_epoch * self.rank_batch][skip_batches * self.rank_batch :]
@@ -554,7 +364,7 @@ class Trainer:
             writer.writerows(self.history)
 
     # -- evaluation ----------------------------------------------------------------------
-    def predictor(self) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    def predictor(self) -> Predictor:
         return torch_predictor(self.model, self.ctx.device, self.amp_dtype)
 
     def evaluate(self, sequences: list[ScanSequence]) -> ConfusionMatrix:
@@ -567,7 +377,7 @@ class Trainer:
         return matrix
 
 
-def torch_predictor(model: torch.nn.Module, device: torch.device, amp_dtype: torch.dtype | None = None):
+def torch_predictor(model: torch.nn.Module, device: torch.device, amp_dtype: torch.dtype | None = None) -> Predictor:
     """(6, H, W) float32 -> ((H, W) uint16 argmax labels, (H, W) float32 max softmax), eval mode."""
 
     @torch.no_grad()
