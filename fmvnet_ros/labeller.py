@@ -23,7 +23,7 @@ from fmvnet_core.scan import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, sensor_profile, sensor_profiles
 from fmvnet_core.inference.engine import InferenceEngine, ModelError, ModelMetadata, ProviderUnavailable
 from fmvnet_core.errors import DataError, FmvnetError
-from fmvnet_core.scan.rings import RingOrder, learn_ring_order
+from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
 from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled

@@ -26,7 +26,7 @@ from sensor_recordings import (
 )
 
 from fmvnet_core.data.bags import cloud_from_message
-from fmvnet_core.scan.rings import top_first_rows
+from fmvnet_core.scan.ring_order import top_first_rows
 from fmvnet_ros.messages import array_message
 from bag_helpers import TEST_WIDTH
 from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, export_random_model, offline_labels

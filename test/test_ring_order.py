@@ -12,13 +12,14 @@ from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.nuscenes import NuScenesSequence
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.datasets.simulated import SimulatedSequence
-from fmvnet_core.inference.engine import InferenceEngine, ModelMetadata, read_metadata
+from fmvnet_core.inference.engine import InferenceEngine, read_metadata
+from fmvnet_core.inference.metadata import ModelMetadata
 from fmvnet_core.errors import DataError
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.scan.readers import read_nuscenes_scan
-from fmvnet_core.scan import rings as rings_module
-from fmvnet_core.scan.rings import (MONOTONIC_RANK_CORRELATION, RING_ORDERS, RingOrder, learn_ring_order, ring_elevations_deg,
-                               ring_indices, top_first_rows)
+from fmvnet_core.scan import ring_order as ring_order_module
+from fmvnet_core.scan.ring_order import MONOTONIC_RANK_CORRELATION, RING_ORDERS, RingOrder, learn_ring_order, ring_elevations_deg, top_first_rows
+from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 from fmvnet_ros.cli import main as fmvnet
 
@@ -49,7 +50,7 @@ def _consistent_by_numpy(order: RingOrder, points: np.ndarray, ring_index: np.nd
     by_row = np.empty(order.num_rings)
     by_row[order.lut] = ring_elevations_deg(points, ring_index, order.num_rings, stride)
     populated = np.isfinite(by_row)
-    return rings_module._rank_correlation(np.flatnonzero(populated), by_row[populated]) <= -MONOTONIC_RANK_CORRELATION
+    return ring_order_module._rank_correlation(np.flatnonzero(populated), by_row[populated]) <= -MONOTONIC_RANK_CORRELATION
 
 
 def test_approximate_elevations_are_numpys_to_the_margin(kitti_sequence):
@@ -61,9 +62,9 @@ def test_approximate_elevations_are_numpys_to_the_margin(kitti_sequence):
         for stride in (1, 13):
             xyz = points[::stride, :3].astype(np.float64)
             expected = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
-            elevation, finite = rings_module._approximate_elevations_deg(points, stride)
+            elevation, finite = ring_order_module._approximate_elevations_deg(points, stride)
             assert finite
-            assert np.abs(elevation - expected).max() < rings_module.ELEVATION_MARGIN_DEG / 10
+            assert np.abs(elevation - expected).max() < ring_order_module.ELEVATION_MARGIN_DEG / 10
 
 
 def test_consistent_decides_as_numpys_medians_do(kitti_sequence):

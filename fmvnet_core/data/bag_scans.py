@@ -17,7 +17,8 @@ from ..config import SensorProfile, dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..errors import DataError
 from ..scan.readers import read_nuscenes_scan
-from ..scan.rings import checked_ring_indices, top_first_rows
+from ..scan.ring_order import top_first_rows
+from ..scan.rings import checked_ring_indices
 from ..scan.skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
 
 #: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.

@@ -4,7 +4,7 @@ An adapter knows a dataset's folder layout and file formats and nothing about tr
 training code (``fmvnet_core.training``), ``fmvnet stats``, ``fmvnet kitti2bag`` and the
 benchmarks all read scans through these adapters. Adapters that store rings give them as rows,
 top beam first, so every consumer projects the same image whatever the source's ring numbering:
-nuScenes numbers its rings bottom-first and goes through :func:`fmvnet_core.scan.rings.top_first_rows`;
+nuScenes numbers its rings bottom-first and goes through :func:`fmvnet_core.scan.ring_order.top_first_rows`;
 SemanticPOSS's tag layout and the simulator number them top-first already.
 """
 

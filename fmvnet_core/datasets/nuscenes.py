@@ -1,5 +1,5 @@
 """nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given, bottom beam first) with
-uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.scan.rings.top_first_rows`).
+uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.scan.ring_order.top_first_rows`).
 
 Two ways to open a nuScenes folder:
 
@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..config import dataset_config
 from ..errors import DataError
 from ..scan.readers import read_nuscenes_scan
-from ..scan.rings import top_first_rows
+from ..scan.ring_order import top_first_rows
 from . import Scan, parse_scan_range
 
 
@@ -40,9 +40,10 @@ def read_lidarseg_labels(path: str | Path, num_points: int) -> np.ndarray:
     return labels.astype(np.uint32)
 
 
-def _load_table(path: Path) -> list[dict]:
+def _load_table(path: Path) -> list[dict[str, Any]]:
     try:
-        return json.loads(path.read_text())
+        table: list[dict[str, Any]] = json.loads(path.read_text())  # JSON: untyped values
+        return table
     except FileNotFoundError as err:
         raise DataError(f"{path}: missing nuScenes table") from err
     except json.JSONDecodeError as err:

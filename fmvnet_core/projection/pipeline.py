@@ -20,7 +20,8 @@ from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from ..errors import DataError, odd_window_problem
-from ..scan.rings import RingOrder, ring_indices
+from ..scan.ring_order import RingOrder
+from ..scan.rings import ring_indices
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
