@@ -16,7 +16,7 @@ ValueError`` still catches bad values:
 * The rest, each where it is raised: ``fmvnet_core.config.ConfigError`` (``ValueError``: a
   configuration file), ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
   ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
-  ``fmvnet_core.inference.engine.ModelError`` (``RuntimeError``: a model file),
+  ``fmvnet_core.inference.metadata.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
   ``cdr.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
   ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``

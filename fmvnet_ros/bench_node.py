@@ -29,7 +29,7 @@ import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.data.bag_scans import kitti_clouds
-from fmvnet_core.inference.engine import PRECISION_CHOICES
+from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
 from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, live_node, record_diagnostics, wait_for_totals

@@ -21,7 +21,9 @@ from numpy.lib.recfunctions import repack_fields
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan import skew as skewing
 from fmvnet_core.config import ConfigError, SensorProfile, sensor_profile, sensor_profiles
-from fmvnet_core.inference.engine import InferenceEngine, ModelError, ModelMetadata, ProviderUnavailable
+from fmvnet_core.inference.engine import InferenceEngine
+from fmvnet_core.inference.metadata import ModelError, ModelMetadata
+from fmvnet_core.inference.providers import ProviderUnavailable
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared

@@ -23,7 +23,7 @@ import yaml
 
 from fmvnet_core.data import bags
 from fmvnet_core.config import config_dir
-from fmvnet_core.inference.engine import ModelError
+from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.support.progress import Progress
 from fmvnet_core.errors import DataError
 from fmvnet_core.support.timing import stats

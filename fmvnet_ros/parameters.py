@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fmvnet_core.inference.engine import PRECISION_CHOICES
+from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.scan.ring_order import RING_ORDERS
 from fmvnet_core.errors import FmvnetError
 from fmvnet_ros.scan_io import MISSING_RING_POLICIES

@@ -10,7 +10,8 @@ from bag_helpers import random_model
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.support.timing import cpu_description
 from fmvnet_core.benchmarks.inference import main as benchmark
-from fmvnet_core.inference.engine import precision_problem, provider, provider_problem
+from fmvnet_core.inference.precision import precision_problem
+from fmvnet_core.inference.providers import provider, provider_problem
 from ros_helpers import export_random_model
 
 

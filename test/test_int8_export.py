@@ -11,7 +11,8 @@ import torch
 from onnx import numpy_helper
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.inference.export import build_metadata, export_model, scan_tensors
+from fmvnet_core.inference.export import build_metadata, export_model
+from fmvnet_core.inference.verification import scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet
 from fmvnet_core.projection.pipeline import PipelineConfig
 

@@ -38,7 +38,7 @@ from ..data.bags import BagError
 from ..errors import DataError, UsageError
 from ..training.evaluate import evaluate_sequences
 from ..training.setting import parse_setting
-from ..inference.engine import PRECISION_CHOICES
+from ..inference.precision import PRECISION_CHOICES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -14,19 +14,13 @@ Checkpoint format (written by ``fmvnet train``, read here) -- a ``torch.save`` d
         ...                             # anything else (optimizer state, config) is ignored
     }
 
-The exported graph (see ``fmvnet_core.inference.engine``) takes ``range_image`` (B, 6, H, W) and returns
+The exported graph (see ``fmvnet_core.inference.metadata``) takes ``range_image`` (B, 6, H, W) and returns
 ``label`` (argmax, int32), ``confidence`` (max softmax) and ``logits``; the metadata holds
 everything the pipeline and the node need.
 
-Export checks itself before the file appears (it is written to a temporary name and renamed
-only on success): ``onnx.checker``, then ONNX Runtime against torch on real scans (or, for a
-sensor without recordings at hand, simulated scans of its profile: :func:`simulated_tensors`)
-preprocessed by ``fmvnet_core.projection.pipeline.Pipeline``, reporting max |dlogit| and argmax
-agreement. Thresholds (``THRESHOLDS``) -- fp32: max |dlogit| <= 1e-3 and agreement >= 99.9 %;
-fp16 (weights and activations in half precision, io fp32): max |dlogit| <= 5 % of the largest
-|logit| and agreement >= 99 %; int8 (static QDQ quantisation calibrated on real scans): agreement
->= 90 % only, its logit error is reported but not bounded -- int8 is an approximation and a
-trained model's own accuracy must be measured with ``fmvnet eval``.
+The export checks itself before the file appears (it is written to a temporary name and renamed
+only on success): ``onnx.checker``, then ONNX Runtime against torch (:mod:`fmvnet_core.inference.verification`,
+its thresholds per precision).
 """
 
 from __future__ import annotations
@@ -35,54 +29,28 @@ import logging
 import os
 import tempfile
 import warnings
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import onnx
-import onnxruntime as ort
 import torch
 from torch import nn
 
 from fmvnet_core import __version__
-from fmvnet_core.datasets import parse_inclusive_range
-from fmvnet_core.datasets.registry import open_folder
-from fmvnet_core.config import dataset_config, sensor_profile
-from fmvnet_core.errors import DataError, FmvnetError
-from fmvnet_core.inference.engine import (
-    INPUT_NAME,
-    METADATA_KEY,
-    MIN_RUNTIME_AGREEMENT,
-    OUTPUT_NAMES,
-    PROVIDERS,
-    ModelError,
-    ModelMetadata,
-    create_session,
-    label_agreement,
-    precision_problem,
-)
-from fmvnet_core.projection.range_image import INPUT_CHANNELS
+from fmvnet_core.config import dataset_config
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.models import FMVNet, create_model
-from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
+from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.projection.range_image import INPUT_CHANNELS
+
+from .metadata import INPUT_NAME, METADATA_KEY, OUTPUT_NAMES, ModelError, ModelMetadata
+from .verification import THRESHOLDS, Verification, torch_logits, verify, verify_runtime_precisions
 
 log = logging.getLogger(__name__)
 
 OPSET = 17
-
-
-@dataclass(frozen=True)
-class Threshold:
-    max_abs_dlogit: float | None  # absolute bound (fp32)
-    max_rel_dlogit: float | None  # bound relative to the largest |logit| (fp16)
-    min_agreement: float
-
-
-THRESHOLDS: dict[str, Threshold] = {
-    "fp32": Threshold(max_abs_dlogit=1e-3, max_rel_dlogit=None, min_agreement=0.999),
-    "fp16": Threshold(max_abs_dlogit=None, max_rel_dlogit=0.05, min_agreement=0.99),
-    "int8": Threshold(max_abs_dlogit=None, max_rel_dlogit=None, min_agreement=0.90),
-}
 
 
 class ExportError(FmvnetError, RuntimeError):
@@ -104,34 +72,7 @@ class InferenceGraph(nn.Module):
         return label.to(torch.int32), confidence, logits
 
 
-@dataclass(frozen=True)
-class Verification:
-    precision: str
-    scans: tuple[str, ...]
-    max_abs_dlogit: float
-    max_abs_logit: float
-    argmax_agreement: float
-    passed: bool
-    # Reduced runtime precisions (``precision: auto`` of the engine) on the providers found here:
-    # {"provider", "precision", "argmax_agreement" (over valid pixels, vs torch fp32), "passed"}.
-    runtime: tuple[dict[str, Any], ...] = ()
-
-    def summary(self) -> str:
-        lines = [
-            f"{self.precision}: {len(self.scans)} scans ({', '.join(self.scans)}), max |dlogit| "
-            f"{self.max_abs_dlogit:.3g} (largest |logit| {self.max_abs_logit:.3g}), argmax agreement "
-            f"{100 * self.argmax_agreement:.3f} % -> {'pass' if self.passed else 'FAIL'}"
-        ]
-        lines += [
-            f"runtime {r['precision']} on {r['provider']}: labels agree with fp32 on "
-            f"{100 * r['argmax_agreement']:.3f} % of valid pixels -> "
-            f"{'usable by precision: auto' if r['passed'] else 'not used by precision: auto'}"
-            for r in self.runtime
-        ]
-        return "\n".join(lines)
-
-
-def load_checkpoint(path: str | os.PathLike) -> tuple[FMVNet, dict[str, Any]]:
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[FMVNet, dict[str, Any]]:
     """The model (eval mode, no aux heads) and the other fields of a training checkpoint."""
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
@@ -190,101 +131,6 @@ def build_metadata(
     )
 
 
-def scan_tensors(
-    folder: str | os.PathLike, pipeline: PipelineConfig, scans: str | None = None, dataset: str = "semantickitti"
-) -> tuple[list[str], list[np.ndarray]]:
-    """Network inputs (6, H, W) of real scans: a sequence folder (a nuScenes root for "nuscenes")."""
-    sequence = open_folder(dataset, Path(folder), scans)
-    runner = Pipeline(pipeline)
-    ids, tensors = [], []
-    for i in range(len(sequence)):
-        scan = sequence[i]
-        ids.append(scan.scan_id)
-        tensors.append(runner.preprocess(scan.points, scan.ring_index).tensor)
-    return ids, tensors
-
-
-#: Seed of the simulated street that export verifies on when it is given no scans.
-VERIFY_SEED = 1
-
-
-def simulated_tensors(
-    sensor: str, pipeline: PipelineConfig, scans: str = "0-2", dataset: str = "semantickitti"
-) -> tuple[list[str], list[np.ndarray]]:
-    """Network inputs (6, H, W) of sweeps ``scans`` (``"A-B"``) of one simulated street seen by
-    sensor profile ``sensor``, for verifying a model of that sensor without its recordings.
-    The simulator's remissions (0..1, SemanticKITTI's) are scaled to ``dataset``'s intensity
-    range, so the images are those a model of that dataset is fed."""
-    from ..simulation.simulator import SensorModel, simulate_sequence
-
-    first, last = parse_inclusive_range(scans, "--verify-range")
-    if not 0 <= first <= last:
-        raise DataError(f"--verify-range {scans!r}: expected 0 <= A <= B")
-    model = SensorModel.from_profile(sensor_profile(sensor))
-    sweeps = simulate_sequence(last + 1, VERIFY_SEED, sensor=model)[first:]
-    scale = np.float32(dataset_config(dataset).intensity_range[1])
-    runner = Pipeline(pipeline)
-    ids, tensors = [], []
-    for number, sweep in enumerate(sweeps, first):
-        points = sweep.deskewed_points * np.array([1, 1, 1, scale], dtype=np.float32)
-        ids.append(f"simulated {sensor} {number}")
-        tensors.append(runner.preprocess(points, sweep.ring_index).tensor)
-    return ids, tensors
-
-
-def _torch_logits(model: FMVNet, tensors: list[np.ndarray]) -> list[np.ndarray]:
-    with torch.inference_mode():
-        return [model(torch.from_numpy(t)[None]).numpy()[0] for t in tensors]
-
-
-def verify(
-    onnx_bytes: bytes, reference: list[np.ndarray], tensors: list[np.ndarray], scan_ids: list[str], precision: str
-) -> Verification:
-    """ONNX Runtime (CPU) vs torch logits on the given inputs, judged by ``THRESHOLDS[precision]``."""
-    session = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
-    max_d = max_logit = 0.0
-    agree = total = 0
-    for tensor, ref in zip(tensors, reference):
-        label, _, logits = session.run(["label", "confidence", "logits"], {INPUT_NAME: tensor[None]})
-        max_d = max(max_d, float(np.abs(logits[0] - ref).max()))
-        max_logit = max(max_logit, float(np.abs(ref).max()))
-        agree += int((label[0] == ref.argmax(axis=0)).sum())
-        total += label[0].size
-    agreement = agree / total
-    limit = THRESHOLDS[precision]
-    passed = agreement >= limit.min_agreement
-    if limit.max_abs_dlogit is not None:
-        passed &= max_d <= limit.max_abs_dlogit
-    if limit.max_rel_dlogit is not None:
-        passed &= max_d <= limit.max_rel_dlogit * max_logit
-    return Verification(precision, tuple(scan_ids), max_d, max_logit, agreement, bool(passed))
-
-
-def verify_runtime_precisions(
-    onnx_bytes: bytes, reference: list[np.ndarray], tensors: list[np.ndarray]
-) -> tuple[dict[str, Any], ...]:
-    """Label agreement with torch fp32, over the valid pixels of the given real scans, of every
-    reduced precision ``precision: auto`` could pick on each provider available here."""
-    fp32_labels = [ref.argmax(axis=0) for ref in reference]
-    results = []
-    for spec in PROVIDERS:
-        for precision in spec.precisions[: spec.precisions.index("fp32")]:
-            problem = precision_problem(spec, precision)
-            if problem is None:
-                try:
-                    session = create_session(onnx_bytes, spec, precision)
-                    labels = [session.run(["label"], {INPUT_NAME: t[None]})[0][0] for t in tensors]
-                except Exception as err:  # not installed here, or onnxruntime's own errors
-                    problem = str(err)
-            if problem is not None:
-                log.info("runtime %s on %s not verified: %s", precision, spec.name, problem)
-                continue
-            agreement = label_agreement(labels, fp32_labels, tensors)
-            results.append({"provider": spec.name, "precision": precision, "argmax_agreement": agreement,
-                            "passed": agreement >= MIN_RUNTIME_AGREEMENT})
-    return tuple(results)
-
-
 class _CalibrationReader:
     """onnxruntime ``CalibrationDataReader`` over network inputs of real scans."""
 
@@ -327,7 +173,8 @@ def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | No
 
         half = OnnxModel(convert_float_to_float16(onnx.load(str(fp32_path)), keep_io_types=True))
         half.topological_sort()  # the converter appends its io casts after their consumers
-        return half.model
+        converted: onnx.ModelProto = half.model
+        return converted
     if precision == "int8":
         from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
         from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -361,7 +208,7 @@ def _convert(fp32_path: Path, precision: str, calibration: list[np.ndarray] | No
 def export_model(
     model: FMVNet,
     metadata: ModelMetadata,
-    out_path: str | os.PathLike,
+    out_path: str | os.PathLike[str],
     verify_tensors: list[np.ndarray],
     verify_ids: list[str],
     calibration: list[np.ndarray] | None = None,
@@ -382,7 +229,7 @@ def export_model(
         _to_onnx(model, height, width, metadata.dynamic_shape, fp32_path)
         graph = _convert(fp32_path, metadata.precision, calibration, workdir)
         onnx.checker.check_model(graph, full_check=True)
-        reference = _torch_logits(model, verify_tensors)
+        reference = torch_logits(model, verify_tensors)
         graph_bytes = graph.SerializeToString()
         result = verify(graph_bytes, reference, verify_tensors, verify_ids, metadata.precision)
         if not result.passed:

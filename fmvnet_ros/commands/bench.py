@@ -40,7 +40,8 @@ from fmvnet_core.data.bags import (
 from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
-from fmvnet_core.inference.engine import PRECISION_CHOICES, ModelError
+from fmvnet_core.inference.metadata import ModelError
+from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.support.plots import latency_histogram, stage_breakdown
 from fmvnet_core.errors import DataError
