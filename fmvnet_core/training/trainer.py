@@ -205,7 +205,8 @@ class Trainer:
         return path
 
     def _load(self, path: Path, state: dict[str, Any]) -> np.ndarray:
-        """Continue the run of ``state`` (:meth:`_resume_state`); returns its class weights."""
+        """Continue the run of ``state`` (:func:`~fmvnet_core.training.checkpoints.resumed_checkpoint`);
+        returns its class weights."""
         pipeline, stored = self.pipeline_config.to_dict(), state["pipeline"]
         differ = [f"{key} {stored.get(key)!r} vs {pipeline.get(key)!r}" for key in {**stored, **pipeline}
                   if stored.get(key) != pipeline.get(key)]
