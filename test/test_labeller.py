@@ -24,7 +24,7 @@ from ros_helpers import export_random_model
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
 SCRIPT = """
 import json, logging, sys
-from fmvnet_core.scan import pointcloud as pc, rings
+from fmvnet_core.scan import pointcloud as pc, ring_order, rings
 from fmvnet_core.projection import postprocess, projection, range_image
 from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.data.bag_scans import kitti_scans
@@ -36,7 +36,7 @@ from fmvnet_ros.labeller import ScanLabeller
 
 model, sequence_dir = sys.argv[1:]
 kernels = {
-    "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "elevations": rings._approximate_elevations_deg, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
+    "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "elevations": ring_order._approximate_elevations_deg, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
     "knni": range_image._knni, "nla": postprocess._nla_lanes, "take": postprocess._take,
     "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
 }
