@@ -138,7 +138,7 @@ def test_scan_range_errors_name_the_option(tmp_path, nuscenes_scan):
 def test_simulated_scans_are_deterministic_labelled_and_skewed(tmp_path):
     from fmvnet_core.config import dataset_config
     from fmvnet_core.datasets.simulated import SimulatedSequence
-    from fmvnet_core.simulation.simulator import MATERIALS
+    from fmvnet_core.simulation.street import MATERIALS
 
     seq = SimulatedSequence([1000, 1001], scans_per_seed=1)
     assert seq.dataset == "semantickitti" and seq.scan_ids == ["s1000_0", "s1001_0"] and seq.source_files(0) == []
@@ -178,7 +178,7 @@ def test_simulated_training_entries_avoid_the_demo_seed():
     import yaml
 
     from fmvnet_core.datasets.simulated import DEMO_SEED, SimulatedSequence, parse_seed_range
-    from fmvnet_core.training.trainer import open_sequences
+    from fmvnet_core.training.sequences import open_sequences
 
     with pytest.raises(DataError, match="demo"):
         SimulatedSequence([DEMO_SEED, 1000])

@@ -1,5 +1,5 @@
 """nuScenes lidarseg: ``samples/LIDAR_TOP/*.pcd.bin`` sweeps (ring given, bottom beam first) with
-uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.scan.rings.top_first_rows`).
+uint8 labels; scans give the rings as rows, top beam first (:func:`fmvnet_core.scan.ring_order.top_first_rows`).
 
 Two ways to open a nuScenes folder:
 
@@ -24,7 +24,7 @@ import numpy as np
 from ..config import dataset_config
 from ..errors import DataError
 from ..scan.readers import read_nuscenes_scan
-from ..scan.rings import top_first_rows
+from ..scan.ring_order import top_first_rows
 from . import Scan, parse_scan_range
 
 
@@ -42,7 +42,8 @@ def read_lidarseg_labels(path: str | Path, num_points: int) -> np.ndarray:
 
 def _load_table(path: Path) -> list[dict[str, Any]]:
     try:
-        return json.loads(path.read_text())
+        table: list[dict[str, Any]] = json.loads(path.read_text())  # JSON: untyped values
+        return table
     except FileNotFoundError as err:
         raise DataError(f"{path}: missing nuScenes table") from err
     except json.JSONDecodeError as err:

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-from pathlib import Path
 from functools import lru_cache
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,11 +57,11 @@ def check_seeds(seeds: list[int], forbidden: tuple[int, ...] = (DEMO_SEED,), opt
 
 @lru_cache(maxsize=1)
 def simulator_version() -> str:
-    """Hash of the simulator's source and of its default sensor model: a cached image of a
-    simulated scan is valid only while both are unchanged."""
-    from ..simulation import simulator
+    """Hash of the simulator's source (the sensor, the street and its solids) and of its default
+    sensor model: a cached image of a simulated scan is valid only while both are unchanged."""
+    from ..simulation import simulator, solids, street
 
-    text = inspect.getsource(simulator) + repr(simulator.SensorModel())
+    text = "".join(inspect.getsource(module) for module in (simulator, street, solids)) + repr(simulator.SensorModel())
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -145,7 +146,7 @@ class SimulatedSequence:
         """None: the scans are computed (see :meth:`cache_identity`)."""
         return []
 
-    def cache_identity(self, index: int) -> dict[str, object]:
+    def cache_identity(self, index: int) -> dict[str, Any]:
         """What scan ``index`` is made from, for cache keys in place of file stats."""
         seed, i = self._locate(index)
         return {

@@ -7,7 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
-from fmvnet_core.inference.engine import PRECISION_CHOICES
+from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_ros.benchmarks.offline_stages import StageBench, format_report, run_bench
 
 
