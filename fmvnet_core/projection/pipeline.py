@@ -21,6 +21,7 @@ from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from ..errors import DataError, odd_window_problem
 from ..scan.rings import RingOrder, ring_indices
+from ..support.timing import POSTPROCESS_STAGE, PREPROCESS_STAGES, stage_ms
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
@@ -172,9 +173,10 @@ class Pipeline:
         ``ring_order`` maps the given ``ring_index`` (a sensor's own numbering) to rows, top
         beam in row 0 (:func:`fmvnet_core.scan.rings.learn_ring_order`); without it the ring values
         are the rows, as RIG's and the dataset adapters' are.
-        ``timings_ms`` gets ``rings`` (RIG or ``ring_order``; 0 when the scan has its rows), ``project`` (LUT, and
-        the label image if labels are given), ``knni`` (Alg. 2 on the LUT) and ``tensor`` (the
-        network input and range image, gathered from the points).
+        ``timings_ms`` gets :data:`~fmvnet_core.support.timing.PREPROCESS_STAGES`: ``rings`` (RIG or
+        ``ring_order``; 0 when the scan has its rows), ``project`` (LUT, and the label image if labels
+        are given), ``knni`` (Alg. 2 on the LUT) and ``tensor`` (the network input and range image,
+        gathered from the points).
         """
         config = self.config
         start = rings_done = time.perf_counter()
@@ -195,12 +197,7 @@ class Pipeline:
         tensor, range_image = network_input(points, projection, config.normalization, fill)
         done = time.perf_counter()
         filled = fill.filled if fill is not None else np.zeros((config.height, config.width), dtype=bool)
-        timings = {
-            "rings": (rings_done - start) * 1e3,
-            "project": (projected - rings_done) * 1e3,
-            "knni": (knni_done - projected) * 1e3,
-            "tensor": (done - knni_done) * 1e3,
-        }
+        timings = stage_ms(PREPROCESS_STAGES, (start, rings_done, projected, knni_done, done))
         return Prepared(projection, tensor, range_image, filled, label_image, timings)
 
     def postprocess(
@@ -242,5 +239,5 @@ class Pipeline:
         confidence = None
         if confidence_image is not None:
             confidence = read_pixels(confidence_image, pixels, np.float32)
-        prepared.timings_ms["postprocess"] = (time.perf_counter() - start) * 1e3
+        prepared.timings_ms[POSTPROCESS_STAGE] = (time.perf_counter() - start) * 1e3
         return labels, confidence

@@ -4,16 +4,55 @@ from __future__ import annotations
 
 import os
 import platform
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-#: What the labeller times per scan: convert (message -> points), project (rings, SU++ or SP look-up
-#: table, tensor), knni, inference, nla.
+#: What ``Pipeline.preprocess`` times (``Prepared.timings_ms``), in order: rings (RIG, or the
+#: sensor's ring order), project (the SU++ or SP look-up table, and the label image of training
+#: scans), knni (Alg. 2), tensor (the network input and range image, gathered from the points).
+PREPROCESS_STAGES = ("rings", "project", "knni", "tensor")
+#: What ``Pipeline.postprocess`` adds to ``Prepared.timings_ms`` (NLA, or KNN voting, Sec. III-D).
+POSTPROCESS_STAGE = "postprocess"
+#: What the labeller times per scan: convert (message -> points), project (the pipeline's rings,
+#: project and tensor), knni, inference, nla.
 LABELLER_STAGES = ("convert", "project", "knni", "inference", "nla")
 #: The node's stages, each published as ``~/debug/processing_time/<stage>_ms``: the labeller's,
 #: then publish and the total.
 SCAN_STAGES = (*LABELLER_STAGES, "publish", "total")
+
+
+def stage_ms(stages: Sequence[str], instants: Sequence[float]) -> dict[str, float]:
+    """{stage: ms} between consecutive ``time.perf_counter`` ``instants``, one more than ``stages``."""
+    return {stage: (end - begin) * 1e3 for stage, begin, end in zip(stages, instants[:-1], instants[1:], strict=True)}
+
+
+def labeller_timings(convert_ms: float, preprocess_ms: Mapping[str, float], inference_ms: float,
+                     nla_ms: float) -> dict[str, float]:
+    """{stage: ms} of :data:`LABELLER_STAGES` for one scan; ``preprocess_ms`` is
+    ``Pipeline.preprocess``'s (:data:`PREPROCESS_STAGES`)."""
+    return {
+        "convert": convert_ms,
+        "project": sum(preprocess_ms[s] for s in ("rings", "project", "tensor")),
+        "knni": preprocess_ms["knni"],
+        "inference": inference_ms,
+        "nla": nla_ms,
+    }
+
+
+def scan_timings(labeller_ms: Mapping[str, float], start: float, labelled: float, done: float,
+                 parsed: float | None = None) -> dict[str, float]:
+    """{stage: ms} of :data:`SCAN_STAGES` for one scan: the labeller's (:func:`labeller_timings`),
+    publish from ``labelled`` to ``done`` and the total from ``start``; ``convert`` also covers
+    the parsing of the serialized message, from ``start`` to ``parsed``, where the caller parsed
+    it (``time.perf_counter`` instants)."""
+    timings = dict(labeller_ms)
+    if parsed is not None:
+        timings["convert"] += (parsed - start) * 1e3
+    timings["publish"] = (done - labelled) * 1e3
+    timings["total"] = (done - start) * 1e3
+    return timings
 
 
 def cpu_name() -> str:
