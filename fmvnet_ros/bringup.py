@@ -41,19 +41,21 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import Image, PointCloud2
-from std_msgs.msg import Float64, Header
+from rclpy.utilities import try_shutdown
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
 
 from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
 from fmvnet_core.scan.stamps import stamp_ns
-from fmvnet_core.support.timing import SCAN_STAGES
-from fmvnet_ros import health
+from fmvnet_core.support.timing import scan_timings
+from fmvnet_ros import health, topics
 from fmvnet_ros.labeller import ScanLabeller, StartupError
-from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud
+from fmvnet_ros.messages import RawCloud, parse_cloud
+from fmvnet_ros.node_outputs import NodeOutputs, output_filter
 from fmvnet_ros.parameters import (NODE_NAME, PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError,
                                    QosSettings, check_value, class_ids, descriptor_text, is_live)
-from fmvnet_ros.scan_io import ScanRejected, filtered_mask, write_filtered, write_labelled
+from fmvnet_ros.scan_io import ScanRejected
 
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 #: How long :meth:`Segmentation.pause` waits for the scan in hand to be published.
@@ -90,14 +92,14 @@ class NodeParameters:
     A value rclpy refuses to declare (a wrong type, outside the descriptor's range) is declared
     with its default instead and kept as the error :meth:`settings` raises, so that the plain
     node stops at start-up and a managed one fails ``configure``, naming the parameter either
-    way. ``check(settings)`` may refuse a change of a live parameter (``ParameterValueError``,
-    e.g. a class the loaded model lacks); ``apply(settings)`` takes an accepted one.
+    way. A change of a live parameter is checked against the node's ``current()`` bring-up
+    (:meth:`Segmentation.check`: a class the loaded model lacks is refused) and taken by it
+    (:meth:`Segmentation.retune`); while there is none (None), only validated.
     """
 
-    def __init__(self, node: Node, check: Callable[[NodeSettings], None],
-                 apply: Callable[[NodeSettings], None]) -> None:
+    def __init__(self, node: Node, current: Callable[[], Segmentation | None]) -> None:
         self._node = node
-        self._check, self._apply = check, apply
+        self._current = current
         self.errors: dict[str, str] = {}
         for spec in PARAMETERS:
             try:
@@ -144,7 +146,10 @@ class NodeParameters:
         values = self.values(overrides=False)
         values.update(changed)
         try:
-            self._check(NodeSettings.from_values(values, self._node.get_logger().warning))
+            settings = NodeSettings.from_values(values, self._node.get_logger().warning)
+            segmentation = self._current()
+            if segmentation is not None:
+                segmentation.check(settings)
         except ParameterValueError as err:
             self._node.get_logger().warning(f"refused: {err}; the old value stays")
             return SetParametersResult(successful=False, reason=str(err))
@@ -156,7 +161,10 @@ class NodeParameters:
             return
         for parameter in changed:
             self.errors.pop(parameter.name, None)
-        self._apply(NodeSettings.from_values(self.values(overrides=False), self._node.get_logger().warning))
+        settings = NodeSettings.from_values(self.values(overrides=False), self._node.get_logger().warning)
+        segmentation = self._current()
+        if segmentation is not None:
+            segmentation.retune(settings)
         self._node.get_logger().info(
             "parameter(s) set: " + ", ".join(f"{p.name} = {_shown(p.value)}" for p in changed) + " (from the next scan)")
 
@@ -176,41 +184,18 @@ class Segmentation:
 
     def __init__(self, node: Node, settings: NodeSettings, managed: bool = False) -> None:
         log = node.get_logger()
-        self._node, self._managed = node, managed
+        self._node = node
         self.settings = settings
         self.labeller = ScanLabeller(settings, log)
-        self._filter = self._filter_of(settings)  # raises StartupError for classes the model lacks
+        filtering = output_filter(settings, self.labeller.class_names)  # StartupError: a class the model lacks
         log.info(f"warmed up in {self.labeller.warm_up():.2f} s (compiled loops, first inference)")
-
-        out_qos = qos(settings.output_qos)
-        self._labels_pub = self._publisher(PointCloud2, "~/output/labels", out_qos)
-        self._filtered_pub = self._publisher(PointCloud2, "~/output/filtered", out_qos)
-        self._range_pub = self._publisher(Image, "~/debug/range_image", out_qos)
-        self._label_image_pub = self._publisher(Image, "~/debug/label_image", out_qos)
-        self._outputs = (self._labels_pub, self._filtered_pub, self._range_pub, self._label_image_pub)
-        self._timing_pubs = {}
-        if settings.publish_timings:
-            self._timing_pubs = {
-                stage: self._publisher(Float64, f"~/debug/processing_time/{stage}_ms", 10) for stage in SCAN_STAGES
-            }
-            self._timing_pubs["latency"] = self._publisher(Float64, "~/debug/pipeline_latency_ms", 10)
+        self._outputs = NodeOutputs(node, settings, self.labeller, filtering, qos(settings.output_qos), managed)
         self.health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio,
                                            self.labeller.sensor.scan_period_s)
         self._log_jump = health.JumpLog(log.warning)
         self._logged_kinds: set[str] = set()
-        self._renamed_logged = False
-
         self._twist: tuple[np.ndarray, np.ndarray] | None = None
-        self._odometry = None
-        skew = settings.skew
-        if skew.odometry_topic:
-            self._odometry = node.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
-            log.info(
-                f"skewing deskewed input back with the twist of {skew.odometry_topic} "
-                f"(per-point time: field '{skew.time_field}' x {skew.time_scale:g} s, "
-                f"else azimuth over a {self.labeller.sensor.scan_period_s:g} s sweep)"
-            )
-
+        self._odometry = self._subscribe_odometry(settings)
         self._lock = threading.Condition()
         self._pending: bytes | None = None
         self._busy = False  # the worker has a scan in hand
@@ -219,19 +204,17 @@ class Segmentation:
         self._worker = threading.Thread(target=self._work, name="fmvnet_worker", daemon=True)
         self._worker.start()
 
-    def _publisher(self, msg_type: Any, topic: str, qos_profile: QoSProfile | int) -> Any:
-        if self._managed:
-            return self._node.create_lifecycle_publisher(msg_type, topic, qos_profile)  # type: ignore[attr-defined]
-        return self._node.create_publisher(msg_type, topic, qos_profile)
-
-    def _filter_of(self, settings: NodeSettings) -> tuple[np.ndarray, np.ndarray | None]:
-        """(class ids removed from ~/output/filtered, crop box or None) of ``settings``."""
-        try:
-            ids = class_ids(settings.filtered.classes, self.labeller.class_names)
-        except ParameterValueError as err:
-            raise StartupError(str(err)) from err
-        box = settings.filtered.crop_box
-        return ids, None if box is None else np.asarray(box, dtype=np.float32)
+    def _subscribe_odometry(self, settings: NodeSettings) -> Any:
+        """The subscription to ``skew.odometry_topic``, None when skewing is off."""
+        skew = settings.skew
+        if not skew.odometry_topic:
+            return None
+        self._node.get_logger().info(
+            f"skewing deskewed input back with the twist of {skew.odometry_topic} "
+            f"(per-point time: field '{skew.time_field}' x {skew.time_scale:g} s, "
+            f"else azimuth over a {self.labeller.sensor.scan_period_s:g} s sweep)"
+        )
+        return self._node.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
 
     # --- life cycle -----------------------------------------------------------------------------
 
@@ -241,14 +224,14 @@ class Segmentation:
             return
         settings = self.settings
         self._subscription = self._node.create_subscription(
-            PointCloud2, "~/input/points", self._on_cloud, qos(settings.input_qos), raw=True,
+            PointCloud2, topics.INPUT, self._on_cloud, qos(settings.input_qos), raw=True,
             # Scans DDS dropped before the callback (e.g. a best-effort cloud lost in fragments):
             # counted as lost in transit, beside the stamp gaps the health monitor sees.
             event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
         )
         self._node.get_logger().info(
             f"listening on {self._subscription.topic_name} (QoS {settings.input_qos.reliability}, "
-            f"depth {settings.input_qos.depth}); publishing {self._labels_pub.topic_name} "
+            f"depth {settings.input_qos.depth}); publishing {self._outputs.labels.topic_name} "
             f"(QoS {settings.output_qos.reliability})"
         )
 
@@ -277,11 +260,7 @@ class Segmentation:
         if self._odometry is not None:
             self._node.destroy_subscription(self._odometry)
             self._odometry = None
-        for publisher in (*self._outputs, *self._timing_pubs.values()):
-            if self._managed:
-                self._node.destroy_lifecycle_publisher(publisher)  # type: ignore[attr-defined]
-            else:
-                self._node.destroy_publisher(publisher)
+        self._outputs.close()
 
     @property
     def listening(self) -> bool:
@@ -296,7 +275,7 @@ class Segmentation:
 
     def retune(self, settings: NodeSettings) -> None:
         """Take the live parameters of ``settings`` from the next scan (and report) on."""
-        self._filter = self._filter_of(settings)
+        self._outputs.filtering = output_filter(settings, self.labeller.class_names)
         self.labeller.retune(settings)
         self.health.set_thresholds(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio)
         self.settings = settings
@@ -324,7 +303,7 @@ class Segmentation:
             jump = self.health.received(None)
         if jump is not None:
             self._log_jump(jump)
-        if not any(pub.get_subscription_count() for pub in self._outputs):
+        if not self._outputs.subscribed:
             self.health.idle()
             return
         with self._lock:
@@ -369,58 +348,14 @@ class Segmentation:
                 f"-- later scans with this problem are only counted in /diagnostics"
             )
 
-    # --- processing ---------------------------------------------------------------------------
-
     def _process(self, cloud: RawCloud, start: float, parsed: float) -> None:
         result = self.labeller.label(cloud.buffer, self._twist)
-        assigned = time.perf_counter()
-        self._publish(cloud, result.scan, result.labels, result.confidence, result.prepared.range_image,
-                      result.label_image)
-        done = time.perf_counter()
-        # "convert" also covers parsing the serialized message, which happens before label().
-        timings = dict(result.timings_ms)
-        timings["convert"] += (parsed - start) * 1e3
-        timings["publish"] = (done - assigned) * 1e3
-        timings["total"] = (done - start) * 1e3
+        labelled = time.perf_counter()
+        self._outputs.publish(cloud, result)
+        timings = scan_timings(result.timings_ms, start, labelled, time.perf_counter(), parsed)
         latency_ms = (self._node.get_clock().now().nanoseconds - stamp_ns(cloud.header)) * 1e-6
         self.health.processed(timings["total"], latency_ms)
-        if self._timing_pubs:
-            for stage, value in timings.items():
-                self._timing_pubs[stage].publish(Float64(data=float(value)))
-            self._timing_pubs["latency"].publish(Float64(data=float(latency_ms)))
-
-    def _publish(self, cloud, scan, labels, confidence, range_image, label_image) -> None:
-        if self._labels_pub.get_subscription_count():
-            layout, buffer = write_labelled(scan, labels, confidence, self.labeller.packed_colors)
-            if layout.renamed and not self._renamed_logged:
-                self._renamed_logged = True
-                self._node.get_logger().info(
-                    f"input field(s) {', '.join(layout.renamed)} kept in ~/output/labels as "
-                    + ", ".join(f"input_{name}" for name in layout.renamed)
-                )
-            self._labels_pub.publish(
-                cloud_message(cloud.header, layout.fields, layout.point_step, buffer, cloud.buffer.width,
-                              cloud.buffer.height, cloud.buffer.is_dense)
-            )
-        if self._filtered_pub.get_subscription_count():
-            removed, box = self._filter  # one scan, one filter: a live change lands between scans
-            keep = filtered_mask(scan, labels, removed, box)
-            count, buffer = write_filtered(scan, keep)
-            self._filtered_pub.publish(cloud_message(cloud.header, scan.fields, scan.point_step, buffer, count))
-        if self._range_pub.get_subscription_count():
-            self._range_pub.publish(_image(cloud, range_image, "32FC1"))
-        if self._label_image_pub.get_subscription_count():
-            self._label_image_pub.publish(_image(cloud, self.labeller.colors[label_image], "rgb8"))
-
-
-def _image(cloud, values: np.ndarray, encoding: str) -> Image:
-    values = np.ascontiguousarray(values)
-    image = Image(check_fields=True, header=cloud.header, height=values.shape[0], width=values.shape[1],
-                  encoding=encoding, is_bigendian=0, step=values.strides[0])
-    data = array.array("B")
-    data.frombytes(memoryview(values).cast("B"))  # type: ignore[arg-type]  # ndarray is a buffer  # one copy; a checked message keeps the array
-    image.data = data
-    return image
+        self._outputs.publish_timings(timings, latency_ms)
 
 
 # --- /diagnostics ---------------------------------------------------------------------------------
@@ -457,6 +392,13 @@ def diagnostic_status(node: Node, segmentation: Segmentation | None, state: str 
     diagnostics = DiagnosticArray(status=[status])
     diagnostics.header.stamp = node.get_clock().now().to_msg()
     return diagnostics
+
+
+def publish_diagnostics(node: Node, period_s: float, status: Callable[[], DiagnosticArray]) -> None:
+    """Publish ``status()`` on ``/diagnostics`` every ``period_s`` seconds, from a plain publisher
+    (a managed node reports in every state, unconfigured included)."""
+    publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+    node.create_timer(period_s, lambda: publisher.publish(status()))
 
 
 # --- the executables ------------------------------------------------------------------------------
@@ -505,5 +447,5 @@ def run(make_node: Callable[[], Node], executable: str, args: list[str] | None =
         if node is not None:
             node.close()
             node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     return 0

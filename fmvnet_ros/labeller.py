@@ -25,6 +25,7 @@ from fmvnet_core.inference.engine import InferenceEngine, ModelError, ModelMetad
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.scan.rings import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_core.support.timing import labeller_timings
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
 from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled
 
@@ -162,8 +163,10 @@ def input_settings(settings: NodeSettings, sensor: SensorProfile, read_rings: bo
 
 @dataclass(frozen=True)
 class LabelledScan:
-    """One scan after the model: the accepted input, per-point and per-pixel predictions."""
+    """One scan after the model: the cloud as it came, the accepted input, per-point and per-pixel
+    predictions."""
 
+    cloud: pc.CloudBuffer
     scan: InputScan
     prepared: Prepared
     label_image: np.ndarray  # (H, W) uint16
@@ -245,14 +248,13 @@ class ScanLabeller:
                 f"1]) for {int(broken.sum())} of {confidence.size} points; labels not published (input beyond "
                 f"what {self.model_path.name} can represent, or a broken model file)",
             )
-        timings = {
-            "convert": convert_ms,
-            "project": sum(prepared.timings_ms[s] for s in ("rings", "project", "tensor")),
-            "knni": prepared.timings_ms["knni"],
-            "inference": (inferred - inferred_start) * 1e3,
-            "nla": (assigned - inferred) * 1e3,
-        }
-        return LabelledScan(scan, prepared, label_image, labels, confidence, timings)
+        timings = labeller_timings(convert_ms, prepared.timings_ms, (inferred - inferred_start) * 1e3,
+                                   (assigned - inferred) * 1e3)
+        return LabelledScan(cloud, scan, prepared, label_image, labels, confidence, timings)
+
+    def labelled_cloud(self, result: LabelledScan) -> pc.CloudBuffer:
+        """The labelled output of ``result`` (:func:`scan_io.write_labelled`), in this model's colours."""
+        return write_labelled(result.cloud, result.scan, result.labels, result.confidence, self.packed_colors)
 
     def _prepare(
         self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None
@@ -299,7 +301,7 @@ class ScanLabeller:
         self._warming = True  # the synthetic scan's ring order is not the sensor's: neither logged nor kept
         try:
             result = self.label(pc.CloudBuffer.of_array(cloud), twist)
-            write_labelled(result.scan, result.labels, result.confidence, self.packed_colors)
+            self.labelled_cloud(result)
             if self._ring_order is not None and result.scan.ring_index is not None:
                 self._ring_order.consistent(result.scan.points, result.scan.ring_index)  # as on every later scan
             if settings.missing_ring != "reject":

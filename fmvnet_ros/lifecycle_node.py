@@ -29,14 +29,14 @@ import sys
 import traceback
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State
+from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from fmvnet_ros.bringup import NodeParameters, Segmentation, diagnostic_status, run
+from fmvnet_ros.bringup import NodeParameters, Segmentation, diagnostic_status, publish_diagnostics, run
 from fmvnet_ros.labeller import StartupError
-from fmvnet_ros.parameters import NODE_NAME, NodeSettings
+from fmvnet_ros.parameters import NODE_NAME
 
 EXECUTABLE = "fmvnet_lifecycle_node"
 
@@ -47,14 +47,15 @@ class FmvnetLifecycleNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        # rclpy leaves Node.get_logger unannotated; the logger it returns is typed.
+        self._log: RcutilsLogger = self.get_logger()  # type: ignore[no-untyped-call]
         self._guard_change_state()
         self._segmentation: Segmentation | None = None
         self._problem: str | None = None  # why the last configure failed
-        self._params = NodeParameters(self, self._check, self._apply)
-        # A plain publisher: /diagnostics reports in every state, unconfigured included.
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_timer(self._params.diagnostics_period_s(), self._publish_diagnostics)
-        self.get_logger().info(f"{EXECUTABLE}: unconfigured; configure loads the model, activate subscribes")
+        self._params = NodeParameters(self, lambda: self._segmentation)
+        publish_diagnostics(self, self._params.diagnostics_period_s(),
+                            lambda: diagnostic_status(self, self._segmentation, self.state, self._problem))
+        self._log.info(f"{EXECUTABLE}: unconfigured; configure loads the model, activate subscribes")
 
     def _guard_change_state(self) -> None:
         """rclpy's change_state service raises (and so ends the process's spin) for a transition
@@ -67,7 +68,7 @@ class FmvnetLifecycleNode(LifecycleNode):
                 return change_state(request, response)
             except RCLError as err:
                 transition = request.transition.label or request.transition.id
-                self.get_logger().warning(f"transition {transition} refused in state {self.state}: {err}")
+                self._log.warning(f"transition {transition} refused in state {self.state}: {err}")
                 response.success = False
                 return response
 
@@ -89,12 +90,12 @@ class FmvnetLifecycleNode(LifecycleNode):
         except Exception:  # rclpy would turn it into an error transition and log nothing
             return self._failed(traceback.format_exc())
         self._problem = None
-        self.get_logger().info("configured: model loaded and warmed up; activate to take scans")
+        self._log.info("configured: model loaded and warmed up; activate to take scans")
         return super().on_configure(state)
 
     def _failed(self, reason: str) -> TransitionCallbackReturn:
         self._problem = f"configure failed: {reason}"
-        self.get_logger().error(f"{self._problem}; still unconfigured")
+        self._log.error(f"{self._problem}; still unconfigured")
         return TransitionCallbackReturn.FAILURE
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -106,17 +107,17 @@ class FmvnetLifecycleNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self._segmentation is not None
         self._segmentation.pause()
-        self.get_logger().info("inactive: not taking scans; the model stays loaded")
+        self._log.info("inactive: not taking scans; the model stays loaded")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release()
-        self.get_logger().info("cleaned up: model freed; unconfigured")
+        self._log.info("cleaned up: model freed; unconfigured")
         return super().on_cleanup(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._release()
-        self.get_logger().info(f"shut down from {state.label}")
+        self._log.info(f"shut down from {state.label}")
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -128,29 +129,16 @@ class FmvnetLifecycleNode(LifecycleNode):
             self._segmentation.close()
             self._segmentation = None
 
-    # --- parameters and /diagnostics ------------------------------------------------------------
-
-    def _check(self, settings: NodeSettings) -> None:
-        if self._segmentation is not None:
-            self._segmentation.check(settings)
-
-    def _apply(self, settings: NodeSettings) -> None:
-        if self._segmentation is not None:
-            self._segmentation.retune(settings)
-
-    def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(diagnostic_status(self, self._segmentation, self.state, self._problem))
-
     # --- the executable -------------------------------------------------------------------------
 
     @property
     def finished(self) -> bool:
-        return self._state_machine.current_state[0] == State.PRIMARY_STATE_FINALIZED
+        return bool(self._state_machine.current_state[0] == State.PRIMARY_STATE_FINALIZED)
 
     def close(self) -> None:
         """Shut down from whatever state the node is in (SIGINT, SIGTERM), unless finalized."""
         if not self.finished:
-            self.trigger_shutdown()
+            self.trigger_shutdown()  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
         self._release()
 
 

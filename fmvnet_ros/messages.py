@@ -51,23 +51,23 @@ def parse_cloud(raw: bytes) -> RawCloud:
                                            is_dense))
 
 
-def cloud_message(header: Header, fields: tuple[pc.Field, ...] | list[pc.Field], point_step: int,
-                  buffer: array.array, width: int, height: int = 1, is_dense: bool = False) -> PointCloud2:
-    """A little-endian PointCloud2 around ``buffer`` (``width * height * point_step`` bytes)."""
+def cloud_message(header: Header, cloud: pc.CloudBuffer) -> PointCloud2:
+    """The PointCloud2 of ``cloud`` under ``header``; its buffer goes in as it is (no copy when it
+    is an ``array.array('B')``, as :func:`~fmvnet_ros.scan_io.write_labelled` writes it)."""
     # check_fields=True: only a checked message takes an array.array as it is; an unchecked one
     # (the default unless ROS_PYTHON_CHECK_FIELDS=1) copies it into a new array (0.4 ms / 4 MB).
     msg = PointCloud2(
         check_fields=True,
         header=header,
-        height=height,
-        width=width,
-        fields=[PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in fields],
-        is_bigendian=False,
-        point_step=point_step,
-        row_step=width * point_step,
-        is_dense=is_dense,
+        height=cloud.height,
+        width=cloud.width,
+        fields=[PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in cloud.fields],
+        is_bigendian=cloud.is_bigendian,
+        point_step=cloud.point_step,
+        row_step=cloud.row_step,
+        is_dense=cloud.is_dense,
     )
-    msg.data = buffer
+    msg.data = cloud.data
     return msg
 
 
@@ -76,4 +76,6 @@ def array_message(points: np.ndarray, stamp_ns: int, frame_id: str, height: int 
     fields, point_step, data = pc.array_to_cloud(points)
     header = Header(frame_id=frame_id)
     header.stamp.sec, header.stamp.nanosec = sec_nanosec(stamp_ns)
-    return cloud_message(header, fields, point_step, array.array("B", data), len(points) // height, height)
+    width = len(points) // height
+    return cloud_message(header, pc.CloudBuffer(array.array("B", data), tuple(fields), width, height, point_step,
+                                                width * point_step))

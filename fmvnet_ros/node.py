@@ -17,11 +17,10 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
-from fmvnet_ros.bringup import NodeParameters, Segmentation, diagnostic_status, run
-from fmvnet_ros.parameters import NODE_NAME, NodeSettings
+from fmvnet_ros.bringup import NodeParameters, Segmentation, diagnostic_status, publish_diagnostics, run
+from fmvnet_ros.parameters import NODE_NAME
 
 EXECUTABLE = "fmvnet_node"
 
@@ -33,23 +32,11 @@ class FmvnetNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._segmentation: Segmentation | None = None
-        self._params = NodeParameters(self, self._check, self._apply)
+        self._params = NodeParameters(self, lambda: self._segmentation)
         settings = self._params.settings()  # StartupError: the node does not start
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._segmentation = Segmentation(self, settings)
-        self.create_timer(settings.diagnostics.period_s, self._publish_diagnostics)
+        publish_diagnostics(self, settings.diagnostics.period_s, lambda: diagnostic_status(self, self._segmentation))
         self._segmentation.start()
-
-    def _check(self, settings: NodeSettings) -> None:
-        if self._segmentation is not None:
-            self._segmentation.check(settings)
-
-    def _apply(self, settings: NodeSettings) -> None:
-        if self._segmentation is not None:
-            self._segmentation.retune(settings)
-
-    def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(diagnostic_status(self, self._segmentation))
 
     @property
     def finished(self) -> bool:

@@ -5,7 +5,8 @@
 Every cloud of the bag goes through the node's own per-scan path
 (:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
 :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
-:func:`fmvnet_ros.scan_io.write_labelled`). Imports neither rclpy nor torch.
+:func:`fmvnet_ros.scan_io.write_labelled`) and is recorded on the node's
+:data:`~fmvnet_ros.topics.OUTPUT_TOPIC`. Imports neither rclpy nor torch.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import yaml
 
@@ -26,13 +27,13 @@ from fmvnet_core.config import config_dir
 from fmvnet_core.inference.engine import ModelError
 from fmvnet_core.support.progress import Progress
 from fmvnet_core.errors import DataError
-from fmvnet_core.support.timing import stats
+from fmvnet_core.support.timing import scan_timings, stats
 from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
-from fmvnet_ros.scan_io import ScanRejected, write_labelled
+from fmvnet_ros.scan_io import ScanRejected
+# INPUT_TOPIC too: live.py and soak.py import the node's topics from here.
+from fmvnet_ros.topics import INPUT_TOPIC, OUTPUT_TOPIC  # noqa: F401
 
-INPUT_TOPIC = f"/{NODE_NAME}/input/points"
-OUTPUT_TOPIC = f"/{NODE_NAME}/output/labels"
 NODE_PARAMS_FILE = "fmvnet_node.yaml"
 _LOG = logging.getLogger("fmvnet")
 
@@ -41,7 +42,7 @@ def params_file(path: Path | None = None) -> Path:
     return path if path is not None else config_dir() / NODE_PARAMS_FILE
 
 
-def node_parameters(path: Path | None = None, overrides: dict | None = None,
+def node_parameters(path: Path | None = None, overrides: dict[str, object] | None = None,
                     warn: Callable[[str], object] = _LOG.warning) -> NodeSettings:
     """The node's settings from its defaults, then the parameter file, then ``overrides``,
     validated by the node's own :meth:`NodeSettings.from_values`."""
@@ -56,7 +57,7 @@ def node_parameters(path: Path | None = None, overrides: dict | None = None,
                 f"{file}: not a ROS 2 parameter file ({NODE_NAME}: ros__parameters: NAME: VALUE): {err}"
             ) from err
 
-        def flatten(prefix: str, tree: dict) -> None:
+        def flatten(prefix: str, tree: dict[str, Any]) -> None:
             for key, value in tree.items():
                 name = f"{prefix}{key}"
                 if isinstance(value, dict):
@@ -99,19 +100,13 @@ class OfflineLabeller:
         self.pipeline = self.labeller.pipeline
         self.engine = self.labeller.engine
 
-    def label(self, msg) -> tuple[object, dict[str, float]]:
-        """A deserialised PointCloud2 -> (labelled PointCloud2 message, stage timings in ms)."""
+    def label(self, msg: Any) -> tuple[Any, dict[str, float]]:
+        """A deserialised (rosbags) PointCloud2 -> (labelled PointCloud2 message, stage timings in ms)."""
         start = time.perf_counter()
         result = self.labeller.label(bags.message_buffer(msg))
-        assigned = time.perf_counter()
-        layout, buffer = write_labelled(result.scan, result.labels, result.confidence, self.labeller.packed_colors)
-        out = bags.point_cloud2(msg.header, layout.fields, layout.point_step, buffer, msg.width, msg.height,
-                                msg.is_dense)
-        done = time.perf_counter()
-        timings = dict(result.timings_ms)
-        timings["publish"] = (done - assigned) * 1e3
-        timings["total"] = (done - start) * 1e3
-        return out, timings
+        labelled = time.perf_counter()
+        out = bags.point_cloud2(msg.header, self.labeller.labelled_cloud(result))
+        return out, scan_timings(result.timings_ms, start, labelled, time.perf_counter())
 
 
 @dataclass
@@ -129,7 +124,7 @@ class ReplaySummary:
     def dropped(self) -> int:
         return self.published - self.received
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "mode": self.mode,
             "published": self.published,

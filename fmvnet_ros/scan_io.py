@@ -2,16 +2,16 @@
 
 ``read_scan`` checks one incoming cloud and turns it into the pipeline's inputs (valid points,
 ring indices, per-point time); every reason to skip a scan is a :class:`ScanRejected` with a
-``kind`` so that the node logs each kind once and counts the rest. ``LabelledLayout`` writes
-the output cloud: the input bytes of every point unchanged, followed by ``rgb``, ``confidence``
-and ``label``, into one buffer that goes into the message as it is.
+``kind`` so that the node logs each kind once and counts the rest. ``write_labelled`` writes
+the output cloud in its ``LabelledLayout``: the input bytes of every point unchanged, followed
+by ``rgb``, ``confidence`` and ``label``, as one ``CloudBuffer`` whose buffer goes into the
+message (rclpy's or a bag's) as it is.
 
 Nothing here imports ROS: the functions take the message's layout fields as plain values.
 """
 
 from __future__ import annotations
 
-import array
 import dataclasses
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
@@ -319,9 +319,11 @@ def labelled_layout(fields: tuple[pc.Field, ...], input_step: int) -> LabelledLa
 
 
 def write_labelled(
-    scan: InputScan, labels: np.ndarray, confidence: np.ndarray, packed_colors: np.ndarray
-) -> tuple[LabelledLayout, array.array]:
-    """One buffer holding the labelled cloud, in the input's point order.
+    source: pc.CloudBuffer, scan: InputScan, labels: np.ndarray, confidence: np.ndarray, packed_colors: np.ndarray
+) -> pc.CloudBuffer:
+    """The labelled cloud of ``scan`` (read from ``source``) in :func:`labelled_layout`, in the
+    input's point order and shape (``source``'s width, height and is_dense), its data one
+    ``array.array`` that goes into the message as it is.
 
     ``labels``/``confidence`` are per pipeline point (the valid ones); the other points get
     label 0 and confidence 0. ``packed_colors`` is (num_classes,) uint32 0x00RRGGBB.
@@ -337,7 +339,8 @@ def write_labelled(
     valid = np.zeros(0, dtype=bool) if scan.valid is None else scan.valid
     _write_predictions(labels, confidence, valid, packed_colors, out["rgb"].view(np.uint32), out["confidence"],
                        out["label"])
-    return layout, buffer
+    return pc.CloudBuffer(buffer, layout.fields, source.width, source.height, layout.point_step,
+                          source.width * layout.point_step, is_dense=source.is_dense)
 
 
 @kernel
@@ -387,10 +390,10 @@ def filtered_mask(
     return every
 
 
-def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]:
-    """The input points where ``keep`` (N,) is true, in the input layout: (count, buffer)."""
+def write_filtered(scan: InputScan, keep: np.ndarray) -> pc.CloudBuffer:
+    """The input points where ``keep`` (N,) is true, in the input layout, as an unorganised cloud."""
     record = np.dtype((np.void, scan.point_step))
     count = int(np.count_nonzero(keep))
     buffer, out = pc.writable_cloud(record, count)
     np.compress(keep, scan.cloud.view(record), out=out)
-    return count, buffer
+    return pc.CloudBuffer(buffer, scan.fields, count, 1, scan.point_step, count * scan.point_step)

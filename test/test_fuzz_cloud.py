@@ -32,7 +32,7 @@ from fmvnet_core.scan.cdr import CdrError
 from fmvnet_ros.messages import parse_cloud
 from fmvnet_ros import parameters
 from fmvnet_ros.offline import node_parameters
-from fmvnet_ros.scan_io import ScanRejected, labelled_layout, write_labelled
+from fmvnet_ros.scan_io import ScanRejected, labelled_layout
 
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / parameters.SHIPPED_MODEL  # the node's default
 FLT_MAX = float(np.finfo(np.float32).max)
@@ -184,13 +184,16 @@ def check_invariant(labeller: ScanLabeller, cloud: pc.CloudBuffer) -> str:
     confidence finite. Returns the kind, or "labelled"."""
     try:
         result = labeller.label(cloud)
-        layout, out = write_labelled(result.scan, result.labels, result.confidence, labeller.packed_colors)
+        labelled = labeller.labelled_cloud(result)
     except ScanRejected as err:
         assert KIND.match(err.kind), f"kind {err.kind!r} is not a name ({err})"
         assert str(err), f"kind {err.kind} without a reason"
         return err.kind
     assert np.isfinite(result.confidence).all(), "non-finite confidence published as a label"
-    assert layout == labelled_layout(cloud.fields, cloud.point_step)
+    layout = labelled_layout(cloud.fields, cloud.point_step)
+    assert (labelled.fields, labelled.point_step) == (layout.fields, layout.point_step)
+    assert (labelled.width, labelled.height, labelled.is_dense) == (cloud.width, cloud.height, cloud.is_dense)
+    out = labelled.data
     inputs = {f.name: f for f in cloud.fields}
     for field in layout.fields[: len(cloud.fields)]:
         name = field.name[len("input_"):] if field.name[len("input_"):] in layout.renamed else field.name

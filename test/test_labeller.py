@@ -49,7 +49,7 @@ scan = next(kitti_scans(sequence, dataset_config(sequence.dataset).sensor, 0.0, 
 cloud = scan_cloud(scan.points, scan.ring_index, scan.time)  # the fmvnet kitti2bag layout
 fields, step, data = pc.array_to_cloud(cloud)
 result = labeller.label(pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step))
-scan_io.write_labelled(result.scan, result.labels, result.confidence, labeller.packed_colors)
+labeller.labelled_cloud(result)
 after = {name: len(kernel.signatures) for name, kernel in kernels.items()}
 print(json.dumps({"before": before, "warmed": warmed, "after": after, "seconds": seconds,
                   "labelled": int(result.labels.size), "points": int(cloud.size)}))

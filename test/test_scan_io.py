@@ -11,8 +11,8 @@ from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 from helpers import structured_cloud
-from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
-                               write_labelled)
+from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, labelled_layout, read_scan,
+                               write_filtered, write_labelled)
 
 SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
                          time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,
@@ -23,10 +23,14 @@ def _layout(names, formats, offsets, itemsize):
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": itemsize})
 
 
-def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
+def _buffer(cloud: np.ndarray, height: int = 1) -> pc.CloudBuffer:
     fields, step, data = pc.array_to_cloud(cloud)
     width = len(cloud) // height
-    return read_scan(pc.CloudBuffer(data, tuple(fields), width, height, step, width * step), settings)
+    return pc.CloudBuffer(data, tuple(fields), width, height, step, width * step)
+
+
+def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
+    return read_scan(_buffer(cloud, height), settings)
 
 
 @pytest.fixture(scope="module")
@@ -127,17 +131,18 @@ def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kit
     valid_labels = (np.arange(len(points) - 1) % 20).astype(np.uint16)
     confidence = np.linspace(0.1, 1.0, len(points) - 1, dtype=np.float32)
     colors = np.arange(60, dtype=np.uint8).reshape(20, 3)
-    layout, buffer = write_labelled(scan, valid_labels, confidence, pc.pack_rgb(colors))
-    assert layout.point_step == 36 and [f.name for f in layout.fields][-3:] == ["rgb", "confidence", "label"]
-    out = np.frombuffer(buffer, dtype=layout.dtype)
+    labelled = write_labelled(_buffer(cloud), scan, valid_labels, confidence, pc.pack_rgb(colors))
+    assert labelled.point_step == 36 and [f.name for f in labelled.fields][-3:] == ["rgb", "confidence", "label"]
+    assert (labelled.width, labelled.height, labelled.row_step) == (len(cloud), 1, 36 * len(cloud))
+    out = np.frombuffer(labelled.data, dtype=pc.fields_to_dtype(labelled.fields, labelled.point_step))
     np.testing.assert_array_equal(out.view(np.uint8).reshape(len(cloud), 36)[:, :22], raw)
     assert out["label"][5] == 0 and out["confidence"][5] == 0
     np.testing.assert_array_equal(np.delete(out["label"], 5), valid_labels)
     np.testing.assert_array_equal(np.delete(out["confidence"], 5), confidence)
     np.testing.assert_array_equal(pc.unpack_rgb(out["rgb"]), colors[out["label"]])
     keep = out["label"] % 2 == 1
-    count, filtered = write_filtered(scan, keep)
-    assert count == keep.sum() and bytes(filtered) == raw[keep].tobytes()
+    filtered = write_filtered(scan, keep)
+    assert filtered.width == keep.sum() and bytes(filtered.data) == raw[keep].tobytes()
 
 
 def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
@@ -151,10 +156,10 @@ def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
     cloud["ring"], cloud["label"] = ring, truth
     scan = _read(cloud)
     predicted = (np.arange(len(points)) % 20).astype(np.uint16)
-    layout, buffer = write_labelled(scan, predicted, np.ones(len(points), np.float32),
-                                    pc.pack_rgb(np.zeros((20, 3), np.uint8)))
-    assert layout.renamed == ("label",)
-    out = np.frombuffer(buffer, dtype=layout.dtype)
+    labelled = write_labelled(_buffer(cloud), scan, predicted, np.ones(len(points), np.float32),
+                              pc.pack_rgb(np.zeros((20, 3), np.uint8)))
+    assert labelled_layout(scan.fields, scan.point_step).renamed == ("label",)
+    out = np.frombuffer(labelled.data, dtype=pc.fields_to_dtype(labelled.fields, labelled.point_step))
     np.testing.assert_array_equal(out["input_label"], truth)
     np.testing.assert_array_equal(out["label"], predicted)
 
