@@ -1,15 +1,14 @@
 """The parts both executables are built of: ``fmvnet_node`` (a plain rclpy node, brought up in its
 constructor) and ``fmvnet_lifecycle_node`` (a managed one, brought up by lifecycle transitions).
 
-- :class:`NodeParameters`: declares every parameter of :data:`PARAMETERS` on a node (the
-  :data:`LIVE_PARAMETERS` writable, the others read-only, each descriptor saying which and why),
-  validates them all at once with :meth:`NodeSettings.from_values`, and checks every change of a
-  live one with that same code before it is taken (a refused change keeps the old value);
+- :class:`~fmvnet_ros.node_parameters.NodeParameters`: the parameters declared on the node, all
+  validated at once, and every live change checked by the running :class:`Segmentation`;
 - :class:`Segmentation`: one bring-up of the per-scan work on a node: the model
   (:class:`ScanLabeller`, warmed up), the output publishers, the health counters and the worker
   thread. :meth:`Segmentation.start` subscribes to the input, :meth:`Segmentation.pause` stops
   taking scans (the scan in hand is finished), :meth:`Segmentation.close` frees it all;
-- :func:`diagnostic_status`: the node's ``/diagnostics`` status, in whatever state it is;
+- :func:`diagnostic_status`: the node's ``/diagnostics`` status, in whatever state it is, which
+  :func:`publish_diagnostics` publishes on a timer;
 - :func:`run`: an executable's main loop, signals and exit codes, for either node.
 
 Real-time behaviour: the subscription callback only keeps the newest message (a scan still
@@ -19,7 +18,6 @@ newest scan, so no backlog can build up. Nothing is computed while no output has
 
 from __future__ import annotations
 
-import array
 import signal
 import sys
 import threading
@@ -34,11 +32,9 @@ import rclpy.logging
 from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import try_shutdown
@@ -53,27 +49,12 @@ from fmvnet_ros import health, topics
 from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, parse_cloud
 from fmvnet_ros.node_outputs import NodeOutputs, output_filter
-from fmvnet_ros.parameters import (NODE_NAME, PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError,
-                                   QosSettings, check_value, class_ids, descriptor_text, is_live)
+from fmvnet_ros.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
 from fmvnet_ros.scan_io import ScanRejected
 
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 #: How long :meth:`Segmentation.pause` waits for the scan in hand to be published.
 SCAN_IN_HAND_TIMEOUT_S = 30.0
-
-
-def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """The parameter's descriptor: description (live, or read-only and why), range or choices."""
-    result = ParameterDescriptor(description=descriptor_text(spec), read_only=not is_live(spec.name))
-    if spec.choices is not None:
-        result.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if spec.range is not None and isinstance(spec.default, int) and not isinstance(spec.default, bool):
-        result.integer_range = [IntegerRange(from_value=int(spec.range[0]), to_value=int(spec.range[1]), step=1)]
-    elif spec.range is not None:
-        result.floating_point_range = [
-            FloatingPointRange(from_value=float(spec.range[0]), to_value=float(spec.range[1]), step=0.0)
-        ]
-    return result
 
 
 def qos(settings: QosSettings) -> QoSProfile:
@@ -82,95 +63,6 @@ def qos(settings: QosSettings) -> QoSProfile:
         depth=settings.depth,
         reliability=ReliabilityPolicy.BEST_EFFORT if settings.reliability == "best_effort" else ReliabilityPolicy.RELIABLE,
     )
-
-
-# --- parameters ---------------------------------------------------------------------------------
-
-class NodeParameters:
-    """The node's parameters, declared on ``node`` from :data:`PARAMETERS`.
-
-    A value rclpy refuses to declare (a wrong type, outside the descriptor's range) is declared
-    with its default instead and kept as the error :meth:`settings` raises, so that the plain
-    node stops at start-up and a managed one fails ``configure``, naming the parameter either
-    way. A change of a live parameter is checked against the node's ``current()`` bring-up
-    (:meth:`Segmentation.check`: a class the loaded model lacks is refused) and taken by it
-    (:meth:`Segmentation.retune`); while there is none (None), only validated.
-    """
-
-    def __init__(self, node: Node, current: Callable[[], Segmentation | None]) -> None:
-        self._node = node
-        self._current = current
-        self.errors: dict[str, str] = {}
-        for spec in PARAMETERS:
-            try:
-                node.declare_parameter(spec.name, spec.default, descriptor(spec))
-            except Exception as err:  # rclpy's InvalidParameterValue/TypeException name the value only
-                self.errors[spec.name] = f"parameter {spec.name}: {err}"
-                node.declare_parameter(spec.name, spec.default, descriptor(spec), ignore_override=True)
-        # After the declarations: rclpy runs these callbacks for declarations too.
-        node.add_on_set_parameters_callback(self._on_set)
-        node.add_post_set_parameters_callback(self._after_set)
-
-    def values(self, overrides: bool = True) -> dict[str, Any]:
-        """{name: value} of every parameter, and (``overrides``) of the overrides given for this
-        node that are none of its parameters (a typo), for :meth:`NodeSettings.from_values` to judge."""
-        values = {spec.name: self._node.get_parameter(spec.name).value for spec in PARAMETERS}
-        if overrides:  # rclpy has no public list of the overrides given (-p, --params-file) for this node.
-            for name, parameter in self._node._parameter_overrides.items():
-                if not self._node.has_parameter(name):
-                    values[name] = parameter.value
-        return values
-
-    def settings(self) -> NodeSettings:
-        """Every parameter validated (:meth:`NodeSettings.from_values`), or :class:`StartupError`."""
-        if self.errors:
-            raise StartupError(next(iter(self.errors.values())))
-        try:
-            return NodeSettings.from_values(self.values(), self._node.get_logger().warning)
-        except ParameterValueError as err:
-            raise StartupError(str(err)) from err
-
-    def diagnostics_period_s(self) -> float:
-        """``diagnostics.period_s``; its default while its value is refused (the node reports why)."""
-        spec = SPECS["diagnostics.period_s"]
-        try:
-            return float(check_value(spec, self._node.get_parameter(spec.name).value))
-        except ParameterValueError:
-            return float(spec.default)  # type: ignore[arg-type]  # the table's default is a float
-
-    def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Validate a change with the start-up code; rclpy has refused read-only ones already."""
-        changed = {p.name: p.value for p in parameters if p.name in SPECS}
-        if not changed:
-            return SetParametersResult(successful=True)
-        values = self.values(overrides=False)
-        values.update(changed)
-        try:
-            settings = NodeSettings.from_values(values, self._node.get_logger().warning)
-            segmentation = self._current()
-            if segmentation is not None:
-                segmentation.check(settings)
-        except ParameterValueError as err:
-            self._node.get_logger().warning(f"refused: {err}; the old value stays")
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
-
-    def _after_set(self, parameters: list[Parameter]) -> None:
-        changed = [p for p in parameters if p.name in SPECS]
-        if not changed:
-            return
-        for parameter in changed:
-            self.errors.pop(parameter.name, None)
-        settings = NodeSettings.from_values(self.values(overrides=False), self._node.get_logger().warning)
-        segmentation = self._current()
-        if segmentation is not None:
-            segmentation.retune(settings)
-        self._node.get_logger().info(
-            "parameter(s) set: " + ", ".join(f"{p.name} = {_shown(p.value)}" for p in changed) + " (from the next scan)")
-
-
-def _shown(value: Any) -> str:
-    return repr(list(value)) if isinstance(value, (list, tuple, array.array)) else repr(value)
 
 
 # --- the per-scan work ----------------------------------------------------------------------------

@@ -34,8 +34,9 @@ from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from fmvnet_ros.bringup import NodeParameters, Segmentation, diagnostic_status, publish_diagnostics, run
+from fmvnet_ros.bringup import Segmentation, diagnostic_status, publish_diagnostics, run
 from fmvnet_ros.labeller import StartupError
+from fmvnet_ros.node_parameters import NodeParameters
 from fmvnet_ros.parameters import NODE_NAME
 
 EXECUTABLE = "fmvnet_lifecycle_node"
