@@ -27,13 +27,25 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
-from fmvnet_ros.parameters import NODE_NAME
+from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC
+from fmvnet_ros.parameters import NODE_NAME  # noqa: F401  # the tests take the node's name from here
+
+from helpers import structured_cloud
 
 REPO = Path(__file__).resolve().parent.parent
 PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
 LIFECYCLE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_lifecycle_node"
 THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
+# x y z intensity (f32), ring (u16): 18 bytes, padded to an odd 22 to exercise the byte copy.
+KITTI_DTYPE = np.dtype({"names": ["x", "y", "z", "intensity", "ring"],
+                        "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
+                        "offsets": [0, 4, 8, 12, 16], "itemsize": 22})
+
+
+def kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """A KITTI scan in :data:`KITTI_DTYPE`, with its rings."""
+    return structured_cloud(points, KITTI_DTYPE, ring=ring)
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, period: float = 0.1) -> bool:
@@ -132,7 +144,7 @@ class NodeProcess:
 
 
 class Peer:
-    """Test-side rclpy node: publishes to ``/fmvnet_node/input/points``, records the outputs."""
+    """Test-side rclpy node: publishes to the node's input (:data:`~fmvnet_ros.topics.INPUT_TOPIC`), records the outputs."""
 
     def __init__(self, topics: dict[str, type]) -> None:
         import rclpy
@@ -145,7 +157,7 @@ class Peer:
         rclpy.init(context=self.context, domain_id=domain_id())
         self.node = rclpy.create_node("fmvnet_test_peer", context=self.context)
         self.qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.node.create_publisher(PointCloud2, f"/{NODE_NAME}/input/points", self.qos)
+        self.publisher = self.node.create_publisher(PointCloud2, INPUT_TOPIC, self.qos)
         self.received: dict[str, list] = {}
         self._subscriptions: dict[str, object] = {}
         self._clients: dict[str, object] = {}
@@ -199,7 +211,7 @@ class Peer:
         """The latest value of ``key`` in a /diagnostics status whose name starts with ``status_prefix``
         (None before one arrives); needs ``/diagnostics`` among the recorded topics."""
         with self._cond:
-            messages = list(self.received["/diagnostics"])
+            messages = list(self.received[DIAGNOSTICS])
         values = {kv.key: kv.value for m in messages for status in m.status
                   if status.name.startswith(status_prefix) for kv in status.values}
         return values.get(key)
@@ -207,7 +219,7 @@ class Peer:
     def status(self, status_prefix: str):
         """The latest /diagnostics status whose name starts with ``status_prefix`` (None before one)."""
         with self._cond:
-            messages = list(self.received["/diagnostics"])
+            messages = list(self.received[DIAGNOSTICS])
         statuses = [status for m in messages for status in m.status if status.name.startswith(status_prefix)]
         return statuses[-1] if statuses else None
 

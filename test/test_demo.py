@@ -11,7 +11,8 @@ import pytest
 from bag_helpers import random_model
 from fmvnet_core.data.bags import bag_topics, read_clouds
 from fmvnet_core.inference.engine import read_metadata
-from fmvnet_ros.offline import OUTPUT_TOPIC, SHIPPED_MODEL
+from fmvnet_ros.parameters import SHIPPED_MODEL
+from fmvnet_ros.topics import OUTPUT_TOPIC
 from helpers import png_size
 from ros_helpers import REPO, domain_id
 

@@ -17,11 +17,12 @@ from bag_helpers import random_model
 from fmvnet_core.data.bags import cloud_from_message
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import ring_indices
+from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 from helpers import structured_cloud
 from ros_helpers import LIFECYCLE_EXECUTABLE, NODE_NAME, THREADS, NodeProcess, Peer, offline_labels, wait_until
 
-LABELS = f"/{NODE_NAME}/output/labels"
+LABELS = topics.qualified(topics.LABELS)
 CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("ring", "<u2")])
 # 64 x 256 test models see all ~124k points of a scan; the node's default cap is for full-width models.
 PARAMETERS = {"threads": THREADS, "qos.input.reliability": "reliable", "diagnostics.period_s": 0.5,
@@ -66,7 +67,7 @@ def _peer():
     from lifecycle_msgs.msg import TransitionEvent
     from sensor_msgs.msg import PointCloud2
 
-    return Peer({LABELS: PointCloud2, "/diagnostics": DiagnosticArray, TRANSITIONS: TransitionEvent})
+    return Peer({LABELS: PointCloud2, topics.DIAGNOSTICS: DiagnosticArray, TRANSITIONS: TransitionEvent})
 
 
 def _steps(peer: Peer) -> list[tuple[str, str]]:

@@ -15,12 +15,13 @@ from fmvnet_core.data.bags import cloud_from_message
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.scan.stamps import stamp_ns
+from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 from helpers import structured_cloud
 from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, offline_engine, wait_until
 
-LABELS = f"/{NODE_NAME}/output/labels"
-FILTERED = f"/{NODE_NAME}/output/filtered"
+LABELS = topics.qualified(topics.LABELS)
+FILTERED = topics.qualified(topics.FILTERED)
 CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("ring", "<u2")])
 #: Seconds between two scans of the flow: a 64 x 256 model labels one in about this time here.
 FLOW_PERIOD_S = 0.3
@@ -110,7 +111,7 @@ def test_live_parameters_apply_from_the_next_scan_and_bad_or_read_only_ones_are_
     cloud = structured_cloud(points, CLOUD_DTYPE, ring=ring_indices(points).ring_index)
     node = NodeProcess(tmp_path / "node.log", {"model_path": model, "threads": THREADS, "max_points": 200000,
                                                "qos.input.reliability": "reliable", "diagnostics.period_s": 0.5})
-    peer = Peer({LABELS: PointCloud2, FILTERED: PointCloud2, "/diagnostics": DiagnosticArray})
+    peer = Peer({LABELS: PointCloud2, FILTERED: PointCloud2, topics.DIAGNOSTICS: DiagnosticArray})
     flow = None
     try:
         assert peer.wait_connected(LABELS, timeout=60), node.stderr_text()

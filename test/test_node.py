@@ -3,186 +3,41 @@
 The node runs as the installed ``fmvnet_node`` executable with the shipped parameter file, a
 random-init Fast FMVNet exported into tmp and reliable input QoS; this process publishes real
 SemanticKITTI / nuScenes scans and compares what comes back with the offline pipeline
-(``Pipeline`` + ``InferenceEngine`` on the same scan and model).
+(``Pipeline`` + ``InferenceEngine`` on the same scan and model). What needs no middleware (the
+shipped files, the messages) is tested in test_node_files.py.
 """
 
 from __future__ import annotations
 
-import ast
-import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.data.bags import cloud_from_message
 from fmvnet_core.scan.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.scan.rings import ring_indices, top_first_rows
+from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.parameters import LIVE_PARAMETERS, PARAMETERS
 
 from helpers import structured_cloud
-from ros_helpers import NODE_NAME, PARAM_FILE, REPO, THREADS, NodeProcess, Peer, export_random_model, wait_until
+from ros_helpers import (KITTI_DTYPE, NODE_NAME, REPO, THREADS, NodeProcess, Peer, export_random_model, kitti_cloud,
+                         wait_until)
 from ros_helpers import offline_engine as _engine
 from ros_helpers import offline_labels as _offline
 
-LABELS = f"/{NODE_NAME}/output/labels"
-FILTERED = f"/{NODE_NAME}/output/filtered"
-RANGE_IMAGE = f"/{NODE_NAME}/debug/range_image"
-LABEL_IMAGE = f"/{NODE_NAME}/debug/label_image"
-TOTAL_MS = f"/{NODE_NAME}/debug/processing_time/total_ms"
-LATENCY_MS = f"/{NODE_NAME}/debug/pipeline_latency_ms"
-
-# x y z intensity (f32), ring (u16): 18 bytes, padded to an odd 22 to exercise the byte copy.
-KITTI_DTYPE = np.dtype({"names": ["x", "y", "z", "intensity", "ring"],
-                        "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
-                        "offsets": [0, 4, 8, 12, 16], "itemsize": 22})
-
-
-# --- files that need no middleware -----------------------------------------------------------
-
-def _flatten(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def _normalised(text: str) -> str:
-    """Whitespace runs as one space; a word hyphenated across a line break joined again."""
-    return " ".join(re.sub(r"(?<=\w-)\n\s*", "", text).split())
-
-
-def _key_comments(text: str) -> dict[str, str]:
-    """Dotted parameter name (below ros__parameters) -> the comment lines just above its key."""
-    out, comments, stack = {}, [], []  # stack: (indent, key) of the enclosing mappings
-    for line in text.splitlines():
-        stripped = line.strip()
-        if stripped.startswith("#"):
-            comments.append(stripped[1:].strip())
-            continue
-        match = re.match(r"( *)([\w.]+):", line)
-        if match:
-            indent = len(match.group(1))
-            while stack and stack[-1][0] >= indent:
-                stack.pop()
-            stack.append((indent, match.group(2)))
-            names = [key for _, key in stack]
-            if names[:2] == ["fmvnet_node", "ros__parameters"] and len(names) > 2:
-                out[".".join(names[2:])] = _normalised("\n".join(comments))
-        comments = []  # a comment block belongs to the very next line only
-    return out
-
-
-def test_parameter_file_documents_every_parameter_with_its_default():
-    text = PARAM_FILE.read_text()
-    shipped = _flatten(yaml.safe_load(text)["fmvnet_node"]["ros__parameters"])
-    assert shipped == {spec.name: spec.default for spec in PARAMETERS}
-    comments = _key_comments(text)
-    for spec in PARAMETERS:  # each parameter is preceded by its whole description
-        assert comments[spec.name].startswith(_normalised(spec.description)), (
-            f"{spec.name}: the comment above it\n  {comments[spec.name]!r}\ndoes not begin with its "
-            f"description\n  {_normalised(spec.description)!r}")
-        assert ("Live: takes effect from the next" in comments[spec.name]) == (spec.name in LIVE_PARAMETERS), spec.name
-
-
-def test_launch_files_start_the_node_with_the_parameter_file():
-    root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
-    plain, managed = root.findall("node")
-    assert (plain.get("pkg"), plain.get("exec"), plain.get("name")) == ("fmvnet_ros", "fmvnet_node", NODE_NAME)
-    assert (managed.get("pkg"), managed.get("exec"), managed.get("name")) == ("fmvnet_ros", "fmvnet_lifecycle_node",
-                                                                            NODE_NAME)
-    assert (plain.get("unless"), managed.get("if")) == ("$(var managed)", "$(var managed)")  # one or the other
-    for node in (plain, managed):
-        assert node.find("param[@from]").get("from") == "$(var params_file)"
-        assert node.find("remap").get("from") == "~/input/points"
-    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
-    assert args["params_file"].endswith("/config/fmvnet_node.yaml") and args["managed"] == "false"
-
-    source = (REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.py").read_text()
-    tree = ast.parse(source)
-    functions = [n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]
-    assert "generate_launch_description" in functions
-
-    def keywords(action: str) -> dict:
-        return {k.arg: k.value for n in ast.walk(tree) if isinstance(n, ast.Call)
-                and getattr(n.func, "id", None) == action for k in n.keywords}
-
-    for action, executable in (("Node", "fmvnet_node"), ("LifecycleNode", "fmvnet_lifecycle_node")):
-        given = keywords(action)
-        assert ast.literal_eval(given["executable"]) == executable
-        assert ast.literal_eval(given["package"]) == "fmvnet_ros" and ast.literal_eval(given["name"]) == NODE_NAME
-    assert ast.literal_eval(keywords("LifecycleNode")["namespace"]) == ""
-    # autostart: configure, then activate on the configuring -> inactive transition only.
-    handler = keywords("OnStateTransition")
-    assert (ast.literal_eval(handler["start_state"]), ast.literal_eval(handler["goal_state"])) == ("configuring", "inactive")
-    assert "TRANSITION_CONFIGURE" in source and "TRANSITION_ACTIVATE" in source
-    assert "fmvnet_node.yaml" in source and "~/input/points" in source
-    assert {"managed", "autostart"} <= {ast.literal_eval(e.elts[0]) for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                                        and getattr(n.targets[0], "id", None) == "ARGUMENTS" for e in n.value.elts}
-
-
-def test_runtime_path_never_imports_torch():
-    for path in (REPO / "fmvnet_ros").rglob("*.py"):
-        for line in path.read_text().splitlines():
-            stripped = line.strip()
-            assert not stripped.startswith(("import torch", "from torch")), f"{path}: {line}"
-
-
-# --- the node over DDS -------------------------------------------------------------------------
-
-@pytest.mark.parametrize("frame_id", ["", "a", "abc", "velodyne_top"])  # every string alignment
-def test_serialized_cloud_is_read_without_copying_the_points(kitti_sequence, frame_id):
-    from rclpy.serialization import serialize_message
-
-    from fmvnet_core.scan.cdr import CdrError
-    from fmvnet_ros.messages import parse_cloud
-
-    points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")[:5000]
-    cloud = _kitti_cloud(points, np.arange(len(points)) % 64)
-    msg = array_message(cloud, 1_600_000_000_123_456_789, frame_id)
-    msg.is_dense = True
-    raw = serialize_message(msg)
-    parsed = parse_cloud(raw)
-    assert (parsed.header.frame_id, parsed.header.stamp.sec, parsed.header.stamp.nanosec) == (
-        frame_id, 1_600_000_000, 123_456_789)
-    cloud = parsed.buffer
-    assert (cloud.height, cloud.width, cloud.point_step, cloud.row_step, cloud.is_bigendian,
-            cloud.is_dense) == (1, len(points), 22, 22 * len(points), False, True)
-    assert [(f.name, f.offset, f.datatype, f.count) for f in cloud.fields] == [
-        (f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    assert cloud.data.obj is raw and bytes(cloud.data) == bytes(msg.data)
-    with pytest.raises(CdrError, match="ends after"):
-        parse_cloud(raw[:-100])
-
-
-def test_cloud_message_keeps_the_buffer_it_is_given():
-    import array
-
-    from std_msgs.msg import Header
-
-    from fmvnet_ros.messages import cloud_message
-
-    # An unchecked message (rclpy's default) would copy the buffer into a new array.array.
-    buffer = array.array("B", bytes(range(24)))
-    msg = cloud_message(Header(frame_id="lidar"), [pc.Field("x", 0, pc.FLOAT32)], 4, buffer, 6)
-    assert msg.data is buffer
-    assert (msg.width, msg.height, msg.point_step, msg.row_step, msg.header.frame_id) == (6, 1, 4, 24, "lidar")
-
-
-def _kitti_cloud(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    return structured_cloud(points, KITTI_DTYPE, ring=ring)
+LABELS = topics.qualified(topics.LABELS)
+FILTERED = topics.qualified(topics.FILTERED)
+RANGE_IMAGE = topics.qualified(topics.RANGE_IMAGE)
+LABEL_IMAGE = topics.qualified(topics.LABEL_IMAGE)
+TOTAL_MS = topics.qualified(topics.stage_time("total"))
+LATENCY_MS = topics.qualified(topics.PIPELINE_LATENCY)
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +61,7 @@ def _topics():
     from std_msgs.msg import Float64
 
     return {LABELS: PointCloud2, FILTERED: PointCloud2, RANGE_IMAGE: Image, LABEL_IMAGE: Image,
-            TOTAL_MS: Float64, LATENCY_MS: Float64, "/diagnostics": DiagnosticArray}
+            TOTAL_MS: Float64, LATENCY_MS: Float64, topics.DIAGNOSTICS: DiagnosticArray}
 
 
 @pytest.fixture(scope="module")
@@ -246,7 +101,7 @@ def test_unknown_parameter_overrides_are_warned_at_startup(kitti_node):
 def test_labelled_kitti_scans_match_the_offline_pipeline(kitti_node, kitti_model, kitti_scans):
     node, peer = kitti_node
     for index, (points, ring) in enumerate(kitti_scans):
-        cloud = _kitti_cloud(points, ring)
+        cloud = kitti_cloud(points, ring)
         stamp_ns = 1_600_000_000_000_000_000 + index * 100_000_000
         out = _exchange(peer, array_message(cloud, stamp_ns, "velodyne"))
         assert (out.header.frame_id, out.header.stamp.sec, out.header.stamp.nanosec) == (
@@ -316,7 +171,7 @@ def test_organised_cloud_uses_rows_as_rings_and_labels_missing_returns_0(kitti_n
 
 def _malformed_cases(points: np.ndarray, ring: np.ndarray):
     """(kind in the node's log, message) for each way a scan can be broken."""
-    good = _kitti_cloud(points, ring)
+    good = kitti_cloud(points, ring)
     cases = []
     msg = array_message(good, 1, "velodyne")
     msg.data = bytes(msg.data)[: -KITTI_DTYPE.itemsize]
@@ -352,7 +207,7 @@ def test_malformed_scans_are_logged_once_skipped_and_the_next_scan_comes_out(kit
         assert expected in log, f"no log line {expected!r}:\n{log}"
         assert len(peer.received[LABELS]) == before  # skipped: nothing published
     assert node.process.poll() is None
-    out = _exchange(peer, array_message(_kitti_cloud(points, ring), 9, "velodyne"))
+    out = _exchange(peer, array_message(kitti_cloud(points, ring), 9, "velodyne"))
     assert out.width == len(points)
     # Repeats are counted, not logged again: once /diagnostics has counted the repeat, the node
     # has handled it (counting and logging happen together), and the log still holds one line.
@@ -379,12 +234,12 @@ def test_kitti_rings_renumbered_bottom_first_or_as_laser_ids_give_the_same_label
     expected, _, _ = _offline(kitti_model, points, ring)
     shuffled = np.random.default_rng(7).permutation(64)  # laser ids in firing order, not by elevation
     for numbering, renumbered in (("bottom-first", 63 - ring), ("interleaved", shuffled[ring])):
-        out = cloud_from_message(_exchange(peer, array_message(_kitti_cloud(points, renumbered), 12, "velodyne")))
+        out = cloud_from_message(_exchange(peer, array_message(kitti_cloud(points, renumbered), 12, "velodyne")))
         assert out["ring"].tobytes() == renumbered.astype(np.uint16).tobytes()  # the input as it came
         np.testing.assert_array_equal(out["label"], expected, err_msg=numbering)
         assert f"now ring order: {numbering}, 64 rings" in node.stderr_text()
     np.testing.assert_array_equal(cloud_from_message(_exchange(peer, array_message(
-        _kitti_cloud(points, ring), 13, "velodyne")))["label"], expected)
+        kitti_cloud(points, ring), 13, "velodyne")))["label"], expected)
 
 
 @pytest.mark.ros
@@ -421,9 +276,9 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         "ring_field": "channel", "sensor_profile": "hdl32e"}, remaps={"__node": "fmvnet_nuscenes"})
     from sensor_msgs.msg import PointCloud2
 
-    labels_topic = "/fmvnet_nuscenes/output/labels"
+    labels_topic = topics.qualified(topics.LABELS, "fmvnet_nuscenes")
     peer.subscribe(labels_topic, PointCloud2)
-    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_nuscenes/input/points", peer.qos)
+    pub = peer.node.create_publisher(PointCloud2, topics.qualified(topics.INPUT, "fmvnet_nuscenes"), peer.qos)
     try:
         assert peer.wait_matched((pub,), (labels_topic,), timeout=60), f"node did not come up:\n{node.stderr_text()}"
         pub.publish(array_message(cloud, 1_532_402_927_647_951_000, "lidar_top"))
@@ -484,7 +339,7 @@ def test_a_signal_during_a_scan_finishes_it_and_exits_0_cleanly(tmp_path, kitti_
     peer = Peer(_topics())
     try:
         assert peer.wait_connected(LABELS, timeout=60), node.stderr_text()
-        msg = array_message(_kitti_cloud(*kitti_scans[0]), 1, "velodyne")
+        msg = array_message(kitti_cloud(*kitti_scans[0]), 1, "velodyne")
         _exchange(peer, msg)
         for _ in range(3):  # a scan takes longer than this, so the signal lands while one is in hand
             peer.publisher.publish(msg)
@@ -534,7 +389,7 @@ def test_colcon_build_installs_a_node_that_starts_and_stops(tmp_path, kitti_mode
                        param_file=install / "share" / "fmvnet_ros" / "config" / "fmvnet_node.yaml",
                        env={"PYTHONPATH": str(site), "AMENT_PREFIX_PATH": str(install)})
     text = node.wait_for_log("listening on", timeout=60)
-    assert "listening on /fmvnet_node/input/points" in text, text
+    assert f"listening on {topics.INPUT_TOPIC}" in text, text
     assert node.stop(signal.SIGINT) == 0
     assert "Traceback" not in node.stderr_text()
 
@@ -552,11 +407,11 @@ def test_idle_without_subscribers_then_odometry_twist_skews_scans_before_project
     node = NodeProcess(tmp_path / "skew.log", {
         "model_path": kitti_model, "threads": THREADS, "qos.input.reliability": "reliable",
         "skew.odometry_topic": "/odom"}, remaps={"__node": "fmvnet_skew"})
-    labels_topic = "/fmvnet_skew/output/labels"
-    pub = peer.node.create_publisher(PointCloud2, "/fmvnet_skew/input/points", peer.qos)
+    labels_topic = topics.qualified(topics.LABELS, "fmvnet_skew")
+    pub = peer.node.create_publisher(PointCloud2, topics.qualified(topics.INPUT, "fmvnet_skew"), peer.qos)
     odom_pub = peer.node.create_publisher(Odometry, "/odom", 10)
     subscribed = False
-    cloud = _kitti_cloud(points, ring)
+    cloud = kitti_cloud(points, ring)
     try:
         assert peer.wait_matched((pub, odom_pub), timeout=60), f"node did not come up:\n{node.stderr_text()}"
         # Nobody subscribes to any output yet: the scan is counted as idle and not processed.

@@ -27,11 +27,12 @@ from sensor_recordings import (
 
 from fmvnet_core.data.bags import cloud_from_message
 from fmvnet_core.scan.rings import top_first_rows
+from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 from bag_helpers import TEST_WIDTH
-from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, export_random_model, offline_labels
+from ros_helpers import THREADS, NodeProcess, Peer, export_random_model, offline_labels
 
-LABELS = f"/{NODE_NAME}/output/labels"
+LABELS = topics.OUTPUT_TOPIC
 BYTE_SCALE = 1 / 255  # both drivers' intensities (Ouster reflectivity, Velodyne) are 0-255
 STAMP_NS = 1_673_400_472_138_016_708
 

@@ -21,7 +21,7 @@ from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.training.evaluate import evaluate_sequences
 from fmvnet_ros import health
 from fmvnet_ros.cli import main as fmvnet
-from fmvnet_ros.offline import OUTPUT_TOPIC
+from fmvnet_ros.topics import OUTPUT_TOPIC
 from ros_helpers import domain_id, wait_until
 
 INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")

@@ -75,6 +75,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
     from sensor_msgs.msg import PointCloud2
 
     from fmvnet_core.data.bags import cloud_from_message
+    from fmvnet_ros import topics
     from fmvnet_ros.messages import array_message
 
     model = _export(tmp_path_factory, "--sensor", "vlp32c", "--width", "512")
@@ -82,7 +83,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
     scan = simulate_sequence(1, seed=12, sensor=SensorModel.from_profile(profile))[0]
     node = NodeProcess(tmp_path / "node.log", {"model_path": model, "qos.input.reliability": "reliable",
                                                **_parameters("vlp32c", "velodyne_pointcloud")})
-    labels_topic = "/fmvnet_node/output/labels"
+    labels_topic = topics.OUTPUT_TOPIC
     peer = Peer({labels_topic: PointCloud2})
     try:
         assert peer.wait_connected(labels_topic, timeout=60), node.stderr_text()
