@@ -4,9 +4,10 @@ constructor) and ``fmvnet_lifecycle_node`` (a managed one, brought up by lifecyc
 - :class:`~fmvnet_ros.node_parameters.NodeParameters`: the parameters declared on the node, all
   validated at once, and every live change checked by the running :class:`Segmentation`;
 - :class:`Segmentation`: one bring-up of the per-scan work on a node: the model
-  (:class:`ScanLabeller`, warmed up), the output publishers, the health counters and the worker
-  thread. :meth:`Segmentation.start` subscribes to the input, :meth:`Segmentation.pause` stops
-  taking scans (the scan in hand is finished), :meth:`Segmentation.close` frees it all;
+  (:class:`ScanLabeller`, warmed up), the outputs (:class:`~fmvnet_ros.node_outputs.NodeOutputs`),
+  the health counters and the worker thread. :meth:`Segmentation.start` subscribes to the input,
+  :meth:`Segmentation.pause` stops taking scans (the scan in hand is finished),
+  :meth:`Segmentation.close` frees it all;
 - :func:`diagnostic_status`: the node's ``/diagnostics`` status, in whatever state it is, which
   :func:`publish_diagnostics` publishes on a timer;
 - :func:`run`: an executable's main loop, signals and exit codes, for either node.
@@ -101,12 +102,13 @@ class Segmentation:
         skew = settings.skew
         if not skew.odometry_topic:
             return None
+        subscription = self._node.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
         self._node.get_logger().info(
             f"skewing deskewed input back with the twist of {skew.odometry_topic} "
             f"(per-point time: field '{skew.time_field}' x {skew.time_scale:g} s, "
             f"else azimuth over a {self.labeller.sensor.scan_period_s:g} s sweep)"
         )
-        return self._node.create_subscription(Odometry, skew.odometry_topic, self._on_odometry, 10)
+        return subscription
 
     # --- life cycle -----------------------------------------------------------------------------
 

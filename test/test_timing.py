@@ -1,4 +1,5 @@
-"""The CPU as benchmarks name it: model name, cores and the instruction sets inference depends on."""
+"""The per-scan stage timings, and the CPU as benchmarks name it: model name, cores and the
+instruction sets inference depends on."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from fmvnet_core.support.timing import cpu_description, cpu_name, isa_features
+from fmvnet_core.support.timing import (LABELLER_STAGES, PREPROCESS_STAGES, SCAN_STAGES, cpu_description, cpu_name,
+                                        isa_features, labeller_timings, scan_timings, stage_ms)
 
 # /proc/cpuinfo flags (abridged) of the two CPUs these machines have been: an AMD EPYC Zen 3 and
 # an Intel Xeon Sapphire Rapids.
@@ -34,3 +36,17 @@ def test_this_cpu_is_described_from_proc_cpuinfo():
     assert ("AVX2" in present) == ("avx2" in flags) and set(present) | set(absent) == {
         "AVX2", "AVX-512", "VNNI", "AVX512-BF16", "AMX"}
     assert all(name in cpu_description() for name in present + absent)
+
+
+def test_the_stage_timings_of_one_scan_add_up_as_the_node_publishes_them():
+    preprocess = stage_ms(PREPROCESS_STAGES, (1.0, 1.001, 1.003, 1.006, 1.010))
+    assert preprocess == pytest.approx({"rings": 1.0, "project": 2.0, "knni": 3.0, "tensor": 4.0})
+    labelled = labeller_timings(5.0, preprocess, 20.0, 2.0)
+    assert labelled == pytest.approx({"convert": 5.0, "project": 7.0, "knni": 3.0, "inference": 20.0, "nla": 2.0})
+    assert tuple(labelled) == LABELLER_STAGES
+    node = scan_timings(labelled, start=10.0, labelled=10.040, done=10.045, parsed=10.001)
+    assert tuple(node) == SCAN_STAGES
+    assert node == pytest.approx({**labelled, "convert": 6.0, "publish": 5.0, "total": 45.0})
+    assert scan_timings(labelled, 10.0, 10.040, 10.045)["convert"] == 5.0  # nothing parsed (offline)
+    with pytest.raises(ValueError):
+        stage_ms(PREPROCESS_STAGES, (1.0, 2.0))

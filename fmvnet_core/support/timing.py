@@ -15,9 +15,11 @@ import numpy as np
 PREPROCESS_STAGES = ("rings", "project", "knni", "tensor")
 #: What ``Pipeline.postprocess`` adds to ``Prepared.timings_ms`` (NLA, or KNN voting, Sec. III-D).
 POSTPROCESS_STAGE = "postprocess"
-#: What the labeller times per scan: convert (message -> points), project (the pipeline's rings,
-#: project and tensor), knni, inference, nla.
+#: What the labeller times per scan: convert (message -> points), project (the pipeline's
+#: :data:`PROJECTING_STAGES`), knni, inference, nla.
 LABELLER_STAGES = ("convert", "project", "knni", "inference", "nla")
+#: The stages of ``Pipeline.preprocess`` that the labeller's ``project`` adds up.
+PROJECTING_STAGES = ("rings", "project", "tensor")
 #: The node's stages, each published as ``~/debug/processing_time/<stage>_ms``: the labeller's,
 #: then publish and the total.
 SCAN_STAGES = (*LABELLER_STAGES, "publish", "total")
@@ -34,7 +36,7 @@ def labeller_timings(convert_ms: float, preprocess_ms: Mapping[str, float], infe
     ``Pipeline.preprocess``'s (:data:`PREPROCESS_STAGES`)."""
     return {
         "convert": convert_ms,
-        "project": sum(preprocess_ms[s] for s in ("rings", "project", "tensor")),
+        "project": sum(preprocess_ms[s] for s in PROJECTING_STAGES),
         "knni": preprocess_ms["knni"],
         "inference": inference_ms,
         "nla": nla_ms,
