@@ -166,7 +166,7 @@ class LabelledScan:
     """One scan after the model: the cloud as it came, the accepted input, per-point and per-pixel
     predictions."""
 
-    cloud: pc.CloudBuffer
+    cloud: pc.CloudBuffer  # as label() was given it: the labelled output keeps its width, height, is_dense
     scan: InputScan
     prepared: Prepared
     label_image: np.ndarray  # (H, W) uint16
