@@ -33,10 +33,10 @@ from fmvnet_core.support.progress import Progress
 from fmvnet_core.support.timing import SCAN_STAGES
 from fmvnet_ros import health
 from fmvnet_ros.parameters import NODE_NAME
+from fmvnet_ros.topics import INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
 from fmvnet_ros.pacing import PacedSender, as_recorded
-from fmvnet_ros.offline import INPUT_TOPIC, OUTPUT_TOPIC, ReplaySummary, input_topic, params_file
+from fmvnet_ros.offline import ReplaySummary, input_topic, params_file
 
-STAGE_TOPIC = f"/{NODE_NAME}/debug/processing_time/"
 #: The node must come up (load the model, warm up, match topics) within this many seconds.
 STARTUP_TIMEOUT_S = 120.0
 #: After the last labelled cloud, how long to wait for the node's last per-stage timings.
@@ -89,7 +89,7 @@ class Recorder:
 
         self.stage_names = SCAN_STAGES
         for stage in SCAN_STAGES:
-            node.create_subscription(Float64, STAGE_TOPIC + f"{stage}_ms", self._stage_callback(stage), 50)
+            node.create_subscription(Float64, qualified(stage_time(stage)), self._stage_callback(stage), 50)
 
     def _on_output(self, raw: bytes) -> None:
         now = time.perf_counter()

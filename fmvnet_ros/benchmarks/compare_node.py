@@ -92,7 +92,6 @@ class NodePath:
     def __init__(self, modules: dict[str, ModuleType], model: Path,
                  shared: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]) -> None:
         offline, self._messages = modules["fmvnet_ros.offline"], modules["fmvnet_ros.messages"]
-        self._scan_io = modules["fmvnet_ros.scan_io"]
         from rclpy.serialization import serialize_message  # rclpy's own: the same in both versions
 
         self._serialize = serialize_message
@@ -114,10 +113,8 @@ class NodePath:
         parsed = time.perf_counter()
         result = self.labeller.label(cloud.buffer)
         labelled = time.perf_counter()
-        layout, buffer = self._scan_io.write_labelled(result.scan, result.labels, result.confidence,
-                                                      self.labeller.packed_colors)
-        message = self._messages.cloud_message(cloud.header, layout.fields, layout.point_step, buffer,
-                                               cloud.buffer.width, cloud.buffer.height, cloud.buffer.is_dense)
+        output = self.labeller.labelled_cloud(result)
+        message = self._messages.cloud_message(cloud.header, output)
         self._serialize(message)
         done = time.perf_counter()
         stages = result.timings_ms
@@ -127,7 +124,7 @@ class NodePath:
         self.times["publish"].append((done - labelled) * 1e3)
         # Inference replays a stored output: what it took is ~0, and is left out as in the node.
         self.times["overhead"].append((done - start) * 1e3 - stages["inference"])
-        return tuple((f.name, f.offset, f.datatype, f.count) for f in layout.fields), layout.point_step, bytes(buffer)
+        return tuple((f.name, f.offset, f.datatype, f.count) for f in output.fields), output.point_step, bytes(output.data)
 
 
 def _serialized_clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[bytes]:

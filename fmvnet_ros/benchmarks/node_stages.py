@@ -34,7 +34,8 @@ from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
-from fmvnet_ros.live import STAGE_TOPIC, STAGE_WAIT_S, Recorder, live_node, record_diagnostics, wait_for_totals
+from fmvnet_ros.live import STAGE_WAIT_S, Recorder, live_node, record_diagnostics, wait_for_totals
+from fmvnet_ros.topics import qualified, stage_time
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.pacing import PacedSender, at_rate
 
@@ -69,7 +70,7 @@ def _wait_for_stage_topics(recorder: Recorder, timeout: float) -> None:
     """Until the node's per-stage timing topics are discovered (then a moment to match them)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not all(
-        recorder.node.count_publishers(f"{STAGE_TOPIC}{stage}_ms") for stage in SCAN_STAGES
+        recorder.node.count_publishers(qualified(stage_time(stage))) for stage in SCAN_STAGES
     ):
         time.sleep(0.05)
     time.sleep(1.0)

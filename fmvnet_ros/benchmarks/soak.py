@@ -42,7 +42,8 @@ from fmvnet_core.support.timing import cpu_description
 from fmvnet_ros import health
 from fmvnet_ros.live import NodeProcessError, Recorder, live_node, record_diagnostics
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.offline import INPUT_TOPIC, resolve_model
+from fmvnet_ros.offline import resolve_model
+from fmvnet_ros.topics import INPUT_TOPIC
 from fmvnet_ros.pacing import PacedSender, at_rate
 
 #: Seconds between two samples of the node's resident memory (a tenth of shorter runs, so that
