@@ -11,35 +11,34 @@ import sys
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
-from typing import Callable, TypeVar
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 import yaml
 
-from .errors import FmvnetError
+from .errors import ConfigError as ConfigError  # re-exported: the loaders' error, where it always was
+from .settings import load, require, require_choice
 
 CONFIG_ENV = "FMVNET_CONFIG_DIR"
 T = TypeVar("T")
 
 
-class ConfigError(FmvnetError, ValueError):
-    """A configuration file is missing or says something impossible."""
+def share_candidates(relative: str | Path) -> list[Path]:
+    """Where a file the package ships (``config/...``, ``models/...``) may be, in the order to look:
+    the source tree, then ``share/fmvnet_ros/`` of the install (``pip install`` under
+    ``sys.prefix``, ``colcon build`` under each ``$AMENT_PREFIX_PATH`` prefix)."""
+    prefixes = [sys.prefix] + [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    return [Path(__file__).resolve().parent.parent / relative] + [
+        Path(prefix) / "share" / "fmvnet_ros" / relative for prefix in prefixes
+    ]
 
 
 def config_dir() -> Path:
-    """Where the ``config/`` folder is: ``$FMVNET_CONFIG_DIR``, the source tree, or the install.
-
-    A source checkout and an editable install find it beside the packages; ``pip install``
-    and ``colcon build`` both put it under ``<prefix>/share/fmvnet_ros/config``.
-    """
-    candidates = []
-    if os.environ.get(CONFIG_ENV):
-        candidates.append(Path(os.environ[CONFIG_ENV]))
-    candidates.append(Path(__file__).resolve().parent.parent / "config")
-    candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / "config")
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / "share" / "fmvnet_ros" / "config")
+    """Where the ``config/`` folder is: ``$FMVNET_CONFIG_DIR``, else the first of
+    :func:`share_candidates` that holds one (a source checkout and an editable install find it
+    beside the packages)."""
+    candidates = [Path(os.environ[CONFIG_ENV])] if os.environ.get(CONFIG_ENV) else []
+    candidates += share_candidates("config")
     for candidate in candidates:
         if (candidate / "sensors.yaml").is_file():
             return candidate
@@ -50,18 +49,18 @@ def config_dir() -> Path:
     )
 
 
-def load_yaml(path: Path) -> dict:
+def load_yaml(path: Path) -> dict[str, Any]:
     """The mapping a YAML configuration file holds, or a :class:`ConfigError` naming the file
     (missing, not YAML, not a mapping at the top level): the one reader of fmvnet's YAML files."""
     try:
         with path.open() as f:
             data = yaml.safe_load(f)
     except FileNotFoundError as err:
-        raise ConfigError(f"{path}: no such config file") from err
+        raise ConfigError("no such config file", str(path)) from err
     except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+        raise ConfigError(f"not valid YAML: {err}", str(path)) from err
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top level")
+        raise ConfigError("expected a mapping at the top level", str(path))
     return data
 
 
@@ -87,19 +86,6 @@ INTENSITY_DTYPES = ("uint8", "uint16", "float32")
 MISSING_RETURNS = ("nan", "dropped", "zeros")
 
 
-def _require(ok: bool, where: str, key: str, what: str, value: object) -> None:
-    if not ok:
-        raise ConfigError(f"{where}: {key} must be {what}, got {value!r}")
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 @dataclass(frozen=True)
 class SensorProfile:
     """Range-image geometry of one LiDAR model, its beams and the drivers that publish it."""
@@ -118,16 +104,12 @@ class SensorProfile:
     #: names in config/drivers.yaml, the vendor's driver first
     drivers: tuple[str, ...] = ()
 
-    def __post_init__(self) -> None:
-        where = f"sensor {self.name!r}"
+    def __post_init__(self) -> None:  # the types are the loader's (settings.load)
         for key in ("num_rings", "width", "max_ring_points"):
-            value = getattr(self, key)
-            _require(_is_int(value) and value >= 1, where, key, "an integer >= 1", value)
-        for key in ("fov_up_deg", "fov_down_deg", "scan_period_s"):
-            _require(_is_number(getattr(self, key)), where, key, "a number", getattr(self, key))
-        _require(self.scan_period_s > 0, where, "scan_period_s", "positive", self.scan_period_s)
-        _require(self.fov_up_deg > self.fov_down_deg, where, "fov_up_deg",
-                 f"above fov_down_deg {self.fov_down_deg}", self.fov_up_deg)
+            require(getattr(self, key) >= 1, f"{self.name}.{key}", "an integer >= 1", getattr(self, key))
+        require(self.scan_period_s > 0, f"{self.name}.scan_period_s", "positive", self.scan_period_s)
+        require(self.fov_up_deg > self.fov_down_deg, f"{self.name}.fov_up_deg",
+                f"above fov_down_deg {self.fov_down_deg}", self.fov_up_deg)
 
     def beam_elevations_deg(self) -> np.ndarray:
         """(beams,) beam elevations, highest first: the laser table sorted, else the blocks,
@@ -162,17 +144,13 @@ class DriverFacts:
     organized: bool
     missing_returns: str
 
-    def __post_init__(self) -> None:
-        where = f"driver {self.name!r}"
+    def __post_init__(self) -> None:  # the types are the loader's (settings.load)
         for key in ("package", "layout", "ring_field"):
-            _require(isinstance(getattr(self, key), str) and bool(getattr(self, key)), where, key,
-                     "a non-empty string", getattr(self, key))
+            require(bool(getattr(self, key)), f"{self.name}.{key}", "a non-empty string", getattr(self, key))
         for key, choices in (("ring_numbering", RING_NUMBERINGS), ("intensity_dtype", INTENSITY_DTYPES),
                              ("missing_returns", MISSING_RETURNS)):
-            _require(getattr(self, key) in choices, where, key, f"one of {', '.join(choices)}", getattr(self, key))
-        _require(_is_number(self.intensity_max) and self.intensity_max > 0, where, "intensity_max",
-                 "a positive number", self.intensity_max)
-        _require(isinstance(self.organized, bool), where, "organized", "true or false", self.organized)
+            require_choice(getattr(self, key), choices, f"{self.name}.{key}")
+        require(self.intensity_max > 0, f"{self.name}.intensity_max", "a positive number", self.intensity_max)
 
 
 @dataclass(frozen=True)
@@ -237,7 +215,8 @@ class ClassMap:
 
     def to_raw(self, train_ids: np.ndarray) -> np.ndarray:
         """Train ids -> raw ids (uint32), for writing SemanticKITTI-style label files."""
-        return np.asarray(self.raw_ids, dtype=np.uint32)[np.asarray(train_ids)]
+        raw: np.ndarray = np.asarray(self.raw_ids, dtype=np.uint32)[np.asarray(train_ids)]
+        return raw
 
 
 @dataclass(frozen=True)
@@ -255,14 +234,12 @@ class DatasetConfig:
     sweep: SweepConvention | None = None
 
 
-def _entry(path: Path, kind: str, name: str, make: Callable[[], T]) -> T:
-    """``make()``, one entry of a config file, its errors prefixed by the file and the entry."""
+def _entry(path: Path, make: Callable[[], T]) -> T:
+    """``make()``, one entry of a config file, its errors naming the file."""
     try:
         return make()
-    except TypeError as err:  # a key the entry does not have, or one missing
-        raise ConfigError(f"{path}: {kind} {name!r}: {err}") from err
     except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from err
+        raise err.located(path) from err
 
 
 def _named(entries: dict[str, T], kind: str, name: str) -> T:
@@ -278,8 +255,8 @@ def driver_facts() -> dict[str, DriverFacts]:
     drivers = {}
     for name, fields in load_yaml(path).items():
         if not isinstance(fields, dict):
-            raise ConfigError(f"{path}: driver {name!r}: expected a mapping of its facts, got {fields!r}")
-        drivers[name] = _entry(path, "driver", name, lambda: DriverFacts(name=name, **fields))
+            raise ConfigError(f"driver {name!r}: expected a mapping of its facts, got {fields!r}", str(path))
+        drivers[name] = _entry(path, lambda: load(DriverFacts, {"name": name, **fields}, name))
     return drivers
 
 
@@ -287,26 +264,19 @@ def driver(name: str) -> DriverFacts:
     return _named(driver_facts(), "driver", name)
 
 
-def _sensor_profile(name: str, fields: dict) -> SensorProfile:
+def _sensor_profile(name: str, fields: dict[str, Any]) -> SensorProfile:
     """One profile from its mapping, the beam table and drivers checked against the rest."""
-    fields = dict(fields)
-    if "beam_blocks_deg" in fields:
-        fields["beam_blocks_deg"] = tuple(tuple(block) for block in fields["beam_blocks_deg"])
-    if "laser_elevations_deg" in fields:
-        fields["laser_elevations_deg"] = tuple(float(e) for e in fields["laser_elevations_deg"])
-    fields["drivers"] = tuple(fields.get("drivers", ()))
-    profile = SensorProfile(name=name, **fields)
-    where = f"sensor {name!r}"
+    profile = load(SensorProfile, {"name": name, **fields}, name)
     if profile.laser_elevations_deg is not None and profile.beam_blocks_deg is not None:
-        raise ConfigError(f"{where}: give laser_elevations_deg or beam_blocks_deg, not both")
+        raise ConfigError(f"{name}: give laser_elevations_deg or beam_blocks_deg, not both")
     beams = len(profile.beam_elevations_deg())
     if beams != profile.num_rings:
         key = "laser_elevations_deg" if profile.laser_elevations_deg is not None else "beam_blocks_deg"
-        raise ConfigError(f"{where}: {key} gives {beams} beams but num_rings is {profile.num_rings}")
+        raise ConfigError(f"{name}.{key} gives {beams} beams but num_rings is {profile.num_rings}")
     known = driver_facts()
     unknown = [d for d in profile.drivers if d not in known]
     if unknown:
-        raise ConfigError(f"{where}: drivers {unknown} are not in config/drivers.yaml (known: {', '.join(sorted(known))})")
+        raise ConfigError(f"{name}.drivers {unknown} are not in config/drivers.yaml (known: {', '.join(sorted(known))})")
     return profile
 
 
@@ -325,11 +295,12 @@ def sensor_profiles() -> dict[str, SensorProfile]:
             aliases[name] = fields
             continue
         if not isinstance(fields, dict):
-            raise ConfigError(f"{path}: sensor {name!r}: expected a mapping or the name of another sensor, got {fields!r}")
-        profiles[name] = _entry(path, "sensor", name, lambda: _sensor_profile(name, fields))
+            raise ConfigError(f"sensor {name!r}: expected a mapping or the name of another sensor, got {fields!r}",
+                              str(path))
+        profiles[name] = _entry(path, lambda: _sensor_profile(name, fields))
     for alias, target in aliases.items():
         if target not in profiles:
-            raise ConfigError(f"{path}: sensor {alias!r} is an alias of {target!r}, which is not a profile")
+            raise ConfigError(f"sensor {alias!r} is an alias of {target!r}, which is not a profile", str(path))
         profiles[alias] = profiles[target]
     return profiles
 
@@ -363,7 +334,7 @@ def dataset_config(name: str) -> DatasetConfig:
                 tuple(norm["means"]), tuple(norm["stds"]), input_limits(data["max_range_m"], data["intensity_range"])
             )
         except ConfigError as err:
-            raise ConfigError(f"{path}: {err}") from err
+            raise err.located(path) from err
         config = DatasetConfig(
             name=data["name"],
             sensor=sensor_profile(data["sensor"]),
@@ -375,9 +346,9 @@ def dataset_config(name: str) -> DatasetConfig:
             sweep=SweepConvention(**data["sweep"]) if "sweep" in data else None,
         )
     except KeyError as err:
-        raise ConfigError(f"{path}: missing key {err}") from err
+        raise ConfigError(f"missing key {err}", str(path)) from err
     except TypeError as err:
-        raise ConfigError(f"{path}: {err}") from err
+        raise ConfigError(str(err), str(path)) from err
     if max(learning_map.values()) >= class_map.num_classes:
-        raise ConfigError(f"{path}: learning_map names a train id beyond the class list")
+        raise ConfigError("learning_map names a train id beyond the class list", str(path))
     return config

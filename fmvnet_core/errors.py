@@ -13,8 +13,10 @@ ValueError`` still catches bad values:
 * A plain ``ValueError`` (not an :class:`FmvnetError`) is *caller misuse*: a function called
   with arguments its caller should not have passed (a window of 4, ``k`` out of range). A
   command turns what a user typed into a :class:`DataError` before it can get that far.
-* The rest, each where it is raised: ``fmvnet_core.config.ConfigError`` (``ValueError``: a
-  configuration file), ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
+* :class:`ConfigError` (``ValueError``): a setting (a configuration file's key, a node
+  parameter, a model's pipeline metadata) is missing or says something impossible; the message
+  names it as ``section.key``, and ``source`` the file it came from where that is known.
+* The rest, each where it is raised: ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
   ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
   ``fmvnet_core.inference.engine.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
@@ -44,6 +46,32 @@ class OutputError(FmvnetError, OSError):
 
 class UsageError(FmvnetError, ValueError):
     """A command's options do not go together; the message names them (exit status 2)."""
+
+
+class ConfigError(FmvnetError, ValueError):
+    """A setting is missing or says something impossible; the message names it (``section.key``).
+
+    ``source`` is the file the setting came from, when known: it leads the text (``FILE: ...``),
+    and whoever reads a file adds it with :meth:`located`, so that no caller has to recognise
+    an error by its wording to say where it came from.
+    """
+
+    def __init__(self, message: str, source: str | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.source = source
+
+    def __str__(self) -> str:
+        return self.message if self.source is None else f"{self.source}: {self.message}"
+
+    def __reduce__(self) -> tuple[type[ConfigError], tuple[str, str | None]]:
+        return type(self), (self.message, self.source)
+
+    def located(self, source: object) -> ConfigError:
+        """This error with ``source`` (a path) as its file, unless it names a file already."""
+        if self.source is not None:
+            return self
+        return type(self)(self.message, str(source))
 
 
 def odd_window_problem(window: int, minimum: int) -> str | None:

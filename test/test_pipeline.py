@@ -38,17 +38,19 @@ def test_to_dict_from_dict_round_trip_through_json():
 
 def test_config_errors_name_the_problem():
     data = PipelineConfig.from_dataset("semantickitti").to_dict()
-    with pytest.raises(ConfigError, match=r"unknown keys \['colour'\]"):
+    with pytest.raises(ConfigError, match=r"unknown keys in pipeline: \['colour'\] \(pipeline.colour\)"):
         PipelineConfig.from_dict({**data, "colour": 1})
     del data["height"]
-    with pytest.raises(ConfigError, match=r"missing keys \['height'\]"):
+    with pytest.raises(ConfigError, match=r"^pipeline.height is required$"):
         PipelineConfig.from_dict(data)
+    with pytest.raises(ConfigError, match=r"pipeline.normalization.means must be a list of 5 \(a number"):
+        PipelineConfig.from_dict({**PipelineConfig.from_dataset("semantickitti").to_dict(), "normalization": {"means": [0], "stds": [1] * 5}})
     base = PipelineConfig.from_dataset("semantickitti")
-    with pytest.raises(ConfigError, match="projection 'cylinder'"):
+    with pytest.raises(ConfigError, match=r"pipeline.projection must be one of su\+\+, sp, got 'cylinder'"):
         dataclasses.replace(base, projection="cylinder")
-    with pytest.raises(ConfigError, match="knni_window 4"):
+    with pytest.raises(ConfigError, match="pipeline.knni_window must be an odd number >= 3, got 4"):
         dataclasses.replace(base, knni_window=4)
-    with pytest.raises(ConfigError, match="postprocess 'mean'"):
+    with pytest.raises(ConfigError, match="pipeline.postprocess must be one of nla, lut, knn, got 'mean'"):
         dataclasses.replace(base, postprocess="mean")
 
 

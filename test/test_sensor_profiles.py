@@ -8,6 +8,7 @@ import pytest
 from fmvnet_core import config
 from fmvnet_core.config import ConfigError, SensorProfile, driver_facts, sensor_profile, sensor_profiles
 from fmvnet_core.simulation.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
+from fmvnet_core.settings import load
 
 ISSUE_13_PROFILES = [
     "os0-32", "os0-64", "os0-128", "os1-32", "os1-64", "os1-128", "os2-32", "os2-64", "os2-128",
@@ -72,13 +73,14 @@ def test_from_profile_fires_the_profiles_beams(name):
 def test_profile_fields_are_checked_naming_the_key():
     good = dict(name="x", num_rings=32, width=1024, fov_up_deg=10.0, fov_down_deg=-10.0, max_ring_points=2048,
                 scan_period_s=0.1)
-    for key, value, says in [("num_rings", 0, "num_rings must be an integer >= 1"),
-                             ("width", 10.5, "width must be an integer >= 1"),
-                             ("scan_period_s", 0.0, "scan_period_s must be positive"),
-                             ("fov_up_deg", -20.0, "fov_up_deg must be above fov_down_deg"),
-                             ("fov_down_deg", "low", "fov_down_deg must be a number")]:
-        with pytest.raises(ConfigError, match=f"sensor 'x': {says}"):
-            SensorProfile(**{**good, key: value})
+    for key, value, says in [("num_rings", 0, "x.num_rings must be an integer >= 1, got 0"),
+                             ("width", 10.5, "x.width must be an integer, got 10.5"),
+                             ("scan_period_s", 0.0, "x.scan_period_s must be positive, got 0.0"),
+                             ("fov_up_deg", -20.0, "x.fov_up_deg must be above fov_down_deg -10.0, got -20.0"),
+                             ("fov_down_deg", "low", "x.fov_down_deg must be a number, got 'low'")]:
+        with pytest.raises(ConfigError) as err:
+            load(SensorProfile, {**good, key: value}, "x")
+        assert str(err.value) == says
 
 
 @pytest.fixture
@@ -96,11 +98,12 @@ def config_copy(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("entry, says", [
     ("bad: {num_rings: 2, width: 8, fov_up_deg: 1, fov_down_deg: -1, max_ring_points: 9, scan_period_s: 0.1, "
-     "laser_elevations_deg: [1.0]}", "sensor 'bad': laser_elevations_deg gives 1 beams but num_rings is 2"),
+     "laser_elevations_deg: [1.0]}", "sensors.yaml: bad.laser_elevations_deg gives 1 beams but num_rings is 2"),
     ("bad: {num_rings: 2, width: 8, fov_up_deg: 1, fov_down_deg: -1, max_ring_points: 9, scan_period_s: 0.1, "
-     "drivers: [rosbag_magic]}", "sensor 'bad': drivers \\['rosbag_magic'\\] are not in config/drivers.yaml"),
+     "drivers: [rosbag_magic]}", "sensors.yaml: bad.drivers \\['rosbag_magic'\\] are not in config/drivers.yaml"),
     ("bad: os9-32", "sensor 'bad' is an alias of 'os9-32', which is not a profile"),
-    ("bad: {num_rings: 2, beams: 3}", "sensor 'bad': .*unexpected keyword argument 'beams'"),
+    ("bad: {num_rings: 2, beams: 3}", r"sensors.yaml: unknown keys in bad: \['beams'\] \(bad.beams\); known: name, "),
+    ("bad: {num_rings: 2}", "sensors.yaml: bad.width, bad.fov_up_deg, .* are required"),
 ])
 def test_a_broken_sensors_yaml_names_the_sensor_and_key(config_copy, entry, says):
     with (config_copy / "sensors.yaml").open("a") as f:
@@ -112,6 +115,6 @@ def test_a_broken_sensors_yaml_names_the_sensor_and_key(config_copy, entry, says
 def test_a_broken_drivers_yaml_names_the_driver_and_key(config_copy):
     text = (config_copy / "drivers.yaml").read_text().replace("ring_numbering: top_first", "ring_numbering: sideways")
     (config_copy / "drivers.yaml").write_text(text)
-    with pytest.raises(ConfigError, match="driver 'ouster_ros': ring_numbering must be one of top_first, "
+    with pytest.raises(ConfigError, match="drivers.yaml: ouster_ros.ring_numbering must be one of top_first, "
                                           "bottom_first, laser_id, got 'sideways'"):
         driver_facts()

@@ -13,8 +13,9 @@ from pathlib import Path
 import torch
 import yaml
 
-from ..config import ConfigError, load_yaml
-from ..training.train_config import CONFIG_ERROR_PREFIX, TrainConfig, apply_overrides
+from ..config import load_yaml
+from ..errors import ConfigError
+from ..training.train_config import TrainConfig, TrainingConfigError, apply_overrides
 from ..training.trainer import Trainer
 
 
@@ -36,17 +37,15 @@ def load_config(path: Path, overrides: list[str]) -> TrainConfig:
     try:
         return TrainConfig.from_dict(apply_overrides(data, overrides))
     except ConfigError as err:
-        raise ConfigError(f"{path}: {err}") from err
+        raise err.located(path) from err
 
 
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config, args.overrides + ([f"data.sensor={args.sensor}"] if args.sensor else []))
     try:
         trainer = Trainer(config, resume=args.resume)
-    except ConfigError as err:  # what only the run can check (folders, checkpoints, ranks): named as load_config names it
-        if str(err).startswith(CONFIG_ERROR_PREFIX):
-            raise ConfigError(f"{args.config}: {err}") from err
-        raise
+    except TrainingConfigError as err:  # what only the run can check (folders, checkpoints, ranks)
+        raise err.located(args.config) from err
     if trainer.ctx.main:
         trainer.out_dir.mkdir(parents=True, exist_ok=True)
         (trainer.out_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))

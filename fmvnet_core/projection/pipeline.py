@@ -10,17 +10,18 @@ bag replay, training and the benchmarks all build exactly the images the model w
 from __future__ import annotations
 
 import time
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError, Normalization, SensorProfile, dataset_config, sensor_profile
+from ..config import Normalization, SensorProfile, dataset_config, sensor_profile
 from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
 from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from ..errors import DataError, odd_window_problem
 from ..scan.rings import RingOrder, ring_indices
+from ..settings import load, require, require_choice
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
@@ -44,24 +45,18 @@ class PipelineConfig:
     knni_window: int = 3
     nla_window: int = 7  # window of NLA and of the KNN vote
 
-    def __post_init__(self) -> None:
-        problems = []
-        if self.projection not in PROJECTIONS:
-            problems.append(f"projection {self.projection!r} is not one of {PROJECTIONS}")
-        if self.knni_variant not in (*KNNI_VARIANTS, "none"):
-            problems.append(f"knni_variant {self.knni_variant!r} is not one of {(*KNNI_VARIANTS, 'none')}")
-        if self.postprocess not in POSTPROCESSES:
-            problems.append(f"postprocess {self.postprocess!r} is not one of {POSTPROCESSES}")
-        if not (isinstance(self.height, int) and isinstance(self.width, int)) or self.height < 1 or self.width < 1:
-            problems.append(f"image size {self.height}x{self.width} is not two positive integers")
-        for name, window, minimum in (("knni_window", self.knni_window, 3), ("nla_window", self.nla_window, 1)):
+    def __post_init__(self) -> None:  # the types are the loader's (from_dict) or the caller's
+        require_choice(self.projection, PROJECTIONS, "pipeline.projection")
+        require_choice(self.knni_variant, (*KNNI_VARIANTS, "none"), "pipeline.knni_variant")
+        require_choice(self.postprocess, POSTPROCESSES, "pipeline.postprocess")
+        for key in ("height", "width"):
+            value = getattr(self, key)
+            require(isinstance(value, int) and value >= 1, f"pipeline.{key}", "an integer >= 1", value)
+        for key, window, minimum in (("knni_window", self.knni_window, 3), ("nla_window", self.nla_window, 1)):
             problem = odd_window_problem(window, minimum)
-            if problem is not None:
-                problems.append(f"{name} {window} is not {problem}")
-        if not isinstance(self.normalization, Normalization):  # which checks its own values
-            problems.append("normalization is not a fmvnet_core.config.Normalization")
-        if problems:
-            raise ConfigError("PipelineConfig: " + "; ".join(problems))
+            require(problem is None, f"pipeline.{key}", str(problem), window)
+        require(isinstance(self.normalization, Normalization), "pipeline.normalization",  # which checks its values
+                "a fmvnet_core.config.Normalization", self.normalization)
 
     @classmethod
     def from_dataset(cls, name: str, width: int | None = None, sensor: str | None = None) -> "PipelineConfig":
@@ -92,31 +87,10 @@ class PipelineConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "PipelineConfig":
-        """Inverse of :meth:`to_dict`; unknown or missing keys are errors naming them."""
-        known = {f.name for f in fields(cls)}
-        required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
-        unknown = set(data) - known
-        missing = required - set(data)
-        problems = [f"unknown keys {sorted(unknown)}"] if unknown else []
-        problems += [f"missing keys {sorted(missing)}"] if missing else []
-        if problems:
-            raise ConfigError("PipelineConfig.from_dict: " + "; ".join(problems))
-        values = dict(data)
-        norm = values["normalization"]
-        try:
-            limits = norm.get("limits")  # models exported before limits existed have none
-            values["normalization"] = Normalization(  # which checks that there is one per channel
-                tuple(float(m) for m in norm["means"]), tuple(float(s) for s in norm["stds"]),  # type: ignore[arg-type]
-                None if limits is None else tuple((float(low), float(high)) for low, high in limits),
-            )
-        except (KeyError, TypeError) as err:
-            raise ConfigError(f"PipelineConfig.from_dict: normalization {norm!r} is not {{means, stds}}") from err
-        for key in ("height", "width", "knni_window", "nla_window"):
-            if key in values:
-                values[key] = int(values[key])
-        for key in ("fov_up_deg", "fov_down_deg"):
-            values[key] = float(values[key])
-        return cls(**values)
+        """Inverse of :meth:`to_dict` (a model's metadata), read by the settings loader: unknown,
+        missing or mistyped keys are errors naming them (``pipeline.height``); models exported
+        before ``normalization.limits`` existed have none."""
+        return load(cls, data, "pipeline")
 
 
 def _geometry(profile: SensorProfile, width: int | None) -> dict[str, Any]:

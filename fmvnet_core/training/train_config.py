@@ -17,16 +17,16 @@ keys its file gave, too: the rest take their defaults).
 from __future__ import annotations
 
 import json
-import types
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass
-from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
+from dataclasses import dataclass, field, fields, is_dataclass
+from typing import Any
 
-from ..config import ConfigError, dataset_config, sensor_profile
-from ..errors import DataError
+from ..config import dataset_config, sensor_profile
+from ..errors import ConfigError, DataError
 from ..models import ARCHITECTURES, STEMS
 from .augment import AugmentConfig
 from .losses import LossWeights
 from .setting import parse_setting
+from ..settings import load
 
 #: one entry of ``data.train`` / ``data.val``, as :func:`fmvnet_core.training.trainer.open_sequences` reads it
 SequenceEntry = str | dict[str, Any]
@@ -37,16 +37,20 @@ SIMULATED_KEYS = ("seeds", "scans", "speed_mps", "yaw_rate")
 AMP_MODES = ("auto", "none", "bf16", "fp16")
 DEVICES = ("auto", "cpu", "cuda")
 
-Section = TypeVar("Section")
-
-
 #: how every error about a key of a training config starts (``fmvnet train`` puts the file before it)
 CONFIG_ERROR_PREFIX = "training config:"
+#: what :func:`fmvnet_core.settings.load` puts before the ``section.key`` it names
+LABEL = f"{CONFIG_ERROR_PREFIX} "
 
 
-def config_error(key: str, problem: str) -> ConfigError:
+class TrainingConfigError(ConfigError):
+    """A key of the training config being run is wrong, found where only the run can see it (a
+    folder, a checkpoint): ``fmvnet train`` adds the config file as its ``source``."""
+
+
+def config_error(key: str, problem: str) -> TrainingConfigError:
     """The error of a training config's ``key`` (``section.key``): ``training config: KEY PROBLEM``."""
-    return ConfigError(f"{CONFIG_ERROR_PREFIX} {key} {problem}")
+    return TrainingConfigError(f"{CONFIG_ERROR_PREFIX} {key} {problem}")
 
 
 def _check(ok: bool, key: str, what: str, value: Any) -> None:
@@ -249,12 +253,12 @@ class TrainConfig:
             raise ConfigError(f"training config: unknown sections {sorted(unknown)}; known: {', '.join(sections)}")
         augment = data.get("augment", {})
         return cls(
-            model=_section(ModelConfig, "model", data.get("model")),
-            data=_section(DataConfig, "data", data.get("data")),
-            augment=None if augment is None else _section(AugmentConfig, "augment", augment),
-            optim=_section(OptimConfig, "optim", data.get("optim")),
-            loss=_section(LossConfig, "loss", data.get("loss")),
-            run=_section(RunConfig, "run", data.get("run")),
+            model=load(ModelConfig, data.get("model"), "model", LABEL),
+            data=load(DataConfig, data.get("data"), "data", LABEL),
+            augment=None if augment is None else load(AugmentConfig, augment, "augment", LABEL),
+            optim=load(OptimConfig, data.get("optim"), "optim", LABEL),
+            loss=load(LossConfig, data.get("loss"), "loss", LABEL),
+            run=load(RunConfig, data.get("run"), "run", LABEL),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -266,7 +270,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     """``section.key=value`` overrides (value parsed as YAML) applied to a config dict."""
     import yaml
 
-    out = json.loads(json.dumps(data))
+    out: dict[str, Any] = json.loads(json.dumps(data))
     for item in overrides:
         key, sep, text = item.partition("=")
         if not sep or "." not in key:
@@ -282,86 +286,6 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         except yaml.YAMLError as err:
             raise ConfigError(f"override {item!r}: the value is not YAML: {err}") from err
     return out
-
-
-def _section(cls: type[Section], name: str, values: Any) -> Section:
-    """One section from its YAML mapping (None: all defaults), each value checked against its field."""
-    if values is None:
-        values = {}
-    if not isinstance(values, dict):
-        raise ConfigError(f"training config: section {name} must be a mapping of keys, got {values!r}")
-    section_fields = fields(cls)  # type: ignore[arg-type]  # every Section is a dataclass
-    known = [f.name for f in section_fields]
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise ConfigError(
-            f"training config: unknown keys in {name}: {unknown} ({', '.join(f'{name}.{k}' for k in unknown)}); "
-            f"known: {', '.join(known)}"
-        )
-    missing = [
-        f"{name}.{f.name}" for f in section_fields
-        if f.name not in values and f.default is MISSING and f.default_factory is MISSING
-    ]
-    if missing:
-        raise ConfigError(f"training config: {', '.join(missing)} {'is' if len(missing) == 1 else 'are'} required")
-    hints = get_type_hints(cls)
-    return cls(**{key: _typed(value, hints[key], f"{name}.{key}") for key, value in values.items()})
-
-
-def _typed(value: Any, hint: Any, where: str) -> Any:
-    """``value`` as the type ``hint`` (a list for a tuple, an int for a float), or a ConfigError naming ``where``."""
-    origin, args = get_origin(hint), get_args(hint)
-    if origin in (Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        for option in (a for a in args if a is not type(None)):
-            try:
-                return _typed(value, option, where)
-            except ConfigError:
-                continue
-    elif hint is Any:
-        return value
-    elif hint is bool or hint is str:
-        if isinstance(value, hint):
-            return value
-    elif hint is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif hint is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        if isinstance(value, str):  # YAML 1.1 reads an exponent without a dot (1e-3) as text
-            try:
-                return float(value)
-            except ValueError:
-                pass
-    elif origin is dict:
-        if isinstance(value, dict):
-            return dict(value)
-    elif origin is tuple:
-        if isinstance(value, (list, tuple)):
-            if len(args) == 2 and args[1] is Ellipsis:
-                return tuple(_typed(item, args[0], f"{where}[{i}]") for i, item in enumerate(value))
-            if len(value) == len(args):
-                return tuple(_typed(item, arg, f"{where}[{i}]") for i, (item, arg) in enumerate(zip(value, args)))
-    else:
-        raise TypeError(f"{where}: no rule for fields of type {hint}")
-    raise ConfigError(f"training config: {where} must be {_describe(hint)}, got {value!r}")
-
-
-def _describe(hint: Any) -> str:
-    """What a value of type ``hint`` looks like in YAML, for error messages."""
-    origin, args = get_origin(hint), get_args(hint)
-    if origin in (Union, types.UnionType):
-        return " or ".join(_describe(a) for a in args)
-    if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list, each item {_describe(args[0])}"
-        return f"a list of {len(args)} ({', '.join(_describe(a) for a in args)})"
-    if origin is dict:
-        return "a mapping"
-    names = {type(None): "null", bool: "true or false", int: "an integer", float: "a number", str: "a string"}
-    return names.get(hint, str(hint))
 
 
 def _plain(value: Any) -> Any:

@@ -53,7 +53,8 @@ from ..support.progress import Progress
 from .data import RangeImageDataset
 from .evaluate import evaluate_sequences
 from .losses import SegmentationLoss, class_weights
-from .train_config import CONFIG_ERROR_PREFIX, SequenceEntry, TrainConfig, check_sequence_entry, config_error
+from .train_config import (CONFIG_ERROR_PREFIX, SequenceEntry, TrainConfig, TrainingConfigError, check_sequence_entry,
+                           config_error)
 
 
 def open_sequences(
@@ -97,7 +98,7 @@ def open_sequences(
                              for name in names]
         except DataError as err:  # a scan range, seeds, a folder without scans: named as the config's key
             text = str(err)
-            raise ConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
+            raise TrainingConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
         out += sequences * repeat
     return out
 
