@@ -5,44 +5,48 @@
 # with a message naming it. The ones marked "Live" can also be set while the node runs
 # (ros2 param set /fmvnet_node NAME VALUE): checked the same way, refused with the reason if
 # invalid, taken from the next scan. All others are read-only; `ros2 param describe` says why.
+# Written from fmvnet_ros/parameters.py by `python -m fmvnet_ros.parameter_file`: change the
+# table there and write this file anew rather than editing it.
 fmvnet_node:
   ros__parameters:
 
-    # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-
-    # image pipeline). A relative path is looked up in the working directory, then in
-    # share/fmvnet_ros/ of the install, then in the source tree.
+    # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-image
+    # pipeline). A relative path is looked up in the working directory, then in the source tree,
+    # then in share/fmvnet_ros/ of the install.
     model_path: "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
-    # ONNX Runtime execution providers in order of preference, full or short names (tensorrt,
-    # cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and
-    # precision that runs the model here on the warm-up input and keeps the fastest; named
-    # providers keep the first that runs it. An unknown name stops the node.
+    # ONNX Runtime execution providers in order of preference, full or short names (tensorrt, cuda,
+    # openvino, cpu), CPU always last; [auto] with precision auto times every provider and precision
+    # that runs the model here on the warm-up input and keeps the fastest; named providers keep the
+    # first that runs it. An unknown name stops the node.
     providers: ["auto"]
-    # Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16
-    # (TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision whose
-    # labels agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the fastest on
-    # the warm-up input. One of: auto, fp32, bf16, fp16.
+    # Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16 (TensorRT;
+    # OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision whose labels
+    # agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the fastest on the
+    # warm-up input. One of: auto, fp32, bf16, fp16.
     precision: "auto"
-    # Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default. Range: 0 ..
-    # 256.
+    # Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default.
+    # Range: 0 .. 256.
     threads: 0
-    # Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os0-32 ... os2-128,
-    # pandar-xt32, pandar-qt64, pandora40); empty = the sensor the model was trained for.
+    # Sensor name in config/sensors.yaml; empty = the sensor the model was trained for. Sensors:
+    # hdl64e, hdl32e, vlp16, vlp32c, pandora40, os0-32, os0-64, os0-128, os1-32, os1-64, os1-128,
+    # os2-32, os2-64, os2-128, pandar-xt32, pandar-qt64, os128.
     sensor_profile: ""
     # Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the model's
-    # training sensor). With scan unfolding (SU++) it must equal the model's height. Range: 0 .. 1024.
+    # training sensor). With scan unfolding (SU++) it must equal the model's height.
+    # Range: 0 .. 1024.
     num_rings: 0
-    # Upper vertical field of view, used only by spherical projection; fov_up_deg = fov_down_deg =
-    # 0 takes it from sensor_profile (empty: the model's training sensor). Range: -90 .. 90.
+    # Upper vertical field of view, used only by spherical projection; fov_up_deg = fov_down_deg = 0
+    # takes it from sensor_profile (empty: the model's training sensor). Range: -90 .. 90.
     fov_up_deg: 0.0
     # Lower vertical field of view (see fov_up_deg). Range: -90 .. 90.
     fov_down_deg: 0.0
     # How ring values map to range-image rows (top beam in row 0): auto learns each ring's elevation
     # from the first scans (top-first, bottom-first and laser-id numbering alike) and re-checks it;
-    # top_first / bottom_first pin the numbering; by_elevation learns it on every scan. One of: auto,
-    # top_first, bottom_first, by_elevation.
+    # top_first / bottom_first pin the numbering; by_elevation learns it on every scan. One of:
+    # auto, top_first, bottom_first, by_elevation.
     ring_order: "auto"
-    # Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel,
-    # others: laser_id). Must differ from intensity_field and from x, y, z.
+    # Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel, others:
+    # laser_id). Must differ from intensity_field and from x, y, z.
     ring_field: "ring"
     # Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity).
     intensity_field: "intensity"
@@ -76,8 +80,8 @@ fmvnet_node:
       # nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back before
       # projection (sec. skew the deskewing scans); empty = off.
       odometry_topic: ""
-      # Per-point time field used for skewing; when the cloud lacks it, time comes from the
-      # azimuth and the sensor's scan period.
+      # Per-point time field used for skewing; when the cloud lacks it, time comes from the azimuth
+      # and the sensor's scan period.
       time_field: "time"
       # Multiplies the time field to give seconds (Ouster t in ns: 1e-9). Range: 0 .. 1e+06.
       time_scale: 1.0
@@ -114,6 +118,6 @@ fmvnet_node:
       # Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.
       publish_timings: true
 
-    # An override of a parameter the node does not have (a typo such as knni_window) stops the
-    # node instead of only being warned about.
+    # An override of a parameter the node does not have (a typo such as knni_window) stops the node
+    # instead of only being warned about.
     strict_parameters: false

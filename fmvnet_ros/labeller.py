@@ -8,8 +8,6 @@ so all three label a scan in exactly one way. Nothing here imports rclpy or torc
 from __future__ import annotations
 
 import dataclasses
-import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,13 +18,13 @@ from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan import skew as skewing
-from fmvnet_core.config import ConfigError, SensorProfile, sensor_profile, sensor_profiles
+from fmvnet_core.config import SensorProfile, sensor_profile, sensor_profiles, share_candidates
 from fmvnet_core.inference.engine import InferenceEngine, ModelError, ModelMetadata, ProviderUnavailable
-from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.errors import ConfigError, DataError, FmvnetError
 from fmvnet_core.scan.rings import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
-from fmvnet_ros.scan_io import InputScan, InputSettings, ScanRejected, read_scan, write_labelled
+from fmvnet_ros.scan_io import InputScan, ScanRejected, read_scan, write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
@@ -50,7 +48,8 @@ def resolve_model_path(
     setting: str = "parameter model_path",
     remedy: str = "pass -p model_path:=/path/to/model.onnx",
 ) -> Path:
-    """The model file: absolute, or relative to cwd, the install's share/fmvnet_ros, the source tree.
+    """The model file: absolute, or relative to cwd, then to the source tree and the install's
+    share/fmvnet_ros (:func:`fmvnet_core.config.share_candidates`).
 
     ``setting`` names where the value came from and ``remedy`` how to give another, for the
     error message (the node's parameter by default; the CLI passes its own option).
@@ -59,11 +58,7 @@ def resolve_model_path(
     if path.is_absolute():
         candidates = [path]
     else:
-        candidates = [Path.cwd() / path]
-        prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-        candidates += [Path(p) / "share" / "fmvnet_ros" / path for p in prefixes]
-        candidates.append(Path(sys.prefix) / "share" / "fmvnet_ros" / path)
-        candidates.append(Path(__file__).resolve().parent.parent / path)
+        candidates = [Path.cwd() / path, *share_candidates(path)]
     for candidate in candidates:
         if candidate.is_file():
             return candidate
@@ -141,25 +136,6 @@ def open_engine(model_path: Path, settings: ModelSettings, log: Log) -> Inferenc
     return engine
 
 
-def input_settings(settings: NodeSettings, sensor: SensorProfile, read_rings: bool) -> InputSettings:
-    """How :func:`scan_io.read_scan` reads the clouds: the input parameters and the sensor's
-    bounds (``max_points`` 0 = twice the points the sensor can give)."""
-    given = settings.input
-    return InputSettings(
-        ring_field=given.ring_field,
-        intensity_field=given.intensity_field,
-        intensity_scale=given.intensity_scale,
-        time_field=settings.skew.time_field if settings.skew.odometry_topic else "",
-        time_scale=settings.skew.time_scale,
-        num_rings=sensor.num_rings,
-        max_ring_points=sensor.max_ring_points,
-        min_points=given.min_points,
-        max_points=given.max_points or 2 * sensor.num_rings * sensor.max_ring_points,
-        missing_ring=given.missing_ring,
-        read_rings=read_rings,
-    )
-
-
 @dataclass(frozen=True)
 class LabelledScan:
     """One scan after the model: the accepted input, per-point and per-pixel predictions."""
@@ -198,7 +174,7 @@ class ScanLabeller:
         )
         self.pipeline = self.sp_pipeline if config.projection == "sp" else Pipeline(config)
         self._skewing_on = bool(settings.skew.odometry_topic)
-        self.settings = input_settings(settings, self.sensor, read_rings=config.projection == "su++")
+        self.settings = settings.input.for_sensor(self.sensor, read_rings=config.projection == "su++")
         intensity_range = meta.training_intensity_range
         self._train_intensity_max = float(intensity_range[1])
         self._intensity_warned = False
@@ -216,7 +192,7 @@ class ScanLabeller:
         """Take the live input parameters of ``settings`` (intensity_scale, min_points,
         max_points) from the next scan on; the others were fixed at construction."""
         tuned = dataclasses.replace(self.settings, **{
-            name: getattr(input_settings(settings, self.sensor, self.settings.read_rings), name)
+            name: getattr(settings.input.for_sensor(self.sensor, self.settings.read_rings), name)
             for name in ("intensity_scale", "min_points", "max_points")})
         if tuned.intensity_scale != self.settings.intensity_scale:
             self._intensity_warned = False  # the check of the first scan's intensities starts over

@@ -1,7 +1,8 @@
 """Every parameter of ``fmvnet_node``: name, default, meaning and allowed range, in one table.
 
 The node declares them from this table (with ``ParameterDescriptor`` ranges) and validates the
-values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two equal). The
+values with the settings loader (:mod:`fmvnet_core.settings`); ``config/fmvnet_node.yaml`` is
+written from it (:mod:`fmvnet_ros.parameter_file`; a test keeps the file as written). The
 :data:`LIVE_PARAMETERS` may change while the node runs, each new value checked by the same
 :meth:`NodeSettings.from_values` as at start-up; the others are read-only, for the reason in
 :data:`READ_ONLY_BECAUSE`.
@@ -9,7 +10,6 @@ values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two
 
 from __future__ import annotations
 
-import array
 import dataclasses
 import difflib
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -20,8 +20,9 @@ import numpy as np
 
 from fmvnet_core.inference.engine import PRECISION_CHOICES
 from fmvnet_core.scan.rings import RING_ORDERS
-from fmvnet_core.errors import FmvnetError
-from fmvnet_ros.scan_io import MISSING_RING_POLICIES
+from fmvnet_core.errors import ConfigError
+from fmvnet_core.settings import require_choice, require_range, typed
+from fmvnet_ros.scan_io import MISSING_RING_POLICIES, InputSettings
 
 # The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
 # is for robots with a GPU execution provider.
@@ -46,7 +47,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         SHIPPED_MODEL,
         "ONNX model written by `fmvnet export` (its metadata gives classes, colours and the "
         "range-image pipeline). A relative path is looked up in the working directory, then in "
-        "share/fmvnet_ros/ of the install, then in the source tree.",
+        "the source tree, then in share/fmvnet_ros/ of the install.",
     ),
     ParameterSpec(
         "providers",
@@ -69,8 +70,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "sensor_profile",
         "",
-        "Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os0-32 ... os2-128, "
-        "pandar-xt32, pandar-qt64, pandora40); empty = the sensor the model was trained for.",
+        "Sensor name in config/sensors.yaml; empty = the sensor the model was trained for.",
     ),
     ParameterSpec(
         "num_rings",
@@ -237,7 +237,7 @@ READ_ONLY_BECAUSE = {
 }
 
 
-class ParameterValueError(FmvnetError, ValueError):
+class ParameterValueError(ConfigError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 
@@ -270,42 +270,21 @@ def class_ids(names: Iterable[str], class_names: Sequence[str]) -> np.ndarray:
 
 
 def check_value(spec: ParameterSpec, value: Any) -> Any:
-    """``value`` in the spec's type (an int is a float where a float is due; lists become tuples),
-    or :class:`ParameterValueError` when its type, range or choice is wrong."""
+    """``value`` in the spec's type (:func:`fmvnet_core.settings.typed`: an int is a float where a
+    float is due, lists become tuples), or :class:`ParameterValueError` when its type, range or
+    choice is wrong."""
+    where = f"parameter {spec.name}"
     default = spec.default
-    expected: tuple[type, ...]
-    if isinstance(default, bool):
-        expected, kind = (bool,), "true or false"
-    elif isinstance(default, int):
-        expected, kind = (int,), "an integer"
-    elif isinstance(default, float):
-        expected, kind = (int, float), "a number"
-    elif isinstance(default, str):
-        expected, kind = (str,), "a string"
-    else:
-        expected, kind = (list, tuple, array.array), "a list"  # rclpy gives number arrays as array.array
-    if not _instance(value, expected) or (isinstance(value, bool) and not isinstance(default, bool)):
-        raise ParameterValueError(f"parameter {spec.name}: expected {kind}, got {value!r}")
-    if isinstance(default, list):
-        item = type(default[0])
-        items = (int, float) if item is float else (item,)
-        if any(not isinstance(v, items) or isinstance(v, bool) for v in value):
-            raise ParameterValueError(f"parameter {spec.name}: expected a list of {item.__name__}, got {value!r}")
-        return tuple(item(v) for v in value)
-    if spec.choices is not None and value not in spec.choices:
-        raise ParameterValueError(
-            f"parameter {spec.name}: {value!r} is not one of {', '.join(spec.choices)}"
-        )
-    if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
-        raise ParameterValueError(
-            f"parameter {spec.name}: {value!r} is outside [{spec.range[0]}, {spec.range[1]}]"
-        )
-    return float(value) if isinstance(default, float) else value
-
-
-def _instance(value: Any, types: tuple[type, ...]) -> bool:
-    """isinstance, kept out of line so that type checkers do not narrow ``value`` (an ``Any``)."""
-    return isinstance(value, types)
+    hint = tuple[type(default[0]), ...] if isinstance(default, list) else type(default)  # type: ignore[misc]
+    try:
+        checked = typed(value, hint, where)
+        if spec.choices is not None:
+            require_choice(checked, spec.choices, where)
+        if spec.range is not None:
+            require_range(checked, *spec.range, where)
+    except ConfigError as err:
+        raise ParameterValueError(err.message) from err
+    return checked
 
 
 def unknown_parameters(names: Iterable[str]) -> list[str]:
@@ -332,16 +311,6 @@ class SensorSettings:
     num_rings: int  # 0 = the profile's
     fov_deg: tuple[float, float] | None  # (up, down); None = the profile's
     ring_order: str
-
-
-@dataclass(frozen=True)
-class InputParameters:
-    ring_field: str
-    intensity_field: str
-    intensity_scale: float
-    missing_ring: str
-    min_points: int
-    max_points: int  # 0 = from the sensor
 
 
 @dataclass(frozen=True)
@@ -376,7 +345,7 @@ class NodeSettings:
 
     model: ModelSettings
     sensor: SensorSettings
-    input: InputParameters
+    input: InputSettings  # without the sensor's values (InputSettings.for_sensor adds them)
     filtered: FilterSettings
     skew: SkewSettings
     input_qos: QosSettings
@@ -418,8 +387,9 @@ class NodeSettings:
         return cls(
             model=ModelSettings(v["model_path"], v["providers"], v["precision"], v["threads"]),
             sensor=SensorSettings(v["sensor_profile"], v["num_rings"], fov if any(fov) else None, v["ring_order"]),
-            input=InputParameters(v["ring_field"], v["intensity_field"], v["intensity_scale"], v["missing_ring"],
-                                  v["min_points"], v["max_points"]),
+            input=InputSettings(v["ring_field"], v["intensity_field"], v["intensity_scale"], v["missing_ring"],
+                                v["min_points"], v["max_points"],
+                                v["skew.time_field"] if v["skew.odometry_topic"] else "", v["skew.time_scale"]),
             filtered=FilterSettings(v["filtered_classes"], _crop_box(v["filtered_crop_box"])),
             skew=SkewSettings(v["skew.odometry_topic"], v["skew.time_field"], v["skew.time_scale"]),
             input_qos=QosSettings(v["qos.input.reliability"], v["qos.input.depth"]),

@@ -2,9 +2,9 @@
 
 ``read_scan`` checks one incoming cloud and turns it into the pipeline's inputs (valid points,
 ring indices, per-point time); every reason to skip a scan is a :class:`ScanRejected` with a
-``kind`` so that the node logs each kind once and counts the rest. ``LabelledLayout`` writes
-the output cloud: the input bytes of every point unchanged, followed by ``rgb``, ``confidence``
-and ``label``, into one buffer that goes into the message as it is.
+``kind`` of :data:`Rejection`, so that the node logs each kind once and counts the rest.
+``LabelledLayout`` writes the output cloud: the input bytes of every point unchanged, followed
+by ``rgb``, ``confidence`` and ``label``, into one buffer that goes into the message as it is.
 
 Nothing here imports ROS: the functions take the message's layout fields as plain values.
 """
@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import array
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import Literal, get_args
 
 import numpy as np
 
 from fmvnet_core.scan import pointcloud as pc
-from fmvnet_core.config import driver_facts
+from fmvnet_core.config import SensorProfile, driver_facts
 from fmvnet_core.support.compiled import kernel
 from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.scan.rings import checked_ring_indices
@@ -28,29 +30,57 @@ MISSING_RING_POLICIES = ("rig", "sp", "reject")
 OUTPUT_FIELDS = ("rgb", "confidence", "label")
 
 
+#: Every reason the node skips a scan: the ``kind`` it is logged with once and then counted under
+#: in ``/diagnostics`` (``malformed: <kind>``); the README lists them (a test keeps the two equal).
+#: The values show in logs and diagnostics: they stay as they are.
+Rejection = Literal[
+    # the cloud's layout (read_scan; size, datatype and fields are pointcloud.CloudError's kinds)
+    "big_endian", "size", "datatype", "fields", "missing_xyz", "missing_intensity",
+    # its points (read_scan)
+    "empty", "too_many_points", "too_few_points", "non_finite", "no_valid_points", "non_finite_time",
+    # its rings (read_scan, labeller)
+    "ring_range", "organised_rows", "missing_ring", "rig_failed", "ring_order", "ring_count",
+    # the labelled output (labelled_layout, labeller)
+    "field_clash", "non_finite_output",
+    # in the node, before and around the labeller (bringup): undecodable bytes, an unexpected exception
+    "cdr", "processing_error",
+]
+REJECTIONS: tuple[Rejection, ...] = get_args(Rejection)
+
+
 class ScanRejected(FmvnetError):
     """An input scan cannot be segmented; ``kind`` names the problem class, the message why."""
 
-    def __init__(self, kind: str, reason: str) -> None:
+    def __init__(self, kind: Rejection, reason: str) -> None:
         super().__init__(reason)
         self.kind = kind
 
 
 @dataclass(frozen=True)
 class InputSettings:
-    """How the node reads the fields of its input clouds (node parameters)."""
+    """How the node reads the fields of its input clouds: its input parameters
+    (``NodeSettings.input``), then what the sensor adds (:meth:`for_sensor`) before
+    :func:`read_scan` takes them."""
 
     ring_field: str
     intensity_field: str
     intensity_scale: float
+    missing_ring: str  # one of MISSING_RING_POLICIES
+    min_points: int
+    max_points: int  # 0 (the parameter's default) = twice the points the sensor can give
     time_field: str  # "" = no per-point time field is used
     time_scale: float  # multiplies the time field to give seconds
-    num_rings: int
-    max_ring_points: int  # RIG validation rule (Alg. 1)
-    min_points: int
-    max_points: int
-    missing_ring: str  # one of MISSING_RING_POLICIES
+    num_rings: int = 0  # the sensor's (for_sensor)
+    max_ring_points: int = 0  # RIG validation rule (Alg. 1), the sensor's (for_sensor)
     read_rings: bool = True  # False for models on spherical projection, which need no rings
+
+    def for_sensor(self, sensor: SensorProfile, read_rings: bool) -> InputSettings:
+        """These settings for ``sensor``: its rings and RIG bound, ``max_points`` 0 made twice
+        the points the sensor can give."""
+        return dataclasses.replace(
+            self, num_rings=sensor.num_rings, max_ring_points=sensor.max_ring_points, read_rings=read_rings,
+            max_points=self.max_points or 2 * sensor.num_rings * sensor.max_ring_points,
+        )
 
 
 @dataclass(frozen=True)
@@ -145,6 +175,34 @@ def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
     organised cloud, else per ``missing_ring``: RIG (Alg. 1, for clouds in sensor order),
     spherical projection, or rejection.
     """
+    _check_size(buffer, settings)
+    cloud = _structured(buffer, settings.intensity_field)
+    points, valid, peak_intensity = _returns_of(cloud, settings.intensity_field, settings.intensity_scale)
+    all_valid = bool(valid.all())
+    valid_points = points if all_valid else points[valid]
+
+    def select(values: np.ndarray) -> np.ndarray:
+        return values if all_valid else values[valid]
+
+    ring, azimuth, source = (
+        _rings(cloud, buffer.height, buffer.width, valid_points, select, settings)
+        if settings.read_rings else (None, None, "none")
+    )
+    return InputScan(
+        cloud=cloud,
+        fields=buffer.fields,
+        valid=None if all_valid else valid,
+        points=valid_points,
+        ring_index=ring,
+        ring_source=source,
+        azimuth=azimuth,
+        rel_time=_relative_time(cloud, select, settings.time_field, settings.time_scale),
+        peak_intensity=peak_intensity,
+    )
+
+
+def _check_size(buffer: pc.CloudBuffer, settings: InputSettings) -> None:
+    """The cloud is little-endian and has min_points..max_points points (missing returns included)."""
     if buffer.is_bigendian:
         raise ScanRejected("big_endian", "big-endian clouds are not supported (is_bigendian is true)")
     width, height = buffer.width, buffer.height
@@ -160,24 +218,34 @@ def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
         raise ScanRejected(
             "too_few_points", f"{num_points} points is fewer than min_points {settings.min_points}"
         )
+
+
+def _structured(buffer: pc.CloudBuffer, intensity_field: str) -> np.ndarray:
+    """(N,) structured view of the buffer, which has x, y, z and ``intensity_field``."""
     try:
         cloud = pc.cloud_to_array(buffer)
     except pc.CloudError as err:
+        assert err.kind in REJECTIONS, f"CloudError kind {err.kind!r} is not a Rejection"
         raise ScanRejected(err.kind, str(err)) from err
     names = cloud.dtype.names or ()
     missing = [axis for axis in "xyz" if axis not in names]
     if missing:
         raise ScanRejected("missing_xyz", f"no field {', '.join(missing)} (fields: {', '.join(names)})")
-    if settings.intensity_field not in names:
+    if intensity_field not in names:
         raise ScanRejected(
             "missing_intensity",
-            f"no intensity field '{settings.intensity_field}' (parameter intensity_field; "
+            f"no intensity field '{intensity_field}' (parameter intensity_field; "
             f"fields: {', '.join(names)})",
         )
-    points = _xyzi(cloud, settings.intensity_field)
-    if settings.intensity_scale != 1.0:
-        points[:, 3] *= np.float32(settings.intensity_scale)
+    return cloud
 
+
+def _returns_of(cloud: np.ndarray, intensity_field: str, intensity_scale: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """((N, 4) x, y, z, scaled intensity, (N,) bool valid, peak intensity of the valid points);
+    rejected when a point is corrupt or none is valid."""
+    points = _xyzi(cloud, intensity_field)
+    if intensity_scale != 1.0:
+        points[:, 3] *= np.float32(intensity_scale)
     valid, corrupt, first, peak_intensity = _returns(points)
     if corrupt:
         raise ScanRejected(
@@ -185,46 +253,42 @@ def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
             f"{corrupt} points have inf, or NaN in only some of x, y, z, or a "
             f"non-finite intensity (first at index {first}: {points[first].tolist()})",
         )
-    num_valid = int(np.count_nonzero(valid))
-    if num_valid == 0:
-        raise ScanRejected("no_valid_points", f"all {num_points} points are missing returns")
-    all_valid = num_valid == num_points
-    valid_points = points if all_valid else points[valid]
-
-    def select(values: np.ndarray) -> np.ndarray:
-        return values if all_valid else values[valid]
-
-    ring, azimuth, source = (
-        _rings(cloud, height, width, valid_points, select, settings) if settings.read_rings else (None, None, "none")
-    )
-    rel_time = None
-    if settings.time_field and settings.time_field in names:
-        stamps = select(_coordinate(cloud, settings.time_field)).astype(np.float64)
-        if not np.isfinite(stamps).all():
-            first = int(np.flatnonzero(~np.isfinite(stamps))[0])
-            raise ScanRejected(
-                "non_finite_time",
-                f"time field '{settings.time_field}' is not finite at {int((~np.isfinite(stamps)).sum())} "
-                f"valid points (first at valid point {first}: {stamps[first]})",
-            )
-        rel_time = (stamps - stamps.min()) * settings.time_scale
-    return InputScan(
-        cloud=cloud,
-        fields=buffer.fields,
-        valid=None if all_valid else valid,
-        points=valid_points,
-        ring_index=ring,
-        ring_source=source,
-        azimuth=azimuth,
-        rel_time=rel_time,
-        peak_intensity=peak_intensity,
-    )
+    if not valid.any():
+        raise ScanRejected("no_valid_points", f"all {len(points)} points are missing returns")
+    return points, valid, peak_intensity
 
 
-def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+def _relative_time(
+    cloud: np.ndarray, select: Callable[[np.ndarray], np.ndarray], time_field: str, time_scale: float
+) -> np.ndarray | None:
+    """(M,) float64 seconds of each valid point since the first, from ``time_field`` when the
+    cloud has it (else None)."""
+    if not time_field or time_field not in (cloud.dtype.names or ()):
+        return None
+    stamps = select(_coordinate(cloud, time_field)).astype(np.float64)
+    if not np.isfinite(stamps).all():
+        first = int(np.flatnonzero(~np.isfinite(stamps))[0])
+        raise ScanRejected(
+            "non_finite_time",
+            f"time field '{time_field}' is not finite at {int((~np.isfinite(stamps)).sum())} "
+            f"valid points (first at valid point {first}: {stamps[first]})",
+        )
+    rel_time: np.ndarray = (stamps - stamps.min()) * time_scale
+    return rel_time
+
+
+def _rings(
+    cloud: np.ndarray,
+    height: int,
+    width: int,
+    valid_points: np.ndarray,
+    select: Callable[[np.ndarray], np.ndarray],
+    settings: InputSettings,
+) -> tuple[np.ndarray | None, np.ndarray | None, str]:
     """(ring index, RIG's azimuths or None, where the rings came from)."""
     rings = settings.num_rings
-    if settings.ring_field in cloud.dtype.names:
+    names = cloud.dtype.names or ()
+    if settings.ring_field in names:
         ring = select(_coordinate(cloud, settings.ring_field)).astype(np.int32)
         if ring.min() < 0 or ring.max() >= rings:
             bad = (ring < 0) | (ring >= rings)
@@ -248,14 +312,14 @@ def _rings(cloud, height, width, valid_points, select, settings) -> tuple[np.nda
         raise ScanRejected(
             "missing_ring",
             f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject"
-            + _ring_field_hint(cloud.dtype.names),
+            + _ring_field_hint(names),
         )
     if settings.missing_ring == "sp":
         return None, None, "none"
     try:
         report = checked_ring_indices(valid_points, rings, settings.max_ring_points, "no ring field (missing_ring: rig)")
     except DataError as err:
-        raise ScanRejected("rig_failed", f"{err}{_ring_field_hint(cloud.dtype.names)}") from err
+        raise ScanRejected("rig_failed", f"{err}{_ring_field_hint(names)}") from err
     return report.ring_index, report.azimuth, "rig"
 
 
@@ -387,7 +451,7 @@ def filtered_mask(
     return every
 
 
-def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array]:
+def write_filtered(scan: InputScan, keep: np.ndarray) -> tuple[int, array.array[int]]:
     """The input points where ``keep`` (N,) is true, in the input layout: (count, buffer)."""
     record = np.dtype((np.void, scan.point_step))
     count = int(np.count_nonzero(keep))

@@ -446,7 +446,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
     ("parameters", "message"),
     [
         ({"model_path": "/nonexistent/model.onnx"}, "parameter model_path: model file '/nonexistent/model.onnx' not found"),
-        ({"missing_ring": "guess"}, "parameter missing_ring: 'guess' is not one of rig, sp, reject"),
+        ({"missing_ring": "guess"}, "parameter missing_ring must be one of rig, sp, reject, got 'guess'"),
         ({"intensity_scale": -1.0}, "parameter intensity_scale"),
         ({"sensor_profile": "vlp16"}, "the model needs 64-row range images"),
         ({"filtered_classes": "[cars]"}, "parameter filtered_classes: unknown class(es) cars"),
@@ -455,7 +455,7 @@ def test_32_beam_nuscenes_scan_with_channel_field(tmp_path, nuscenes_model, nusc
         ({"providers": "[FooExecutionProvider]"}, "parameter providers: unknown execution provider 'FooExecutionProvider'"),
         ({"providers": "[cpu]", "precision": "bf16"},
          "could run it: CPUExecutionProvider: runs fp32 files in fp32 only, not bf16"),
-        ({"precision": "fp8"}, "parameter precision: 'fp8' is not one of auto, fp32, bf16, fp16"),
+        ({"precision": "fp8"}, "parameter precision must be one of auto, fp32, bf16, fp16, got 'fp8'"),
         ({"strict_parameters": "true", "knni_window": 4},
          "[fmvnet_node]: cannot start: knni_window: not parameter(s) of fmvnet_node"),
     ],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -36,14 +37,14 @@ def test_numbers_are_coerced_where_the_parameter_is_a_float():
 @pytest.mark.parametrize(
     ("values", "message"),
     [
-        ({"threads": -3}, "parameter threads: -3 is outside [0, 256]"),
-        ({"threads": "many"}, "parameter threads: expected an integer, got 'many'"),
-        ({"threads": True}, "parameter threads: expected an integer, got True"),
-        ({"providers": "cpu"}, "parameter providers: expected a list, got 'cpu'"),
-        ({"filtered_crop_box": [0, 0, "a", 1, 1, 1]}, "parameter filtered_crop_box: expected a list of float"),
+        ({"threads": -3}, "parameter threads must be in [0, 256], got -3"),
+        ({"threads": "many"}, "parameter threads must be an integer, got 'many'"),
+        ({"threads": True}, "parameter threads must be an integer, got True"),
+        ({"providers": "cpu"}, "parameter providers must be a list, each item a string, got 'cpu'"),
+        ({"filtered_crop_box": [0, 0, "a", 1, 1, 1]}, "parameter filtered_crop_box[2] must be a number, got 'a'"),
         ({"filtered_crop_box": [0.0, 0.0, 0.0]}, "parameter filtered_crop_box: expected 6 numbers, got 3"),
         ({"model_path": ""}, "parameter model_path is empty; pass -p model_path:=/path/to/model.onnx"),
-        ({"ring_order": "random"}, "parameter ring_order: 'random' is not one of auto, top_first, bottom_first"),
+        ({"ring_order": "random"}, "parameter ring_order must be one of auto, top_first, bottom_first"),
         ({"fov_up_deg": 1.0, "fov_down_deg": 3.0}, "parameters fov_up_deg 1 and fov_down_deg 3: up must be above down"),
         ({"ring_field": "x"}, "parameters ring_field 'x' and intensity_field 'intensity' must name two different"),
         ({"knni_window": 4, "strict_parameters": True}, "knni_window: not parameter(s) of fmvnet_node"),
@@ -62,6 +63,15 @@ def test_unknown_names_are_warned_with_the_nearest_parameter_unless_strict():
                         "config/fmvnet_node.yaml), ignored; strict_parameters:=true makes this an error"]
 
 
+def test_the_shipped_parameter_file_is_the_one_written_from_the_table():
+    from fmvnet_ros.parameter_file import parameter_file_text
+
+    shipped = Path(__file__).resolve().parent.parent / "config" / "fmvnet_node.yaml"
+    assert shipped.read_text() == parameter_file_text(), (
+        "config/fmvnet_node.yaml differs from fmvnet_ros/parameters.py: python -m fmvnet_ros.parameter_file > "
+        "config/fmvnet_node.yaml")
+
+
 def test_the_shipped_parameter_file_gives_the_defaults():
     assert node_parameters() == NodeSettings.from_values({s.name: s.default for s in PARAMETERS}, print)
 
@@ -71,7 +81,7 @@ def test_offline_replay_validates_parameters_with_the_node_code(tmp_path):
     run = subprocess.run([sys.executable, "-m", "fmvnet_ros.cli", "replay", str(tmp_path / "missing_bag"),
                           "-p", "threads:=-3"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 1, run.stderr
-    assert "parameter threads: -3 is outside [0, 256]" in run.stderr and "model_path" not in run.stderr
+    assert "parameter threads must be in [0, 256], got -3" in run.stderr and "model_path" not in run.stderr
     assert "Traceback" not in run.stderr
 
 
