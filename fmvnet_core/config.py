@@ -313,42 +313,58 @@ def dataset_names() -> list[str]:
     return sorted(p.stem for p in (config_dir() / "datasets").glob("*.yaml"))
 
 
+@dataclass(frozen=True)
+class _ClassEntry:
+    """One entry of a dataset file's ``classes:`` list (train id = its place in the list)."""
+
+    name: str
+    raw_id: int
+    color: tuple[int, int, int]  # RGB
+
+
+@dataclass(frozen=True)
+class _NormalizationEntry:
+    means: tuple[float, float, float, float, float]
+    stds: tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class _DatasetFile:
+    """``config/datasets/<name>.yaml`` as it is written, typed by the settings loader."""
+
+    name: str
+    sensor: str
+    intensity_range: tuple[float, float]
+    max_range_m: float
+    splits: dict[str, tuple[str, ...]]
+    classes: tuple[_ClassEntry, ...]
+    learning_map: dict[int, int]  # raw id -> train id
+    normalization: _NormalizationEntry
+    sweep: SweepConvention | None = None
+
+
 @lru_cache(maxsize=None)
 def dataset_config(name: str) -> DatasetConfig:
     path = config_dir() / "datasets" / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"unknown dataset {name!r}; known: {', '.join(dataset_names())}")
-    data = load_yaml(path)
-    try:
-        classes = data["classes"]
-        learning_map = {int(k): int(v) for k, v in data["learning_map"].items()}
-        norm = data["normalization"]
-        class_map = ClassMap(
-            names=tuple(c["name"] for c in classes),
-            colors=np.array([c["color"] for c in classes], dtype=np.uint8),
-            learning_map=learning_map,
-            raw_ids=tuple(int(c["raw_id"]) for c in classes),
-        )
-        try:
-            normalization = Normalization(
-                tuple(norm["means"]), tuple(norm["stds"]), input_limits(data["max_range_m"], data["intensity_range"])
-            )
-        except ConfigError as err:
-            raise err.located(path) from err
-        config = DatasetConfig(
-            name=data["name"],
-            sensor=sensor_profile(data["sensor"]),
-            classes=class_map,
-            normalization=normalization,
-            intensity_range=tuple(data["intensity_range"]),
-            max_range_m=float(data["max_range_m"]),
-            splits={k: tuple(v) for k, v in data["splits"].items()},
-            sweep=SweepConvention(**data["sweep"]) if "sweep" in data else None,
-        )
-    except KeyError as err:
-        raise ConfigError(f"missing key {err}", str(path)) from err
-    except TypeError as err:
-        raise ConfigError(str(err), str(path)) from err
-    if max(learning_map.values()) >= class_map.num_classes:
-        raise ConfigError("learning_map names a train id beyond the class list", str(path))
-    return config
+    file = _entry(path, lambda: load(_DatasetFile, load_yaml(path), name))
+    class_map = ClassMap(
+        names=tuple(c.name for c in file.classes),
+        colors=np.array([c.color for c in file.classes], dtype=np.uint8),
+        learning_map=dict(file.learning_map),
+        raw_ids=tuple(c.raw_id for c in file.classes),
+    )
+    if max(file.learning_map.values()) >= class_map.num_classes:
+        raise ConfigError(f"{name}.learning_map names a train id beyond the class list", str(path))
+    limits = input_limits(file.max_range_m, file.intensity_range)
+    return DatasetConfig(
+        name=file.name,
+        sensor=_entry(path, lambda: sensor_profile(file.sensor)),
+        classes=class_map,
+        normalization=_entry(path, lambda: Normalization(file.normalization.means, file.normalization.stds, limits)),
+        intensity_range=file.intensity_range,
+        max_range_m=file.max_range_m,
+        splits=dict(file.splits),
+        sweep=file.sweep,
+    )

@@ -21,7 +21,7 @@ ValueError`` still catches bad values:
   ``fmvnet_core.inference.engine.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
   ``cdr.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
-  ``scan_io.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
+  ``scan_input.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
   (``RuntimeError``).
 
 Not an error of this hierarchy: :class:`fmvnet_core.support.interrupts.Interrupted`, a

@@ -107,7 +107,8 @@ def typed(value: object, hint: Any, where: str) -> Any:
                 pass
     elif origin is dict:
         if isinstance(value, dict):
-            return dict(value)
+            key_hint, value_hint = args or (Any, Any)
+            return {typed(k, key_hint, f"{where} key"): typed(v, value_hint, f"{where}.{k}") for k, v in value.items()}
     elif origin is tuple:
         if isinstance(value, (list, tuple, array.array)):  # rclpy gives number arrays as array.array
             if len(args) == 2 and args[1] is Ellipsis:

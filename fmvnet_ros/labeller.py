@@ -24,7 +24,8 @@ from fmvnet_core.errors import ConfigError, DataError, FmvnetError
 from fmvnet_core.scan.rings import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
-from fmvnet_ros.scan_io import InputScan, ScanRejected, read_scan, write_labelled
+from fmvnet_ros.scan_input import InputScan, ScanRejected, read_scan
+from fmvnet_ros.scan_io import write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0
@@ -199,7 +200,7 @@ class ScanLabeller:
         self.settings = tuned
 
     def label(self, cloud: pc.CloudBuffer, twist: tuple[np.ndarray, np.ndarray] | None = None) -> LabelledScan:
-        """One cloud buffer -> labels; raises ``scan_io.ScanRejected`` for scans to skip.
+        """One cloud buffer -> labels; raises ``scan_input.ScanRejected`` for scans to skip.
 
         ``twist`` = (angular, linear velocity in the LiDAR frame) skews deskewed input back
         (Sec. IV-B) before projection.

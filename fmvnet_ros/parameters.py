@@ -22,7 +22,7 @@ from fmvnet_core.inference.engine import PRECISION_CHOICES
 from fmvnet_core.scan.rings import RING_ORDERS
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.settings import require_choice, require_range, typed
-from fmvnet_ros.scan_io import MISSING_RING_POLICIES, InputSettings
+from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
 # The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
 # is for robots with a GPU execution provider.
@@ -42,162 +42,93 @@ class ParameterSpec:
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        "model_path",
-        SHIPPED_MODEL,
+    ParameterSpec("model_path", SHIPPED_MODEL,
         "ONNX model written by `fmvnet export` (its metadata gives classes, colours and the "
         "range-image pipeline). A relative path is looked up in the working directory, then in "
-        "the source tree, then in share/fmvnet_ros/ of the install.",
-    ),
-    ParameterSpec(
-        "providers",
-        ["auto"],
+        "the source tree, then in share/fmvnet_ros/ of the install."),
+    ParameterSpec("providers", ["auto"],
         "ONNX Runtime execution providers in order of preference, full or short names (tensorrt, "
         "cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and "
         "precision that runs the model here on the warm-up input and keeps the fastest; named "
-        "providers keep the first that runs it. An unknown name stops the node.",
-    ),
-    ParameterSpec(
-        "precision",
-        "auto",
+        "providers keep the first that runs it. An unknown name stops the node."),
+    ParameterSpec("precision", "auto",
         "Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16 "
         "(TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision "
         "whose labels agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the "
         "fastest on the warm-up input.",
-        choices=PRECISION_CHOICES,
-    ),
+        choices=PRECISION_CHOICES),
     ParameterSpec("threads", 0, "Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default.", (0, 256)),
-    ParameterSpec(
-        "sensor_profile",
-        "",
-        "Sensor name in config/sensors.yaml; empty = the sensor the model was trained for.",
-    ),
-    ParameterSpec(
-        "num_rings",
-        0,
+    ParameterSpec("sensor_profile", "",
+        "Sensor name in config/sensors.yaml; empty = the sensor the model was trained for."),
+    ParameterSpec("num_rings", 0,
         "Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the "
         "model's training sensor). With scan unfolding (SU++) it must equal the model's height.",
-        (0, 1024),
-    ),
-    ParameterSpec(
-        "fov_up_deg",
-        0.0,
+        (0, 1024)),
+    ParameterSpec("fov_up_deg", 0.0,
         "Upper vertical field of view, used only by spherical projection; fov_up_deg = "
         "fov_down_deg = 0 takes it from sensor_profile (empty: the model's training sensor).",
-        (-90.0, 90.0),
-    ),
+        (-90.0, 90.0)),
     ParameterSpec("fov_down_deg", 0.0, "Lower vertical field of view (see fov_up_deg).", (-90.0, 90.0)),
-    ParameterSpec(
-        "ring_order",
-        "auto",
+    ParameterSpec("ring_order", "auto",
         "How ring values map to range-image rows (top beam in row 0): auto learns each ring's "
         "elevation from the first scans (top-first, bottom-first and laser-id numbering alike) and "
         "re-checks it; top_first / bottom_first pin the numbering; by_elevation learns it on every scan.",
-        choices=RING_ORDERS,
-    ),
-    ParameterSpec(
-        "ring_field",
-        "ring",
+        choices=RING_ORDERS),
+    ParameterSpec("ring_field", "ring",
         "Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel, "
-        "others: laser_id). Must differ from intensity_field and from x, y, z.",
-    ),
-    ParameterSpec(
-        "intensity_field",
-        "intensity",
-        "Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity).",
-    ),
-    ParameterSpec(
-        "intensity_scale",
-        1.0,
+        "others: laser_id). Must differ from intensity_field and from x, y, z."),
+    ParameterSpec("intensity_field", "intensity",
+        "Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity)."),
+    ParameterSpec("intensity_scale", 1.0,
         "Multiplies the intensity field before the model. The model expects the range of its "
         "training data (SemanticKITTI remission: 0-1), so a 0-255 driver needs 0.00392156862745098. "
         "Never guessed: the value used is logged at start-up.",
-        (0.0, 1.0e6),
-    ),
-    ParameterSpec(
-        "missing_ring",
-        "rig",
+        (0.0, 1.0e6)),
+    ParameterSpec("missing_ring", "rig",
         "What to do with an unorganised cloud that has no ring field: rig = Ring Indices "
         "Generation (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, "
         "reject = skip the scan. Organised clouds use their row as ring.",
-        choices=MISSING_RING_POLICIES,
-    ),
+        choices=MISSING_RING_POLICIES),
     ParameterSpec("min_points", 100, "Scans with fewer points (width x height, missing returns included) are skipped.", (1, 100_000_000)),
-    ParameterSpec(
-        "max_points",
-        0,
+    ParameterSpec("max_points", 0,
         "Scans with more points are skipped; 0 = 2 x rings x max_ring_points of the sensor profile.",
-        (0, 100_000_000),
-    ),
-    ParameterSpec(
-        "filtered_classes",
-        ["unlabeled"],
+        (0, 100_000_000)),
+    ParameterSpec("filtered_classes", ["unlabeled"],
         "Class names (model metadata) removed from ~/output/filtered; points without a label "
-        "(missing returns) have class 0, 'unlabeled' in SemanticKITTI.",
-    ),
-    ParameterSpec(
-        "filtered_crop_box",
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "(missing returns) have class 0, 'unlabeled' in SemanticKITTI."),
+    ParameterSpec("filtered_crop_box", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         "[x_min, y_min, z_min, x_max, y_max, z_max] in the cloud's frame: points inside are also "
-        "removed from ~/output/filtered (the robot's own body); all zeros = no box.",
-    ),
-    ParameterSpec(
-        "skew.odometry_topic",
-        "",
+        "removed from ~/output/filtered (the robot's own body); all zeros = no box."),
+    ParameterSpec("skew.odometry_topic", "",
         "nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back "
-        "before projection (sec. skew the deskewing scans); empty = off.",
-    ),
-    ParameterSpec(
-        "skew.time_field",
-        "time",
+        "before projection (sec. skew the deskewing scans); empty = off."),
+    ParameterSpec("skew.time_field", "time",
         "Per-point time field used for skewing; when the cloud lacks it, time comes from the "
-        "azimuth and the sensor's scan period.",
-    ),
-    ParameterSpec(
-        "skew.time_scale",
-        1.0,
+        "azimuth and the sensor's scan period."),
+    ParameterSpec("skew.time_scale", 1.0,
         "Multiplies the time field to give seconds (Ouster t in ns: 1e-9).",
-        (0.0, 1.0e6),
-    ),
-    ParameterSpec(
-        "qos.input.reliability",
-        "best_effort",
+        (0.0, 1.0e6)),
+    ParameterSpec("qos.input.reliability", "best_effort",
         "Input QoS reliability: best_effort (sensor-data QoS, what drivers publish) or reliable.",
-        choices=RELIABILITIES,
-    ),
+        choices=RELIABILITIES),
     ParameterSpec("qos.input.depth", 1, "Input QoS history depth.", (1, 100)),
-    ParameterSpec(
-        "qos.output.reliability",
-        "reliable",
+    ParameterSpec("qos.output.reliability", "reliable",
         "QoS reliability of every output topic: reliable or best_effort.",
-        choices=RELIABILITIES,
-    ),
+        choices=RELIABILITIES),
     ParameterSpec("qos.output.depth", 1, "QoS history depth of every output topic.", (1, 100)),
-    ParameterSpec(
-        "diagnostics.max_processing_ms",
-        100.0,
+    ParameterSpec("diagnostics.max_processing_ms", 100.0,
         "Processing-time budget per scan; /diagnostics warns above it and errors above twice it.",
-        (0.1, 100_000.0),
-    ),
-    ParameterSpec(
-        "diagnostics.max_drop_ratio",
-        0.2,
+        (0.1, 100_000.0)),
+    ParameterSpec("diagnostics.max_drop_ratio", 0.2,
         "/diagnostics warns when more than this fraction of the scans of a period (received or lost "
         "in transit) were dropped (a newer scan arrived first), malformed or lost in transit.",
-        (0.0, 1.0),
-    ),
+        (0.0, 1.0)),
     ParameterSpec("diagnostics.period_s", 1.0, "Period of /diagnostics messages.", (0.1, 60.0)),
-    ParameterSpec(
-        "debug.publish_timings",
-        True,
-        "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.",
-    ),
-    ParameterSpec(
-        "strict_parameters",
-        False,
+    ParameterSpec("debug.publish_timings", True,
+        "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms."),
+    ParameterSpec("strict_parameters", False,
         "An override of a parameter the node does not have (a typo such as knni_window) stops the "
-        "node instead of only being warned about.",
-    ),
+        "node instead of only being warned about."),
 )
 
 

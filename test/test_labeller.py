@@ -30,7 +30,7 @@ from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_ros import scan_io
+from fmvnet_ros import scan_input, scan_io
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.labeller import ScanLabeller
 
@@ -38,7 +38,7 @@ model, sequence_dir = sys.argv[1:]
 kernels = {
     "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "elevations": rings._approximate_elevations_deg, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
     "knni": range_image._knni, "nla": postprocess._nla_lanes, "take": postprocess._take,
-    "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
+    "returns": scan_input._returns, "write_predictions": scan_io._write_predictions,
 }
 labeller = ScanLabeller(node_parameters(None, {"model_path": model, "max_points": 200000}), logging.getLogger())
 before = {name: len(kernel.signatures) for name, kernel in kernels.items()}

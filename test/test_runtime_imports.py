@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 HEAVY = ("torch", "matplotlib", "PIL", "tqdm")
-RUNTIME_MODULES = ("fmvnet_ros.node", "fmvnet_ros.lifecycle_node", "fmvnet_ros.bringup", "fmvnet_ros.labeller", "fmvnet_ros.scan_io", "fmvnet_ros.messages",
+RUNTIME_MODULES = ("fmvnet_ros.node", "fmvnet_ros.lifecycle_node", "fmvnet_ros.bringup", "fmvnet_ros.labeller", "fmvnet_ros.scan_io", "fmvnet_ros.scan_input", "fmvnet_ros.messages",
                    "fmvnet_core.projection.pipeline", "fmvnet_core.inference.engine")
 
 

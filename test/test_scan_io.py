@@ -11,8 +11,8 @@ from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 from helpers import structured_cloud
-from fmvnet_ros.scan_io import (InputSettings, ScanRejected, filtered_mask, read_scan, write_filtered,
-                               write_labelled)
+from fmvnet_ros.scan_input import InputSettings, ScanRejected, read_scan
+from fmvnet_ros.scan_io import filtered_mask, write_filtered, write_labelled
 
 SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
                          time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,
@@ -179,3 +179,30 @@ def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
     inside = (np.abs(xyz[:, 0]) <= 5) & (np.abs(xyz[:, 1]) <= 3) & (np.abs(xyz[:, 2]) <= 3)
     assert inside.any()
     np.testing.assert_array_equal(keep[10:], (labels != 2) & ~inside)
+
+
+def test_every_rejection_kind_is_listed_raised_and_documented():
+    """The kinds raised (ScanRejected, the node's _reject, CloudError's) are exactly the listed
+    ones, and the README names each."""
+    import ast
+    from pathlib import Path
+
+    from fmvnet_ros.scan_input import REJECTIONS
+
+    repo = Path(__file__).resolve().parent.parent
+    raised = set()
+    for path in [*(repo / "fmvnet_ros").rglob("*.py"), repo / "fmvnet_core" / "scan" / "pointcloud.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.Call):
+                continue
+            name = getattr(node.func, "id", getattr(node.func, "attr", None))
+            position = {"ScanRejected": 0, "_reject": 1, "CloudError": 1}.get(name)
+            if position is None:
+                continue
+            if name == "CloudError" and len(node.args) == 1:
+                raised.add("fields")  # its default kind
+            elif isinstance(node.args[position], ast.Constant):
+                raised.add(node.args[position].value)
+    assert raised == set(REJECTIONS)
+    readme = (repo / "README.md").read_text()
+    assert [kind for kind in REJECTIONS if f"`{kind}`" not in readme] == []

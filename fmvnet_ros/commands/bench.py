@@ -47,7 +47,7 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.support.timing import cpu_description, stats
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
-from fmvnet_ros.scan_io import ScanRejected, valid_returns
+from fmvnet_ros.scan_input import ScanRejected, valid_returns
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
