@@ -16,12 +16,14 @@ ValueError`` still catches bad values:
 * :class:`ConfigError` (``ValueError``): a setting (a configuration file's key, a node
   parameter, a model's pipeline metadata) is missing or says something impossible; the message
   names it as ``section.key``, and ``source`` the file it came from where that is known.
+  Two kinds of it: ``training.train_config.TrainingConfigError`` (a key of the training config
+  being run, found by the run) and ``fmvnet_ros.parameters.ParameterValueError`` (a node
+  parameter).
 * The rest, each where it is raised: ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
   ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
   ``fmvnet_core.inference.engine.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
-  ``cdr.CdrError``, ``parameters.ParameterValueError`` (``ValueError``),
-  ``scan_input.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
+  ``cdr.CdrError``, ``scan_input.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``
   (``RuntimeError``).
 
 Not an error of this hierarchy: :class:`fmvnet_core.support.interrupts.Interrupted`, a

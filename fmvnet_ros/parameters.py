@@ -14,6 +14,7 @@ import dataclasses
 import difflib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from types import GenericAlias
 from typing import Any
 
 import numpy as np
@@ -206,7 +207,9 @@ def check_value(spec: ParameterSpec, value: Any) -> Any:
     choice is wrong."""
     where = f"parameter {spec.name}"
     default = spec.default
-    hint = tuple[type(default[0]), ...] if isinstance(default, list) else type(default)  # type: ignore[misc]
+    hint: object = type(default)
+    if isinstance(default, list):
+        hint = GenericAlias(tuple, (type(default[0]), ...))  # tuple[ITEM, ...]
     try:
         checked = typed(value, hint, where)
         if spec.choices is not None:
