@@ -51,7 +51,7 @@ from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, parse_cloud
 from fmvnet_ros.node_outputs import NodeOutputs, output_filter
 from fmvnet_ros.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
-from fmvnet_ros.scan_io import ScanRejected
+from fmvnet_ros.scan_input import ScanRejected
 
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 #: How long :meth:`Segmentation.pause` waits for the scan in hand to be published.

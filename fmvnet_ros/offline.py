@@ -30,7 +30,7 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.support.timing import scan_timings, stats
 from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
-from fmvnet_ros.scan_io import ScanRejected
+from fmvnet_ros.scan_input import ScanRejected
 from fmvnet_ros.topics import OUTPUT_TOPIC
 
 NODE_PARAMS_FILE = "fmvnet_node.yaml"

@@ -1,7 +1,8 @@
 """Every parameter of ``fmvnet_node``: name, default, meaning and allowed range, in one table.
 
 The node declares them from this table (with ``ParameterDescriptor`` ranges) and validates the
-values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two equal). The
+values with the settings loader (:mod:`fmvnet_core.settings`); ``config/fmvnet_node.yaml`` is
+written from it (:mod:`fmvnet_ros.parameter_file`; a test keeps the file as written). The
 :data:`LIVE_PARAMETERS` may change while the node runs, each new value checked by the same
 :meth:`NodeSettings.from_values` as at start-up; the others are read-only, for the reason in
 :data:`READ_ONLY_BECAUSE`.
@@ -9,19 +10,20 @@ values; ``config/fmvnet_node.yaml`` documents the same set (a test keeps the two
 
 from __future__ import annotations
 
-import array
 import dataclasses
 import difflib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from types import GenericAlias
 from typing import Any
 
 import numpy as np
 
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.scan.ring_order import RING_ORDERS
-from fmvnet_core.errors import FmvnetError
-from fmvnet_ros.scan_io import MISSING_RING_POLICIES
+from fmvnet_core.errors import ConfigError
+from fmvnet_core.settings import require_choice, require_range, typed
+from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
 # The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
 # is for robots with a GPU execution provider.
@@ -41,163 +43,93 @@ class ParameterSpec:
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        "model_path",
-        SHIPPED_MODEL,
+    ParameterSpec("model_path", SHIPPED_MODEL,
         "ONNX model written by `fmvnet export` (its metadata gives classes, colours and the "
         "range-image pipeline). A relative path is looked up in the working directory, then in "
-        "share/fmvnet_ros/ of the install, then in the source tree.",
-    ),
-    ParameterSpec(
-        "providers",
-        ["auto"],
+        "the source tree, then in share/fmvnet_ros/ of the install."),
+    ParameterSpec("providers", ["auto"],
         "ONNX Runtime execution providers in order of preference, full or short names (tensorrt, "
         "cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and "
         "precision that runs the model here on the warm-up input and keeps the fastest; named "
-        "providers keep the first that runs it. An unknown name stops the node.",
-    ),
-    ParameterSpec(
-        "precision",
-        "auto",
+        "providers keep the first that runs it. An unknown name stops the node."),
+    ParameterSpec("precision", "auto",
         "Inference precision of an fp32 model: fp32, bf16 (OpenVINO on CPUs with bf16), fp16 "
         "(TensorRT; OpenVINO emulates it on CPUs); auto considers fp32 and each faster precision "
         "whose labels agreed with fp32 on >= 99 % of real-scan pixels at export, and keeps the "
         "fastest on the warm-up input.",
-        choices=PRECISION_CHOICES,
-    ),
+        choices=PRECISION_CHOICES),
     ParameterSpec("threads", 0, "Inference threads (ONNX Runtime intra-op, OpenVINO's); 0 = the runtime's default.", (0, 256)),
-    ParameterSpec(
-        "sensor_profile",
-        "",
-        "Sensor name in config/sensors.yaml (hdl64e, hdl32e, vlp16, vlp32c, os0-32 ... os2-128, "
-        "pandar-xt32, pandar-qt64, pandora40); empty = the sensor the model was trained for.",
-    ),
-    ParameterSpec(
-        "num_rings",
-        0,
+    ParameterSpec("sensor_profile", "",
+        "Sensor name in config/sensors.yaml; empty = the sensor the model was trained for."),
+    ParameterSpec("num_rings", 0,
         "Lasers of the sensor (16, 32, 64, 128 ...); 0 = those of sensor_profile (empty: of the "
         "model's training sensor). With scan unfolding (SU++) it must equal the model's height.",
-        (0, 1024),
-    ),
-    ParameterSpec(
-        "fov_up_deg",
-        0.0,
+        (0, 1024)),
+    ParameterSpec("fov_up_deg", 0.0,
         "Upper vertical field of view, used only by spherical projection; fov_up_deg = "
         "fov_down_deg = 0 takes it from sensor_profile (empty: the model's training sensor).",
-        (-90.0, 90.0),
-    ),
+        (-90.0, 90.0)),
     ParameterSpec("fov_down_deg", 0.0, "Lower vertical field of view (see fov_up_deg).", (-90.0, 90.0)),
-    ParameterSpec(
-        "ring_order",
-        "auto",
+    ParameterSpec("ring_order", "auto",
         "How ring values map to range-image rows (top beam in row 0): auto learns each ring's "
         "elevation from the first scans (top-first, bottom-first and laser-id numbering alike) and "
         "re-checks it; top_first / bottom_first pin the numbering; by_elevation learns it on every scan.",
-        choices=RING_ORDERS,
-    ),
-    ParameterSpec(
-        "ring_field",
-        "ring",
+        choices=RING_ORDERS),
+    ParameterSpec("ring_field", "ring",
         "Name of the per-point laser index field (Velodyne/Ouster: ring, Hesai/nebula: channel, "
-        "others: laser_id). Must differ from intensity_field and from x, y, z.",
-    ),
-    ParameterSpec(
-        "intensity_field",
-        "intensity",
-        "Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity).",
-    ),
-    ParameterSpec(
-        "intensity_scale",
-        1.0,
+        "others: laser_id). Must differ from intensity_field and from x, y, z."),
+    ParameterSpec("intensity_field", "intensity",
+        "Name of the intensity field (kitti2bag: i, Ouster: intensity or reflectivity)."),
+    ParameterSpec("intensity_scale", 1.0,
         "Multiplies the intensity field before the model. The model expects the range of its "
         "training data (SemanticKITTI remission: 0-1), so a 0-255 driver needs 0.00392156862745098. "
         "Never guessed: the value used is logged at start-up.",
-        (0.0, 1.0e6),
-    ),
-    ParameterSpec(
-        "missing_ring",
-        "rig",
+        (0.0, 1.0e6)),
+    ParameterSpec("missing_ring", "rig",
         "What to do with an unorganised cloud that has no ring field: rig = Ring Indices "
         "Generation (Alg. 1, clouds in sensor order such as KITTI), sp = spherical projection, "
         "reject = skip the scan. Organised clouds use their row as ring.",
-        choices=MISSING_RING_POLICIES,
-    ),
+        choices=MISSING_RING_POLICIES),
     ParameterSpec("min_points", 100, "Scans with fewer points (width x height, missing returns included) are skipped.", (1, 100_000_000)),
-    ParameterSpec(
-        "max_points",
-        0,
+    ParameterSpec("max_points", 0,
         "Scans with more points are skipped; 0 = 2 x rings x max_ring_points of the sensor profile.",
-        (0, 100_000_000),
-    ),
-    ParameterSpec(
-        "filtered_classes",
-        ["unlabeled"],
+        (0, 100_000_000)),
+    ParameterSpec("filtered_classes", ["unlabeled"],
         "Class names (model metadata) removed from ~/output/filtered; points without a label "
-        "(missing returns) have class 0, 'unlabeled' in SemanticKITTI.",
-    ),
-    ParameterSpec(
-        "filtered_crop_box",
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "(missing returns) have class 0, 'unlabeled' in SemanticKITTI."),
+    ParameterSpec("filtered_crop_box", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         "[x_min, y_min, z_min, x_max, y_max, z_max] in the cloud's frame: points inside are also "
-        "removed from ~/output/filtered (the robot's own body); all zeros = no box.",
-    ),
-    ParameterSpec(
-        "skew.odometry_topic",
-        "",
+        "removed from ~/output/filtered (the robot's own body); all zeros = no box."),
+    ParameterSpec("skew.odometry_topic", "",
         "nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back "
-        "before projection (sec. skew the deskewing scans); empty = off.",
-    ),
-    ParameterSpec(
-        "skew.time_field",
-        "time",
+        "before projection (sec. skew the deskewing scans); empty = off."),
+    ParameterSpec("skew.time_field", "time",
         "Per-point time field used for skewing; when the cloud lacks it, time comes from the "
-        "azimuth and the sensor's scan period.",
-    ),
-    ParameterSpec(
-        "skew.time_scale",
-        1.0,
+        "azimuth and the sensor's scan period."),
+    ParameterSpec("skew.time_scale", 1.0,
         "Multiplies the time field to give seconds (Ouster t in ns: 1e-9).",
-        (0.0, 1.0e6),
-    ),
-    ParameterSpec(
-        "qos.input.reliability",
-        "best_effort",
+        (0.0, 1.0e6)),
+    ParameterSpec("qos.input.reliability", "best_effort",
         "Input QoS reliability: best_effort (sensor-data QoS, what drivers publish) or reliable.",
-        choices=RELIABILITIES,
-    ),
+        choices=RELIABILITIES),
     ParameterSpec("qos.input.depth", 1, "Input QoS history depth.", (1, 100)),
-    ParameterSpec(
-        "qos.output.reliability",
-        "reliable",
+    ParameterSpec("qos.output.reliability", "reliable",
         "QoS reliability of every output topic: reliable or best_effort.",
-        choices=RELIABILITIES,
-    ),
+        choices=RELIABILITIES),
     ParameterSpec("qos.output.depth", 1, "QoS history depth of every output topic.", (1, 100)),
-    ParameterSpec(
-        "diagnostics.max_processing_ms",
-        100.0,
+    ParameterSpec("diagnostics.max_processing_ms", 100.0,
         "Processing-time budget per scan; /diagnostics warns above it and errors above twice it.",
-        (0.1, 100_000.0),
-    ),
-    ParameterSpec(
-        "diagnostics.max_drop_ratio",
-        0.2,
+        (0.1, 100_000.0)),
+    ParameterSpec("diagnostics.max_drop_ratio", 0.2,
         "/diagnostics warns when more than this fraction of the scans of a period (received or lost "
         "in transit) were dropped (a newer scan arrived first), malformed or lost in transit.",
-        (0.0, 1.0),
-    ),
+        (0.0, 1.0)),
     ParameterSpec("diagnostics.period_s", 1.0, "Period of /diagnostics messages.", (0.1, 60.0)),
-    ParameterSpec(
-        "debug.publish_timings",
-        True,
-        "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms.",
-    ),
-    ParameterSpec(
-        "strict_parameters",
-        False,
+    ParameterSpec("debug.publish_timings", True,
+        "Publish ~/debug/processing_time/<stage>_ms and ~/debug/pipeline_latency_ms."),
+    ParameterSpec("strict_parameters", False,
         "An override of a parameter the node does not have (a typo such as knni_window) stops the "
-        "node instead of only being warned about.",
-    ),
+        "node instead of only being warned about."),
 )
 
 
@@ -237,7 +169,7 @@ READ_ONLY_BECAUSE = {
 }
 
 
-class ParameterValueError(FmvnetError, ValueError):
+class ParameterValueError(ConfigError):
     """A parameter has a value the node cannot use; the message names the parameter."""
 
 
@@ -270,42 +202,23 @@ def class_ids(names: Iterable[str], class_names: Sequence[str]) -> np.ndarray:
 
 
 def check_value(spec: ParameterSpec, value: Any) -> Any:
-    """``value`` in the spec's type (an int is a float where a float is due; lists become tuples),
-    or :class:`ParameterValueError` when its type, range or choice is wrong."""
+    """``value`` in the spec's type (:func:`fmvnet_core.settings.typed`: an int is a float where a
+    float is due, lists become tuples), or :class:`ParameterValueError` when its type, range or
+    choice is wrong."""
+    where = f"parameter {spec.name}"
     default = spec.default
-    expected: tuple[type, ...]
-    if isinstance(default, bool):
-        expected, kind = (bool,), "true or false"
-    elif isinstance(default, int):
-        expected, kind = (int,), "an integer"
-    elif isinstance(default, float):
-        expected, kind = (int, float), "a number"
-    elif isinstance(default, str):
-        expected, kind = (str,), "a string"
-    else:
-        expected, kind = (list, tuple, array.array), "a list"  # rclpy gives number arrays as array.array
-    if not _instance(value, expected) or (isinstance(value, bool) and not isinstance(default, bool)):
-        raise ParameterValueError(f"parameter {spec.name}: expected {kind}, got {value!r}")
+    hint: object = type(default)
     if isinstance(default, list):
-        item = type(default[0])
-        items = (int, float) if item is float else (item,)
-        if any(not isinstance(v, items) or isinstance(v, bool) for v in value):
-            raise ParameterValueError(f"parameter {spec.name}: expected a list of {item.__name__}, got {value!r}")
-        return tuple(item(v) for v in value)
-    if spec.choices is not None and value not in spec.choices:
-        raise ParameterValueError(
-            f"parameter {spec.name}: {value!r} is not one of {', '.join(spec.choices)}"
-        )
-    if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
-        raise ParameterValueError(
-            f"parameter {spec.name}: {value!r} is outside [{spec.range[0]}, {spec.range[1]}]"
-        )
-    return float(value) if isinstance(default, float) else value
-
-
-def _instance(value: Any, types: tuple[type, ...]) -> bool:
-    """isinstance, kept out of line so that type checkers do not narrow ``value`` (an ``Any``)."""
-    return isinstance(value, types)
+        hint = GenericAlias(tuple, (type(default[0]), ...))  # tuple[ITEM, ...]
+    try:
+        checked = typed(value, hint, where)
+        if spec.choices is not None:
+            require_choice(checked, spec.choices, where)
+        if spec.range is not None:
+            require_range(checked, *spec.range, where)
+    except ConfigError as err:
+        raise ParameterValueError(err.message) from err
+    return checked
 
 
 def unknown_parameters(names: Iterable[str]) -> list[str]:
@@ -332,16 +245,6 @@ class SensorSettings:
     num_rings: int  # 0 = the profile's
     fov_deg: tuple[float, float] | None  # (up, down); None = the profile's
     ring_order: str
-
-
-@dataclass(frozen=True)
-class InputParameters:
-    ring_field: str
-    intensity_field: str
-    intensity_scale: float
-    missing_ring: str
-    min_points: int
-    max_points: int  # 0 = from the sensor
 
 
 @dataclass(frozen=True)
@@ -376,7 +279,7 @@ class NodeSettings:
 
     model: ModelSettings
     sensor: SensorSettings
-    input: InputParameters
+    input: InputSettings  # without the sensor's values (InputSettings.for_sensor adds them)
     filtered: FilterSettings
     skew: SkewSettings
     input_qos: QosSettings
@@ -418,8 +321,9 @@ class NodeSettings:
         return cls(
             model=ModelSettings(v["model_path"], v["providers"], v["precision"], v["threads"]),
             sensor=SensorSettings(v["sensor_profile"], v["num_rings"], fov if any(fov) else None, v["ring_order"]),
-            input=InputParameters(v["ring_field"], v["intensity_field"], v["intensity_scale"], v["missing_ring"],
-                                  v["min_points"], v["max_points"]),
+            input=InputSettings(v["ring_field"], v["intensity_field"], v["intensity_scale"], v["missing_ring"],
+                                v["min_points"], v["max_points"],
+                                v["skew.time_field"] if v["skew.odometry_topic"] else "", v["skew.time_scale"]),
             filtered=FilterSettings(v["filtered_classes"], _crop_box(v["filtered_crop_box"])),
             skew=SkewSettings(v["skew.odometry_topic"], v["skew.time_field"], v["skew.time_scale"]),
             input_qos=QosSettings(v["qos.input.reliability"], v["qos.input.depth"]),

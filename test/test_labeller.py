@@ -30,7 +30,7 @@ from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_ros import scan_io
+from fmvnet_ros import scan_input, scan_io
 from fmvnet_ros.offline import node_parameters
 from fmvnet_ros.labeller import ScanLabeller
 
@@ -38,7 +38,7 @@ model, sequence_dir = sys.argv[1:]
 kernels = {
     "to_degrees": rings._to_degrees, "rings_from_drops": rings._rings_from_drops, "elevations": ring_order._approximate_elevations_deg, "unfold": projection._unfold, "azimuth_columns": projection._azimuth_columns, "gather": range_image._gather,
     "knni": range_image._knni, "nla": postprocess._nla_lanes, "take": postprocess._take,
-    "returns": scan_io._returns, "write_predictions": scan_io._write_predictions,
+    "returns": scan_input._returns, "write_predictions": scan_io._write_predictions,
 }
 labeller = ScanLabeller(node_parameters(None, {"model_path": model, "max_points": 200000}), logging.getLogger())
 before = {name: len(kernel.signatures) for name, kernel in kernels.items()}
@@ -108,7 +108,7 @@ def _buffer(cloud: np.ndarray) -> pc.CloudBuffer:
 def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_sequence, nuscenes_scan,
                                                                           tmp_path_factory):
     from fmvnet_core.scan.readers import read_nuscenes_scan
-    from fmvnet_ros.scan_io import ScanRejected
+    from fmvnet_ros.scan_input import ScanRejected
 
     # No sensor parameters at all: the 32 rings come from the data.
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
@@ -143,7 +143,7 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
     import onnx
     from onnx import numpy_helper
 
-    from fmvnet_ros.scan_io import ScanRejected
+    from fmvnet_ros.scan_input import ScanRejected
 
     points, ring = _kitti_scan(kitti_sequence)
     model = export_random_model(tmp_path / "m.onnx", "semantickitti", 64, 256, [points], [ring])
@@ -164,7 +164,7 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
 
 
 def test_retune_takes_the_live_input_parameters_from_the_next_scan(kitti_sequence, tmp_path_factory, caplog):
-    from fmvnet_ros.scan_io import ScanRejected
+    from fmvnet_ros.scan_input import ScanRejected
 
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
     points, ring = _kitti_scan(kitti_sequence)

@@ -106,7 +106,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
 
 
 def test_a_cloud_whose_ring_field_has_another_name_is_refused_naming_it(dynamic_model):
-    from fmvnet_ros.scan_io import ScanRejected
+    from fmvnet_ros.scan_input import ScanRejected
 
     profile = sensor_profiles()["vlp32c"]
     scan = simulate_sequence(1, seed=13, sensor=SensorModel.from_profile(profile))[0]

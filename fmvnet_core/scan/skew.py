@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..support.compiled import kernel
-from ..config import ConfigError, SweepConvention, dataset_config
+from ..config import SweepConvention, dataset_config
+from ..errors import ConfigError
 from .lie import so3_log
 from ..errors import DataError
 

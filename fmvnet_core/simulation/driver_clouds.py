@@ -34,7 +34,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..config import INTENSITY_DTYPES, RING_NUMBERINGS, ConfigError, DriverFacts, SensorProfile, driver
+from ..config import INTENSITY_DTYPES, RING_NUMBERINGS, DriverFacts, SensorProfile, driver
+from ..errors import ConfigError
 from ..scan.pointcloud import CloudBuffer
 from .simulator import SimulatedScan
 

@@ -17,7 +17,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..config import ConfigError, dataset_config
+from ..config import dataset_config
+from ..errors import ConfigError
 from .solids import BOX, CYLINDER, ELLIPSOID, Solids
 
 #: SemanticKITTI class of each material and its mean remission.

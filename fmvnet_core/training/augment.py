@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ConfigError
+from ..errors import ConfigError
 from ..scan.lie import so3_exp
 
 

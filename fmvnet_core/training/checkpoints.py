@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from ..config import ConfigError
+from ..errors import ConfigError
 
 #: what :meth:`~fmvnet_core.training.trainer.Trainer.checkpoint` writes and a resumed run reads back
 RESUME_KEYS = ("model", "arch", "dataset", "pipeline", "optimizer", "scheduler", "scaler", "rng", "step", "epoch",

@@ -6,12 +6,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..config import ConfigError, dataset_config
+from ..config import dataset_config
 from ..datasets import ScanSequence
 from ..datasets.registry import open_folder
 from ..datasets.simulated import SimulatedSequence, parse_seed_range
 from ..errors import DataError
-from .train_config import CONFIG_ERROR_PREFIX, SequenceEntry, check_sequence_entry, config_error
+from .train_config import CONFIG_ERROR_PREFIX, SequenceEntry, TrainingConfigError, check_sequence_entry, config_error
 
 
 def open_sequences(
@@ -55,7 +55,7 @@ def open_sequences(
                              for name in names]
         except DataError as err:  # a scan range, seeds, a folder without scans: named as the config's key
             text = str(err)
-            raise ConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
+            raise TrainingConfigError(f"{CONFIG_ERROR_PREFIX} {text if text.startswith(here) else f'{here}: {text}'}") from err
         out += sequences * repeat
     return out
 

@@ -36,7 +36,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from .. import __version__
-from ..config import ConfigError
+from ..errors import ConfigError
 from ..datasets import ScanSequence
 from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
