@@ -48,9 +48,8 @@ class FmvnetLifecycleNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        # rclpy leaves Node.get_logger unannotated (untyped_calls_exclude does not reach a subclass's
-        # call; unused-ignore: CI's mypy runs without --strict, where the call is allowed).
-        self._log: RcutilsLogger = self.get_logger()  # type: ignore[no-untyped-call, unused-ignore]
+        # rclpy leaves Node.get_logger unannotated (untyped_calls_exclude does not reach a subclass's call).
+        self._log: RcutilsLogger = self.get_logger()  # type: ignore[no-untyped-call]
         self._guard_change_state()
         self._segmentation: Segmentation | None = None
         self._problem: str | None = None  # why the last configure failed
@@ -140,7 +139,7 @@ class FmvnetLifecycleNode(LifecycleNode):
     def close(self) -> None:
         """Shut down from whatever state the node is in (SIGINT, SIGTERM), unless finalized."""
         if not self.finished:
-            self.trigger_shutdown()  # type: ignore[no-untyped-call, unused-ignore]  # rclpy leaves it unannotated
+            self.trigger_shutdown()  # type: ignore[no-untyped-call]  # rclpy leaves it unannotated
         self._release()
 
 

@@ -178,8 +178,7 @@ def live_node(
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    # rclpy's QoSProfile takes untyped **kwargs: an untyped call under --strict only
-    qos = QoSProfile(  # type: ignore[no-untyped-call,unused-ignore]
+    qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
     node: Any = rclpy.create_node(peer_name, context=context)
     recorder = Recorder(node, qos, keep_outputs)

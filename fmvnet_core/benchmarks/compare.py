@@ -128,7 +128,7 @@ def load_other_pipeline(checkout: Path) -> ModuleType:
 PIPELINE_MODULES = ("fmvnet_core.projection.pipeline", "fmvnet_core.pipeline")
 
 
-def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list, repeats: int) -> dict[str, list[float]]:
+def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list[Any], repeats: int) -> dict[str, list[float]]:
     """ms of every call on every input, ``repeats`` times, the calls alternating input by input,
     their order reversed every round: the call that runs second on an input finds it in the
     cache, which is worth 10-15 % here. Warm the calls up first."""

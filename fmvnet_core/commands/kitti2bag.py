@@ -56,7 +56,7 @@ def convert(args: argparse.Namespace) -> int:
             raise UsageError("--skew and --scans apply to KITTI sequences, not to a nuScenes sweep")
         sensor = dataset_config("nuscenes").sensor
         scans: Iterable[BagScan] = [nuscenes_scan(args.source, sensor, args.time_offset)]
-        static: list = []
+        static: list[tuple[np.ndarray, str, str]] = []
     else:
         sequence = SemanticKittiSequence(args.source, args.scans)
         sensor = dataset_config(sequence.dataset).sensor

@@ -162,7 +162,7 @@ class CloudBuffer:
     the header. ``data`` is any buffer (rclpy's ``array.array``, rosbags' ``ndarray``, a view
     into serialized CDR bytes); nothing is copied or checked until :func:`cloud_to_array`."""
 
-    data: bytes | bytearray | memoryview | array.array | np.ndarray
+    data: bytes | bytearray | memoryview | array.array[int] | np.ndarray
     fields: tuple[Field, ...]
     width: int
     height: int
@@ -214,7 +214,7 @@ def cloud_to_array(cloud: CloudBuffer) -> np.ndarray:
     return np.ascontiguousarray(rows).reshape(-1).view(dtype)
 
 
-def writable_cloud(dtype: np.dtype, num_points: int) -> tuple[array.array, np.ndarray]:
+def writable_cloud(dtype: np.dtype, num_points: int) -> tuple[array.array[int], np.ndarray]:
     """One writable buffer for ``num_points`` points of ``dtype`` and a structured view of it.
 
     The buffer is an ``array.array('B')``, the type rclpy stores in ``PointCloud2.data``, so the

@@ -15,6 +15,7 @@ from __future__ import annotations
 import signal
 import threading
 from contextlib import contextmanager
+from types import FrameType
 from typing import Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -40,7 +41,7 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
-def _raise_interrupted(signum: int, _frame) -> None:
+def _raise_interrupted(signum: int, _frame: FrameType | None) -> None:
     if _depth:
         _held.append(signum)
         return
