@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cache, cached_property
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
@@ -248,7 +249,7 @@ def _named(entries: dict[str, T], kind: str, name: str) -> T:
     return entries[name]
 
 
-@lru_cache(maxsize=None)
+@cache
 def driver_facts() -> dict[str, DriverFacts]:
     """Every driver in config/drivers.yaml, by name."""
     path = config_dir() / "drivers.yaml"
@@ -280,7 +281,7 @@ def _sensor_profile(name: str, fields: dict[str, Any]) -> SensorProfile:
     return profile
 
 
-@lru_cache(maxsize=None)
+@cache
 def sensor_profiles() -> dict[str, SensorProfile]:
     """Every profile in config/sensors.yaml by name, aliases included (they map to the profile
     they name); keys starting with ``_`` hold shared values, not profiles."""
@@ -343,7 +344,7 @@ class _DatasetFile:
     sweep: SweepConvention | None = None
 
 
-@lru_cache(maxsize=None)
+@cache
 def dataset_config(name: str) -> DatasetConfig:
     path = config_dir() / "datasets" / f"{name}.yaml"
     if not path.is_file():

@@ -30,9 +30,9 @@ from typing import Any, Protocol
 import numpy as np
 import rclpy
 import rclpy.logging
-from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
+from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -42,9 +42,9 @@ from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
 from fmvnet_core.scan.stamps import stamp_ns
+from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.timing import scan_timings
 from fmvnet_ros import health, topics
 from fmvnet_ros.labeller import ScanLabeller, StartupError

@@ -16,15 +16,15 @@ from typing import Protocol
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
-from fmvnet_core.scan import pointcloud as pc
-from fmvnet_core.scan import skew as skewing
 from fmvnet_core.config import SensorProfile, sensor_profile, sensor_profiles, share_candidates
+from fmvnet_core.errors import ConfigError, DataError, FmvnetError
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.inference.metadata import ModelError, ModelMetadata
 from fmvnet_core.inference.providers import ProviderUnavailable
-from fmvnet_core.errors import ConfigError, DataError, FmvnetError
-from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_core.scan import pointcloud as pc
+from fmvnet_core.scan import skew as skewing
+from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
 from fmvnet_core.support.timing import labeller_timings
 from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
 from fmvnet_ros.scan_input import InputScan, ScanRejected, read_scan

@@ -30,8 +30,8 @@ import traceback
 from typing import Any
 
 from lifecycle_msgs.msg import State
-from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # public nowhere else
+from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from fmvnet_ros.bringup import Segmentation, diagnostic_status, publish_diagnostics, run

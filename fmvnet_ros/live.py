@@ -20,22 +20,22 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable, Iterator
 from typing import Any
 
 from fmvnet_core.data import bags
-from fmvnet_core.scan.cdr import header_stamp_ns
 from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.scan.cdr import header_stamp_ns
 from fmvnet_core.support.progress import Progress
 from fmvnet_core.support.timing import SCAN_STAGES
 from fmvnet_ros import health
+from fmvnet_ros.offline import ReplaySummary, input_topic, params_file
+from fmvnet_ros.pacing import PacedSender, as_recorded
 from fmvnet_ros.parameters import NODE_NAME
 from fmvnet_ros.topics import INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
-from fmvnet_ros.pacing import PacedSender, as_recorded
-from fmvnet_ros.offline import ReplaySummary, input_topic, params_file
 
 #: The node must come up (load the model, warm up, match topics) within this many seconds.
 STARTUP_TIMEOUT_S = 120.0

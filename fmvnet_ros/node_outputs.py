@@ -24,8 +24,8 @@ from fmvnet_ros import topics
 from fmvnet_ros.labeller import LabelledScan, ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, cloud_message
 from fmvnet_ros.parameters import NodeSettings, ParameterValueError, class_ids
-from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered
 from fmvnet_ros.scan_input import InputScan
+from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered
 
 #: ``debug.publish_timings``: the key of the header-stamp-to-published latency beside SCAN_STAGES.
 LATENCY = "latency"

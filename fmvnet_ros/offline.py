@@ -15,18 +15,18 @@ import json
 import logging
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 
-from fmvnet_core.data import bags
 from fmvnet_core.config import config_dir
+from fmvnet_core.data import bags
+from fmvnet_core.errors import DataError
 from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.support.progress import Progress
-from fmvnet_core.errors import DataError
 from fmvnet_core.support.timing import scan_timings, stats
 from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
 from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings

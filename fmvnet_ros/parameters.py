@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.scan.ring_order import RING_ORDERS
-from fmvnet_core.errors import ConfigError
 from fmvnet_core.settings import require_choice, require_range, typed
 from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
@@ -289,7 +289,7 @@ class NodeSettings:
     strict_parameters: bool
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any], warn: Callable[[str], object]) -> "NodeSettings":
+    def from_values(cls, values: Mapping[str, Any], warn: Callable[[str], object]) -> NodeSettings:
         """Settings from {parameter name: value} (defaults for the names missing).
 
         Names that are not parameters are passed to ``warn``, or, under ``strict_parameters``,
@@ -334,7 +334,7 @@ class NodeSettings:
             strict_parameters=v["strict_parameters"],
         )
 
-    def with_model(self, path: str) -> "NodeSettings":
+    def with_model(self, path: str) -> NodeSettings:
         return dataclasses.replace(self, model=dataclasses.replace(self.model, path=path))
 
 

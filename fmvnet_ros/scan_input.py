@@ -12,16 +12,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Literal, get_args
 
 import numpy as np
 
-from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.config import SensorProfile, driver_facts
-from fmvnet_core.support.compiled import kernel
 from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.rings import checked_ring_indices
+from fmvnet_core.support.compiled import kernel
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
 
@@ -319,7 +319,7 @@ def _rings(
     return report.ring_index, report.azimuth, "rig"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _driver_ring_fields() -> dict[str, tuple[str, ...]]:
     """Ring field name -> the drivers (config/drivers.yaml) that publish it; read once, since a
     stream of rejected scans asks for it on every scan."""

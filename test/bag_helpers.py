@@ -8,6 +8,7 @@ import numpy as np
 
 from fmvnet_core.data.bags import BagScan, write_scan_bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+
 from ros_helpers import export_random_model
 
 #: Range-image width of the test models: small, so CPU inference stays well under a second.

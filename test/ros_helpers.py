@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
-from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC
 from fmvnet_ros.parameters import NODE_NAME  # noqa: F401  # the tests take the node's name from here
+from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC
 
 from helpers import structured_cloud
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+from fmvnet_core.commands import kitti2bag
 from fmvnet_core.data.bags import (
     DEFAULT_EPOCH_S,
     BagError,
@@ -20,7 +21,6 @@ from fmvnet_core.data.bags import (
     transform_to_matrix,
     typestore,
 )
-from fmvnet_core.commands import kitti2bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.scan.lie import so3_exp
 from fmvnet_core.scan.readers import read_nuscenes_scan

@@ -8,9 +8,10 @@ import shutil
 import subprocess
 import sys
 
-from bag_helpers import TEST_WIDTH, random_model
 from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES
 from fmvnet_ros.cli import main as fmvnet
+
+from bag_helpers import TEST_WIDTH, random_model
 from helpers import png_size
 from ros_helpers import REPO
 

@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bag_helpers import tiny_scan_bag
-from fmvnet_core.support import outputs
+from fmvnet_core.config import dataset_config
 from fmvnet_core.data.bags import (
     DEFAULT_EPOCH_S,
     TOPIC_NAME_RULE,
@@ -26,12 +25,14 @@ from fmvnet_core.data.bags import (
     topic_name_problem,
     write_scan_bag,
 )
-from fmvnet_core.config import dataset_config
 from fmvnet_core.errors import OutputError
+from fmvnet_core.support import outputs
 from fmvnet_core.support.images import write_png
 from fmvnet_core.support.interrupts import uninterrupted
 from fmvnet_ros import cli
 from fmvnet_ros.cli import main as fmvnet
+
+from bag_helpers import tiny_scan_bag
 
 REPO = Path(__file__).resolve().parent.parent
 DAMAGED = "it is damaged or incomplete: copy or record it again"

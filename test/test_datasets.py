@@ -13,8 +13,8 @@ import pytest
 from fmvnet_core.datasets.nuscenes import NuScenesSequence, read_lidarseg_labels
 from fmvnet_core.datasets.registry import open_folder
 from fmvnet_core.datasets.semanticposs import SemanticPossSequence, read_poss_rings
-from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.errors import DataError
+from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.training.data import RangeImageDataset
 
 REPO = Path(__file__).resolve().parents[1]

@@ -1,12 +1,12 @@
 """Simulated scans laid out as each ROS 2 driver publishes them (fmvnet_core.simulation.driver_clouds)."""
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
 
-from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.config import driver, sensor_profile, sensor_profiles
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.simulation.driver_clouds import LAYOUTS, SEQUENCE_START_S, driver_cloud, ring_order, ring_values
 from fmvnet_core.simulation.simulator import SensorModel, SimulatedScan, simulate_sequence
 
@@ -27,7 +27,7 @@ DRIVER_FIELDS = {
 DRIVER_FIELDS["nebula_hesai"] = DRIVER_FIELDS["nebula_velodyne"]
 
 
-@lru_cache(maxsize=None)
+@cache
 def simulated(name: str) -> SimulatedScan:
     return simulate_sequence(1, seed=5, sensor=SensorModel.from_profile(sensor_profile(name)))[0]
 

@@ -21,7 +21,7 @@ import pytest
 from onnx import TensorProto, helper, numpy_helper
 
 from fmvnet_core.config import dataset_config
-from fmvnet_core.inference.engine import InferenceEngine, read_metadata, fastest
+from fmvnet_core.inference.engine import InferenceEngine, fastest, read_metadata
 from fmvnet_core.inference.metadata import INPUT_NAME, METADATA_KEY, ModelError, ModelMetadata
 from fmvnet_core.inference.precision import eligible_precisions, precision_problem
 from fmvnet_core.inference.providers import ProviderUnavailable, plugin_cpu_devices, provider, provider_problem, resolve_providers

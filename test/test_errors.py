@@ -5,9 +5,8 @@ from __future__ import annotations
 import pytest
 
 from fmvnet_core.data.bags import BagError
-from fmvnet_core.errors import ConfigError
+from fmvnet_core.errors import ConfigError, DataError, FmvnetError, check_odd_window, odd_window_problem
 from fmvnet_core.inference.metadata import ModelError
-from fmvnet_core.errors import DataError, FmvnetError, check_odd_window, odd_window_problem
 from fmvnet_core.scan.pointcloud import CloudError
 from fmvnet_ros.labeller import StartupError
 from fmvnet_ros.live import NodeProcessError

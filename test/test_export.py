@@ -15,10 +15,10 @@ import torch
 
 from fmvnet_core.config import dataset_config
 from fmvnet_core.inference.engine import InferenceEngine, read_metadata
+from fmvnet_core.inference.export import ExportError, build_metadata, export_model, load_checkpoint
 from fmvnet_core.inference.metadata import INPUT_NAME, ModelError
 from fmvnet_core.inference.precision import MIN_RUNTIME_AGREEMENT, precision_problem
 from fmvnet_core.inference.providers import create_session, provider
-from fmvnet_core.inference.export import ExportError, build_metadata, export_model, load_checkpoint
 from fmvnet_core.inference.verification import THRESHOLDS, scan_tensors
 from fmvnet_core.models import ArchConfig, FMVNet, create_model
 from fmvnet_core.projection.pipeline import PipelineConfig

@@ -6,12 +6,13 @@ import json
 
 import pytest
 
-from bag_helpers import random_model
-from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.support.timing import cpu_description
 from fmvnet_core.benchmarks.inference import main as benchmark
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.inference.precision import precision_problem
 from fmvnet_core.inference.providers import provider, provider_problem
+from fmvnet_core.support.timing import cpu_description
+
+from bag_helpers import random_model
 from ros_helpers import export_random_model
 
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from fmvnet_core.config import Normalization, dataset_config
-from fmvnet_core.errors import ConfigError
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.config import dataset_config
+from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import DataError
 from fmvnet_core.projection.projection import scan_unfolding
 from fmvnet_core.projection.range_image import RangeImage, build_range_image, knni
-from fmvnet_core.errors import DataError
 from fmvnet_core.scan.rings import ring_indices
 
 

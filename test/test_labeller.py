@@ -12,13 +12,14 @@ import sys
 import numpy as np
 import pytest
 
-from bag_helpers import random_model
-from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.projection.pipeline import Pipeline
-from fmvnet_ros.offline import node_parameters
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_ros.labeller import ScanLabeller, StartupError
+from fmvnet_ros.offline import node_parameters
+
+from bag_helpers import random_model
 from ros_helpers import export_random_model
 
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.

@@ -10,13 +10,14 @@ import threading
 import numpy as np
 import pytest
 
-from bag_helpers import random_model
 from fmvnet_core.data.bags import cloud_from_message
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.scan.stamps import stamp_ns
 from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
+
+from bag_helpers import random_model
 from helpers import structured_cloud
 from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, offline_engine, wait_until
 

@@ -7,9 +7,9 @@ import pytest
 
 from fmvnet_core.config import dataset_config, sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import DataError
 from fmvnet_core.evaluation.metrics import ConfusionMatrix, k_ratio, skew_mse, upper_bound_labels
 from fmvnet_core.projection.projection import scan_unfolding, spherical_projection
-from fmvnet_core.errors import DataError
 from fmvnet_core.scan.rings import ring_indices
 
 from helpers import points_xyzi

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.scan.ring_order import top_first_rows
 from fmvnet_core.scan.rings import ring_indices
@@ -28,8 +28,7 @@ from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from helpers import structured_cloud
-from ros_helpers import (KITTI_DTYPE, NODE_NAME, REPO, THREADS, NodeProcess, Peer, export_random_model, kitti_cloud,
-                         wait_until)
+from ros_helpers import KITTI_DTYPE, NODE_NAME, REPO, THREADS, NodeProcess, Peer, export_random_model, kitti_cloud, wait_until
 from ros_helpers import offline_engine as _engine
 from ros_helpers import offline_labels as _offline
 

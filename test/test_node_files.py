@@ -22,7 +22,6 @@ from fmvnet_ros.parameters import LIVE_PARAMETERS, PARAMETERS
 
 from ros_helpers import NODE_NAME, PARAM_FILE, REPO, kitti_cloud
 
-
 # --- the shipped files ----------------------------------------------------------------------------
 
 def _flatten(tree: dict, prefix: str = "") -> dict:

@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 
 from fmvnet_core.config import Normalization, dataset_config
-from fmvnet_core.errors import ConfigError
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import ConfigError, DataError
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.projection.projection import EMPTY, Projection
 from fmvnet_core.projection.range_image import KNNI_VARIANTS, build_range_image, knni, knni_fill, network_input
-from fmvnet_core.errors import DataError
 from fmvnet_core.scan.readers import read_nuscenes_scan
 
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmvnet_core.projection import postprocess
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import DataError
+from fmvnet_core.projection import postprocess
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 from fmvnet_core.projection.postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from fmvnet_core.projection.projection import Projection, scan_unfolding
 from fmvnet_core.projection.range_image import build_range_image
-from fmvnet_core.errors import DataError
 from fmvnet_core.scan.rings import ring_indices
 
 

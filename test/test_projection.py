@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmvnet_core.projection import projection as projection_module
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.projection.projection import EMPTY, scan_unfolding, spherical_projection
 from fmvnet_core.errors import DataError
+from fmvnet_core.projection import projection as projection_module
+from fmvnet_core.projection.projection import EMPTY, scan_unfolding, spherical_projection
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 
 from helpers import points_xyzi

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bag_helpers import random_model
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.inference.engine import InferenceEngine
@@ -14,6 +13,8 @@ from fmvnet_core.projection.pipeline import Pipeline
 from fmvnet_core.training.evaluate import predict_scan
 from fmvnet_core.training.setting import parse_setting
 from fmvnet_ros.cli import main as fmvnet
+
+from bag_helpers import random_model
 
 
 @pytest.fixture(scope="module")

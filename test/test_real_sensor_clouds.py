@@ -12,6 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.scan.ring_order import top_first_rows
+from fmvnet_ros import topics
+from fmvnet_ros.messages import array_message
+
+from bag_helpers import TEST_WIDTH
+from ros_helpers import THREADS, NodeProcess, Peer, export_random_model, offline_labels
 from sensor_recordings import (
     OUSTER_BAG,
     OUSTER_PCAP,
@@ -24,13 +32,6 @@ from sensor_recordings import (
     velodyne_cloud,
     xyz_of,
 )
-
-from fmvnet_core.data.bags import cloud_from_message
-from fmvnet_core.scan.ring_order import top_first_rows
-from fmvnet_ros import topics
-from fmvnet_ros.messages import array_message
-from bag_helpers import TEST_WIDTH
-from ros_helpers import THREADS, NodeProcess, Peer, export_random_model, offline_labels
 
 LABELS = topics.OUTPUT_TOPIC
 BYTE_SCALE = 1 / 255  # both drivers' intensities (Ouster reflectivity, Velodyne) are 0-255

@@ -7,13 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from bag_helpers import random_model
-from fmvnet_core.data.bags import read_clouds
 from fmvnet_core.config import dataset_config
+from fmvnet_core.data.bags import read_clouds
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.datasets.simulated import SimulatedSequence
-from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.evaluation.metrics import ConfusionMatrix
+from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.projection.pipeline import Pipeline
 from fmvnet_core.scan.pointcloud import pack_rgb
 from fmvnet_core.scan.rings import ring_indices
@@ -21,6 +20,8 @@ from fmvnet_core.training.evaluate import evaluate_sequences
 from fmvnet_ros import health
 from fmvnet_ros.cli import main as fmvnet
 from fmvnet_ros.topics import OUTPUT_TOPIC
+
+from bag_helpers import random_model
 from ros_helpers import domain_id, wait_until
 
 INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")

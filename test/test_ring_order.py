@@ -12,12 +12,12 @@ from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.nuscenes import NuScenesSequence
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.datasets.simulated import SimulatedSequence
+from fmvnet_core.errors import DataError
 from fmvnet_core.inference.engine import InferenceEngine, read_metadata
 from fmvnet_core.inference.metadata import ModelMetadata
-from fmvnet_core.errors import DataError
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
-from fmvnet_core.scan.readers import read_nuscenes_scan
 from fmvnet_core.scan import ring_order as ring_order_module
+from fmvnet_core.scan.readers import read_nuscenes_scan
 from fmvnet_core.scan.ring_order import MONOTONIC_RANK_CORRELATION, RING_ORDERS, RingOrder, learn_ring_order, ring_elevations_deg, top_first_rows
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence

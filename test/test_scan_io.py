@@ -10,9 +10,10 @@ import pytest
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
-from helpers import structured_cloud
 from fmvnet_ros.scan_input import InputSettings, ScanRejected, read_scan
 from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered, write_labelled
+
+from helpers import structured_cloud
 
 SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
                          time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,

@@ -8,8 +8,8 @@ import pytest
 from fmvnet_core import config
 from fmvnet_core.config import SensorProfile, driver_facts, sensor_profile, sensor_profiles
 from fmvnet_core.errors import ConfigError
-from fmvnet_core.simulation.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
 from fmvnet_core.settings import load
+from fmvnet_core.simulation.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
 
 ISSUE_13_PROFILES = [
     "os0-32", "os0-64", "os0-128", "os1-32", "os1-64", "os1-128", "os2-32", "os2-64", "os2-128",

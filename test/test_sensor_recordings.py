@@ -12,6 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from fmvnet_core.errors import DataError
+from fmvnet_core.scan.pointcloud import CloudBuffer, cloud_to_array
+
 from sensor_recordings import (
     NEBULA_XYZIRCAEDT,
     OUSTER_BAG,
@@ -34,9 +38,6 @@ from sensor_recordings import (
     read_vlp16_scans,
     velodyne_cloud,
 )
-
-from fmvnet_core.errors import DataError
-from fmvnet_core.scan.pointcloud import CloudBuffer, cloud_to_array
 
 # SHA-256 of the destaggered range image (uint32, C order) of each recording's frame as
 # ouster-sdk 1.0.1 (Ouster's own decoder, open_source + destagger) decoded it, computed once by

@@ -71,12 +71,13 @@ def test_every_profile_gets_the_same_labels_whatever_the_ring_numbering(dynamic_
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path, tmp_path_factory):
-    from ros_helpers import NodeProcess, Peer, wait_until
     from sensor_msgs.msg import PointCloud2
 
     from fmvnet_core.data.bags import cloud_from_message
     from fmvnet_ros import topics
     from fmvnet_ros.messages import array_message
+
+    from ros_helpers import NodeProcess, Peer, wait_until
 
     model = _export(tmp_path_factory, "--sensor", "vlp32c", "--width", "512")
     profile = sensor_profiles()["vlp32c"]

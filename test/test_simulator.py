@@ -7,7 +7,6 @@ from fmvnet_core.config import dataset_config, sensor_profile
 from fmvnet_core.evaluation.metrics import k_ratio, skew_mse
 from fmvnet_core.projection.projection import scan_unfolding
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
-from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 from fmvnet_core.scan.skew import (
     constant_velocity,
     deskew,
@@ -16,6 +15,7 @@ from fmvnet_core.scan.skew import (
     skew,
     skew_sequence_scan,
 )
+from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 
 SPEED, YAW_RATE = 10.0, 0.3  # m/s, rad/s: a brisk left turn
 PERIOD = sensor_profile("hdl64e").scan_period_s

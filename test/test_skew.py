@@ -5,10 +5,10 @@ import pytest
 
 from fmvnet_core.config import sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.scan.lie import so3_exp
+from fmvnet_core.errors import DataError
 from fmvnet_core.evaluation.metrics import k_ratio
 from fmvnet_core.projection.projection import scan_unfolding
-from fmvnet_core.errors import DataError
+from fmvnet_core.scan.lie import so3_exp
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.scan.skew import (
     KITTI_SWEEP,

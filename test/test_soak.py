@@ -11,6 +11,7 @@ import pytest
 
 from fmvnet_ros import health
 from fmvnet_ros.benchmarks.soak import SoakResult, minute_medians, report, rss_slope
+
 from ros_helpers import domain_id
 
 

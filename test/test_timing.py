@@ -8,8 +8,17 @@ from pathlib import Path
 
 import pytest
 
-from fmvnet_core.support.timing import (LABELLER_STAGES, PREPROCESS_STAGES, SCAN_STAGES, cpu_description, cpu_name,
-                                        isa_features, labeller_timings, scan_timings, stage_ms)
+from fmvnet_core.support.timing import (
+    LABELLER_STAGES,
+    PREPROCESS_STAGES,
+    SCAN_STAGES,
+    cpu_description,
+    cpu_name,
+    isa_features,
+    labeller_timings,
+    scan_timings,
+    stage_ms,
+)
 
 # /proc/cpuinfo flags (abridged) of the two CPUs these machines have been: an AMD EPYC Zen 3 and
 # an Intel Xeon Sapphire Rapids.

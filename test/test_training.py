@@ -16,12 +16,12 @@ import pytest
 import torch
 import yaml
 
-from fmvnet_core.models import model_names
 from fmvnet_core.commands.eval import run_model
 from fmvnet_core.commands.train import load_config
 from fmvnet_core.config import dataset_config
-from fmvnet_core.errors import ConfigError
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
+from fmvnet_core.errors import ConfigError
+from fmvnet_core.models import model_names
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.training.augment import (
     AugmentConfig,

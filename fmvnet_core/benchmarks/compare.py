@@ -22,17 +22,18 @@ import importlib.util
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import CodeType, ModuleType
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numba.core import config as _numba_config
 
-from ..support.allocator import retain_freed_memory
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
+from ..projection.pipeline import Pipeline, PipelineConfig
+from ..support.allocator import retain_freed_memory
 from ..support.timing import cpu_description
 
 #: The project's packages, and the suffix their copies from another checkout are imported under.

@@ -37,8 +37,8 @@ import torch
 
 from ..config import dataset_config
 from ..models import create_model
-from ..training.losses import SegmentationLoss, class_weights
 from ..support.timing import cpu_description, stats
+from ..training.losses import SegmentationLoss, class_weights
 from .preprocess import time_call
 
 ARCH = "fast_fmvnet"

@@ -32,14 +32,14 @@ import numpy as np
 import onnxruntime as ort
 
 from fmvnet_core.config import dataset_config
+from fmvnet_core.errors import DataError
 from fmvnet_core.inference.engine import InferenceEngine, read_metadata
 from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.inference.precision import label_agreement
 from fmvnet_core.inference.providers import PROVIDERS
 from fmvnet_core.inference.verification import scan_tensors
-from fmvnet_core.errors import DataError
-from fmvnet_core.support.options import parse_widths
 from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.support.options import parse_widths
 from fmvnet_core.support.timing import cpu_description
 
 DATASET = "semantickitti"

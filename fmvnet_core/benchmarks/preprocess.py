@@ -28,17 +28,18 @@ import dataclasses
 import json
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from ..support.allocator import retain_freed_memory
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..support.options import parse_widths
+from ..errors import DataError
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..projection.postprocess import nla_pixels
-from ..errors import DataError
+from ..support.allocator import retain_freed_memory
+from ..support.options import parse_widths
 from ..support.timing import cpu_description
 
 #: The three pre-processings of Table XIV, as (projection, KNNI variant).

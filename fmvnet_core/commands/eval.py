@@ -29,16 +29,16 @@ import json
 from pathlib import Path
 
 from ..config import dataset_config
+from ..data.bags import BagError
 from ..datasets import parse_inclusive_range
 from ..datasets.registry import open_folder
 from ..datasets.simulated import SimulatedSequence
-from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
-from ..evaluation.metrics import ConfusionMatrix
-from ..data.bags import BagError
 from ..errors import DataError, UsageError
+from ..evaluation.metrics import ConfusionMatrix
+from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
+from ..inference.precision import PRECISION_CHOICES
 from ..training.evaluate import evaluate_sequences
 from ..training.setting import parse_setting
-from ..inference.precision import PRECISION_CHOICES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -16,11 +16,11 @@ from pathlib import Path
 import torch
 
 from fmvnet_core.config import dataset_config, dataset_names, sensor_profile, sensor_profiles
+from fmvnet_core.errors import DataError, UsageError
 from fmvnet_core.inference.export import build_metadata, export_model, load_checkpoint
 from fmvnet_core.inference.verification import THRESHOLDS, scan_tensors, simulated_tensors
 from fmvnet_core.models import STEMS, create_model, model_names
 from fmvnet_core.projection.pipeline import PipelineConfig
-from fmvnet_core.errors import DataError, UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -19,17 +19,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
+from ..config import dataset_config
 from ..data.bag_scans import kitti_scans, nuscenes_scan
 from ..data.bags import DEFAULT_EPOCH_S, STORAGES, BagScan, topic_name_problem, write_scan_bag
-from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
-from ..support.progress import Progress
 from ..errors import DataError, UsageError
+from ..support.progress import Progress
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -23,12 +23,12 @@ import numpy as np
 from ..config import DatasetConfig, SensorProfile, dataset_config
 from ..datasets import Scan, ScanSequence
 from ..datasets.registry import open_folder
-from ..evaluation.metrics import ConfusionMatrix, upper_bound_labels
-from ..support.options import parse_widths
-from ..projection.projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..errors import FmvnetError
+from ..evaluation.metrics import ConfusionMatrix, upper_bound_labels
+from ..projection.projection import EMPTY, Projection, scan_unfolding, spherical_projection
 from ..scan.rings import checked_ring_indices
 from ..scan.skew import skew_sequence_scan
+from ..support.options import parse_widths
 from ..training.setting import PAPER_SETTINGS, parse_setting
 
 #: The settings of Table V (the paper's, without KNNI), in its order.

@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from ..config import dataset_config
-from ..support.images import label_colors, range_colors, range_images, write_png
-from ..support.outputs import make_folder
+from ..errors import UsageError
 from ..projection.pipeline import PipelineConfig
 from ..projection.range_image import RangeImage
-from ..errors import UsageError
 from ..scan.readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
 from ..scan.rings import checked_ring_indices
+from ..support.images import label_colors, range_colors, range_images, write_png
+from ..support.outputs import make_folder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

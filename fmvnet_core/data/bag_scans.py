@@ -7,12 +7,11 @@ exist, the raw ``label``; used by ``fmvnet kitti2bag``, ``fmvnet demo``, ``fmvne
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
-from .bags import BagScan, scan_cloud, stamp_to_ns
 from ..config import SensorProfile, dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..errors import DataError
@@ -20,6 +19,7 @@ from ..scan.readers import read_nuscenes_scan
 from ..scan.ring_order import top_first_rows
 from ..scan.rings import checked_ring_indices
 from ..scan.skew import KITTI_SWEEP, skew_sequence_scan, sweep_fraction
+from .bags import BagScan, scan_cloud, stamp_to_ns
 
 #: nuScenes sweep files end in ``__<microseconds since the epoch>.pcd.bin``.
 _NUSCENES_STAMP = re.compile(r"__(\d{16})\.pcd\.bin$")

@@ -10,9 +10,10 @@ SemanticPOSS's tag layout and the simulator number them top-first already.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 

@@ -9,13 +9,13 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import DataError
 from ..projection.postprocess import lut_pixels
 from ..projection.projection import EMPTY, Projection
-from ..errors import DataError
 
 
 def k_ratio(projection: Projection) -> float:

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..data.bags import read_clouds, resolve_cloud_topic
 from ..config import dataset_config
+from ..data.bags import read_clouds, resolve_cloud_topic
 from ..datasets import ScanSequence
-from ..inference.engine import InferenceEngine
-from .metrics import ConfusionMatrix
-from ..projection.pipeline import PipelineConfig
 from ..errors import DataError
+from ..inference.engine import InferenceEngine
+from ..projection.pipeline import PipelineConfig
 from ..training.evaluate import Predictor
+from .metrics import ConfusionMatrix
 
 
 def is_bag(path: Path) -> bool:

@@ -4,7 +4,7 @@ precisions whose labels ``fmvnet export`` measured to agree with fp32 (:data:`MI
 
 from __future__ import annotations
 
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 

@@ -7,9 +7,10 @@ from __future__ import annotations
 import importlib
 import json
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import onnxruntime as ort
 

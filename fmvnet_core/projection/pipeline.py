@@ -16,14 +16,14 @@ from typing import Any
 import numpy as np
 
 from ..config import Normalization, SensorProfile, dataset_config, sensor_profile
-from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
-from .projection import Projection, scan_unfolding, spherical_projection
-from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 from ..errors import DataError, odd_window_problem
 from ..scan.ring_order import RingOrder
 from ..scan.rings import ring_indices
 from ..settings import load, require, require_choice
 from ..support.timing import POSTPROCESS_STAGE, PREPROCESS_STAGES, stage_ms
+from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
+from .projection import Projection, scan_unfolding, spherical_projection
+from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
 
 PROJECTIONS = ("su++", "sp")
 POSTPROCESSES = ("nla", "lut", "knn")
@@ -61,7 +61,7 @@ class PipelineConfig:
                 "a fmvnet_core.config.Normalization", self.normalization)
 
     @classmethod
-    def from_dataset(cls, name: str, width: int | None = None, sensor: str | None = None) -> "PipelineConfig":
+    def from_dataset(cls, name: str, width: int | None = None, sensor: str | None = None) -> PipelineConfig:
         """The paper's setting for a dataset: SU++ at the sensor's size, KNNI-A, NLA 7x7.
 
         ``sensor`` names a profile of config/sensors.yaml whose geometry (rings, width, FOV)
@@ -71,7 +71,7 @@ class PipelineConfig:
         profile = dataset.sensor if sensor is None else sensor_profile(sensor)
         return cls(projection="su++", knni_variant="A", normalization=dataset.normalization, **_geometry(profile, width))
 
-    def with_sensor(self, profile: SensorProfile, width: int | None = None) -> "PipelineConfig":
+    def with_sensor(self, profile: SensorProfile, width: int | None = None) -> PipelineConfig:
         """This config at a sensor's geometry: one row per ring (SU++), the profile's width
         unless ``width`` is given, its vertical FOV (SP)."""
         return replace(self, **_geometry(profile, width))
@@ -88,7 +88,7 @@ class PipelineConfig:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "PipelineConfig":
+    def from_dict(cls, data: dict[str, Any]) -> PipelineConfig:
         """Inverse of :meth:`to_dict` (a model's metadata), read by the settings loader: unknown,
         missing or mistyped keys are errors naming them (``pipeline.height``); models exported
         before ``normalization.limits`` existed have none."""

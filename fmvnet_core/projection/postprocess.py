@@ -25,9 +25,9 @@ from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
+from ..errors import DataError, check_odd_window
 from ..support.compiled import kernel
 from .projection import Projection
-from ..errors import DataError, check_odd_window
 
 
 @kernel

@@ -21,10 +21,10 @@ from functools import cached_property
 
 import numpy as np
 
-from ..support.compiled import kernel
 from ..errors import DataError
 from ..scan.readers import check_point_shape
 from ..scan.rings import _atan_octant32, azimuth_deg
+from ..support.compiled import kernel
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1

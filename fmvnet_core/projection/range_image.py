@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..support.compiled import kernel
 from ..config import Normalization
-from .projection import EMPTY, Projection
 from ..errors import DataError, check_odd_window
+from ..support.compiled import kernel
+from .projection import EMPTY, Projection
 
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")

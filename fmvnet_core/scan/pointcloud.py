@@ -12,8 +12,8 @@ layout rules are testable and usable anywhere.
 from __future__ import annotations
 
 import array
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..support.compiled import inline, kernel
 from ..errors import DataError
+from ..support.compiled import inline, kernel
 
 #: Backward azimuth step (deg) that starts a new ring. Within a ring the largest backward step
 #: seen in sequence 00 is 7 deg; between rings the drop is ~340 deg (last point -> first point).

@@ -22,14 +22,12 @@ therefore not their firing order.
 
 from __future__ import annotations
 
-
 import numpy as np
 
-from ..support.compiled import kernel
 from ..config import SweepConvention, dataset_config
-from ..errors import ConfigError
+from ..errors import ConfigError, DataError
+from ..support.compiled import kernel
 from .lie import so3_log
-from ..errors import DataError
 
 
 #: SemanticKITTI / KITTI odometry (``sweep:`` in config/datasets/semantickitti.yaml): clockwise

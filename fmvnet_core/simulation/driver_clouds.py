@@ -29,8 +29,8 @@ packet order of the Velodyne and Hesai decoders), except Ouster's, which is row 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

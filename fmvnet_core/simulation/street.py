@@ -11,9 +11,8 @@ ellipsoids (:mod:`fmvnet_core.simulation.solids`).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

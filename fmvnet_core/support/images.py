@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import outputs
 from ..projection.pipeline import PipelineConfig
 from ..projection.projection import scan_unfolding, spherical_projection
 from ..projection.range_image import RangeImage, build_range_image, knni
+from . import outputs
 
 #: The views of :func:`range_images`: SP, SU++, SU++ filled by KNNI.
 VIEWS = ("sp", "su", "su_knni")

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
-from typing import Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 

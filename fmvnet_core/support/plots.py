@@ -9,13 +9,14 @@ node or the other commands.
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from . import outputs
 from ..errors import DataError
+from . import outputs
 
 #: Percentiles marked on the histogram: (percentile, legend name, colour, line style).
 MARKS = ((50, "median", "#d62728", "-"), (90, "p90", "#ff7f0e", "--"), (99, "p99", "#7b3fb5", ":"))

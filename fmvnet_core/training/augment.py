@@ -25,11 +25,11 @@ class LabelledPoints:
     labels: np.ndarray  # (N,) uint16 train ids
     ring_index: np.ndarray | None  # (N,) int32, or None where the setting does not use rings
 
-    def take(self, index: np.ndarray) -> "LabelledPoints":
+    def take(self, index: np.ndarray) -> LabelledPoints:
         ring = self.ring_index[index] if self.ring_index is not None else None
         return LabelledPoints(self.points[index], self.labels[index], ring)
 
-    def concat(self, other: "LabelledPoints") -> "LabelledPoints":
+    def concat(self, other: LabelledPoints) -> LabelledPoints:
         if (self.ring_index is None) != (other.ring_index is None):
             raise ValueError("cannot mix a scan that has ring indices with one that has none")
         ring = None if self.ring_index is None else np.concatenate([self.ring_index, other.ring_index])

@@ -40,8 +40,8 @@ from torch.utils.data import Dataset
 
 from ..config import dataset_config
 from ..datasets import ScanSequence
-from ..projection.pipeline import Pipeline, PipelineConfig
 from ..errors import DataError
+from ..projection.pipeline import Pipeline, PipelineConfig
 from ..scan.rings import ring_indices
 from .augment import AugmentConfig, LabelledPoints, augment
 from .setting import parse_setting, scan_points, setting_pipeline_config

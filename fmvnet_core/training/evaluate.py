@@ -9,15 +9,15 @@ network input, then back to *all* points of the scan through the config's post-p
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from ..config import dataset_config
 from ..datasets import Scan, ScanSequence
+from ..errors import DataError
 from ..evaluation.metrics import ConfusionMatrix
 from ..projection.pipeline import Pipeline, PipelineConfig
-from ..errors import DataError
 from .setting import Setting, parse_setting, scan_points
 
 Predictor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]

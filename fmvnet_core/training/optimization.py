@@ -5,7 +5,7 @@ autocast from ``run.amp``."""
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 

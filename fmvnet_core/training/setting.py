@@ -12,8 +12,8 @@ import numpy as np
 
 from ..config import dataset_config
 from ..datasets import Scan, ScanSequence
-from ..projection.pipeline import PipelineConfig
 from ..errors import DataError
+from ..projection.pipeline import PipelineConfig
 from ..scan.skew import skew_sequence_scan
 
 PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")

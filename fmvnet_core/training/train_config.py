@@ -23,10 +23,10 @@ from typing import Any
 from ..config import dataset_config, sensor_profile
 from ..errors import ConfigError, DataError
 from ..models import ARCHITECTURES, STEMS
+from ..settings import load
 from .augment import AugmentConfig
 from .losses import LossWeights
 from .setting import parse_setting
-from ..settings import load
 
 #: one entry of ``data.train`` / ``data.val``, as :func:`fmvnet_core.training.trainer.open_sequences` reads it
 SequenceEntry = str | dict[str, Any]

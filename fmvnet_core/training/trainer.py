@@ -36,8 +36,8 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from .. import __version__
-from ..errors import ConfigError
 from ..datasets import ScanSequence
+from ..errors import ConfigError
 from ..evaluation.metrics import ConfusionMatrix
 from ..models import create_model
 from ..projection.pipeline import PipelineConfig

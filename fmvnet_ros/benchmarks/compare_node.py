@@ -32,17 +32,18 @@ import json
 import logging
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
-from fmvnet_core.support.allocator import retain_freed_memory
-from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.benchmarks.compare import import_other, interleaved_ms
+from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.timing import cpu_description
 
 #: Stages reported, in the node's order, then the node's overhead (total - inference).

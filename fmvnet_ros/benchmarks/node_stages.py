@@ -31,13 +31,13 @@ import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.data.bag_scans import kitti_clouds
-from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
 from fmvnet_ros.live import STAGE_WAIT_S, Recorder, live_node, record_diagnostics, wait_for_totals
-from fmvnet_ros.topics import qualified, stage_time
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.pacing import PacedSender, at_rate
+from fmvnet_ros.topics import qualified, stage_time
 
 #: Seconds to wait for each labelled cloud.
 RESULT_TIMEOUT_S = 120.0

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
+from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.data.bags import (
     CLOUD_TYPE,
     bag_cloud_message,
@@ -37,14 +39,13 @@ from fmvnet_core.data.bags import (
     deserialize,
     read_raw_messages,
 )
-from fmvnet_core.support.allocator import retain_freed_memory
-from fmvnet_core.data.bag_scans import kitti_clouds
-from fmvnet_core.benchmarks.preprocess import PREPROCESSINGS, STAGES, stage_times
+from fmvnet_core.errors import DataError
 from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.plots import latency_histogram, stage_breakdown
-from fmvnet_core.errors import DataError
 from fmvnet_core.support.timing import cpu_description, stats
+
 # The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
 from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
 from fmvnet_ros.scan_input import ScanRejected, valid_returns

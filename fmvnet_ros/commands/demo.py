@@ -24,22 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
+from fmvnet_core.config import dataset_config
 from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.data.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
-from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_core.inference.engine import read_metadata
-from fmvnet_core.evaluation.scoring import evaluate_bags
-from fmvnet_core.support.images import label_colors, range_colors, range_images, write_png
-from fmvnet_core.projection.pipeline import PipelineConfig
-from fmvnet_core.support.progress import Progress
 from fmvnet_core.errors import DataError
-from fmvnet_core.support.outputs import make_folder, write_text
+from fmvnet_core.evaluation.scoring import evaluate_bags
+from fmvnet_core.inference.engine import read_metadata
+from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.simulation.simulator import simulate_sequence
+from fmvnet_core.support.images import label_colors, range_colors, range_images, write_png
+from fmvnet_core.support.outputs import make_folder, write_text
+from fmvnet_core.support.progress import Progress
 from fmvnet_ros.live import LiveReplay, replay_live
 from fmvnet_ros.offline import parse_overrides, print_summary, resolve_model
-from fmvnet_ros.topics import OUTPUT_TOPIC
 from fmvnet_ros.parameters import SHIPPED_MODEL
+from fmvnet_ros.topics import OUTPUT_TOPIC
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4

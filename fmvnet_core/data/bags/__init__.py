@@ -16,14 +16,34 @@ Import from ``fmvnet_core.data.bags``: the names below are its interface.
 
 from __future__ import annotations
 
-from .format import (CLOUD_TYPE, METADATA_VERSION, STORAGES, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TOPIC_MAX_LENGTH,
-                     TOPIC_NAME_RULE, BagError, RawMessage, topic_name_problem, typestore)
-from .messages import (bag_cloud_message, cloud_from_message, deserialize, message_buffer, message_fields,
-                       point_cloud2, rotation_to_quaternion, stamp_to_ns, tf_message, transform_to_matrix)
-from .reading import (BagCloud, bag_topics, cloud_topics, read_clouds, read_raw_messages, read_transforms,
-                      resolve_cloud_topic)
-from .writing import (DEFAULT_EPOCH_S, BagScan, BagWriter, open_bag_writer, scan_cloud, write_raw_bag,
-                      write_scan_bag)
+from .format import (
+                     CLOUD_TYPE,
+                     METADATA_VERSION,
+                     STORAGES,
+                     TF_STATIC_TOPIC,
+                     TF_TOPIC,
+                     TF_TYPE,
+                     TOPIC_MAX_LENGTH,
+                     TOPIC_NAME_RULE,
+                     BagError,
+                     RawMessage,
+                     topic_name_problem,
+                     typestore,
+)
+from .messages import (
+                     bag_cloud_message,
+                     cloud_from_message,
+                     deserialize,
+                     message_buffer,
+                     message_fields,
+                     point_cloud2,
+                     rotation_to_quaternion,
+                     stamp_to_ns,
+                     tf_message,
+                     transform_to_matrix,
+)
+from .reading import BagCloud, bag_topics, cloud_topics, read_clouds, read_raw_messages, read_transforms, resolve_cloud_topic
+from .writing import DEFAULT_EPOCH_S, BagScan, BagWriter, open_bag_writer, scan_cloud, write_raw_bag, write_scan_bag
 
 __all__ = [
     "CLOUD_TYPE", "DEFAULT_EPOCH_S", "METADATA_VERSION", "STORAGES", "TF_STATIC_TOPIC", "TF_TOPIC", "TF_TYPE",

@@ -18,8 +18,7 @@ import numpy as np
 
 from ...support.interrupts import uninterrupted
 from ...support.outputs import output_error
-from .format import (CLOUD_TYPE, METADATA_VERSION, STORAGES, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, BagError, RawMessage,
-                     topic_name_problem, typestore)
+from .format import CLOUD_TYPE, METADATA_VERSION, STORAGES, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, BagError, RawMessage, topic_name_problem, typestore
 from .messages import bag_cloud_message, tf_message
 
 if TYPE_CHECKING:
