@@ -3,7 +3,7 @@
 ``fmvnet bench``).
 
 Every cloud of the bag goes through the node's own per-scan path
-(:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
+(:func:`fmvnet_ros.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
 :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
 :func:`fmvnet_ros.scan_io.write_labelled`) and is recorded on the node's
 :data:`~fmvnet_ros.topics.OUTPUT_TOPIC`. Imports neither rclpy nor torch.

@@ -146,7 +146,7 @@ class Pipeline:
         is ``azimuth_deg(points)`` when the caller has it already (a ``RingReport`` of these
         very points; not of points moved since, e.g. skewed), so SU++ does not compute it again.
         ``ring_order`` maps the given ``ring_index`` (a sensor's own numbering) to rows, top
-        beam in row 0 (:func:`fmvnet_core.scan.rings.learn_ring_order`); without it the ring values
+        beam in row 0 (:func:`fmvnet_core.scan.ring_order.learn_ring_order`); without it the ring values
         are the rows, as RIG's and the dataset adapters' are.
         ``timings_ms`` gets :data:`~fmvnet_core.support.timing.PREPROCESS_STAGES`: ``rings`` (RIG or
         ``ring_order``; 0 when the scan has its rows), ``project`` (LUT, and the label image if labels

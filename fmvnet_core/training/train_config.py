@@ -28,12 +28,12 @@ from .augment import AugmentConfig
 from .losses import LossWeights
 from .setting import parse_setting
 
-#: one entry of ``data.train`` / ``data.val``, as :func:`fmvnet_core.training.trainer.open_sequences` reads it
+#: one entry of ``data.train`` / ``data.val``, as :func:`fmvnet_core.training.sequences.open_sequences` reads it
 SequenceEntry = str | dict[str, Any]
 #: the keys of a mapping entry of ``data.train`` / ``data.val``, and of its ``simulated:``
 ENTRY_KEYS = ("sequence", "split", "simulated", "scans", "repeat", "version")
 SIMULATED_KEYS = ("seeds", "scans", "speed_mps", "yaw_rate")
-#: ``run.amp`` and ``run.device`` values (see Trainer._amp_dtype, trainer.init_distributed)
+#: ``run.amp`` and ``run.device`` values (see optimization.amp_dtype, distributed.init_distributed)
 AMP_MODES = ("auto", "none", "bf16", "fp16")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -68,7 +68,7 @@ def _at_least(value: Any, key: str, minimum: int, optional: bool = False) -> Non
 
 def check_sequence_entry(dataset: str, entry: SequenceEntry, where: str) -> None:
     """A ``data.train`` / ``data.val`` entry (``where``: ``data.train[0]``) names what it may, as
-    :func:`~fmvnet_core.training.trainer.open_sequences` reads it; folders are checked there."""
+    :func:`~fmvnet_core.training.sequences.open_sequences` reads it; folders are checked there."""
     nuscenes = "must be a split of nuScenes ({split: NAME}, optional version and scans)"
     if isinstance(entry, str):
         if dataset == "nuscenes":
@@ -205,7 +205,7 @@ class RunConfig:
 
     out_dir: str = "runs/train"
     seed: int = 123
-    amp: str = "auto"  # auto, none, bf16 or fp16 (see Trainer._amp_dtype)
+    amp: str = "auto"  # auto, none, bf16 or fp16 (see optimization.amp_dtype)
     threads: int | None = None  # torch CPU threads; None or 0: torch's choice
     workers: int = 2  # DataLoader worker processes
     log_every: int = 20  # steps between progress lines when stderr is not a terminal

@@ -1,7 +1,7 @@
 """``fmvnet replay``: run a bag's clouds through the segmentation, offline or live through the node.
 
 Offline (default, :mod:`fmvnet_ros.offline`): every cloud of the bag goes through the node's
-own per-scan path (:func:`fmvnet_ros.scan_io.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline`
+own per-scan path (:func:`fmvnet_ros.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline`
 and :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
 :func:`fmvnet_ros.scan_io.write_labelled`) without any ROS graph.
 
