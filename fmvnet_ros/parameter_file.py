@@ -15,8 +15,7 @@ import json
 import sys
 import textwrap
 
-from fmvnet_core.config import sensor_profiles
-from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, ParameterSpec, is_live
+from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, ParameterSpec, described, is_live
 
 HEADER = f"""\
 # Parameters of {NODE_NAME} (fmvnet_ros/node.py) and fmvnet_lifecycle_node, every one with its default.
@@ -35,13 +34,11 @@ NBSP = "\u00a0"
 
 def _comment(spec: ParameterSpec, indent: str) -> list[str]:
     """The comment lines above a parameter: description, choices or range, sensors, liveness."""
-    text = spec.description
+    text = described(spec)
     if spec.choices is not None:
         text += f" One of: {', '.join(spec.choices)}."
     if spec.range is not None:  # one unbreakable phrase (NBSP while wrapping)
         text += f" Range:{NBSP}{spec.range[0]:g}{NBSP}..{NBSP}{spec.range[1]:g}."
-    if spec.name == "sensor_profile":
-        text += f" Sensors: {', '.join(sensor_profiles())}."
     lines = [line.replace(NBSP, " ") for line in textwrap.wrap(text, WIDTH - len(indent) - 2, break_on_hyphens=False)]
     if is_live(spec.name):
         reread = "/diagnostics report" if spec.name.startswith("diagnostics.") else "scan"

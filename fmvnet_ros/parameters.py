@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from fmvnet_core.config import sensor_profiles
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.scan.ring_order import RING_ORDERS
@@ -180,12 +181,20 @@ def is_live(name: str) -> bool:
     return name in LIVE_PARAMETERS
 
 
+def described(spec: ParameterSpec) -> str:
+    """``spec.description``, for ``sensor_profile`` with the sensor names of config/sensors.yaml:
+    what both the parameter file and ``ros2 param describe`` begin with."""
+    if spec.name == "sensor_profile":
+        return f"{spec.description} Sensors: {', '.join(sensor_profiles())}."
+    return spec.description
+
+
 def descriptor_text(spec: ParameterSpec) -> str:
     """What ``ros2 param describe`` shows: the description, then whether and how it may change."""
     if is_live(spec.name):
-        return (f"{spec.description} Live: a new value applies from the next scan, checked as at start-up (an "
+        return (f"{described(spec)} Live: a new value applies from the next scan, checked as at start-up (an "
                 "invalid one is refused with the reason and the old one stays).")
-    return f"{spec.description} Read-only: {READ_ONLY_BECAUSE[spec.name]}; restart the node to change it."
+    return f"{described(spec)} Read-only: {READ_ONLY_BECAUSE[spec.name]}; restart the node to change it."
 
 
 def class_ids(names: Iterable[str], class_names: Sequence[str]) -> np.ndarray:
