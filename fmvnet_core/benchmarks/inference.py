@@ -189,10 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
     archs = [a for a in args.archs.split(",") if a]
-    from fmvnet_core.models import ARCHITECTURES  # torch: only where models are made, as in random_models
+    if args.model is None:
+        from fmvnet_core.models import ARCHITECTURES  # torch: only where models are made, as in random_models
 
-    if args.model is None and (bad := sorted(set(archs) - set(ARCHITECTURES))):
-        parser.error(f"--archs: unknown architecture {', '.join(bad)} (have {', '.join(ARCHITECTURES)})")
+        if bad := sorted(set(archs) - set(ARCHITECTURES)):
+            parser.error(f"--archs: unknown architecture {', '.join(bad)} (have {', '.join(ARCHITECTURES)})")
     logging.getLogger("fmvnet_core.inference.engine").setLevel(logging.ERROR)  # the skipped ones are listed below
     models = ", ".join(map(str, args.model)) if args.model else ", ".join(archs) + " random init"
     header = (f"machine: {cpu_description()}; onnxruntime {ort.__version__}; {models}, "
