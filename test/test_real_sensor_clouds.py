@@ -19,19 +19,9 @@ from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from bag_helpers import TEST_WIDTH
+from ouster_recordings import OUSTER_BAG, OUSTER_PCAP, OusterFrame, ouster_ros_cloud, read_ouster_frame
 from ros_helpers import THREADS, NodeProcess, Peer, export_random_model, offline_labels
-from sensor_recordings import (
-    OUSTER_BAG,
-    OUSTER_PCAP,
-    VLP16_BAG,
-    OusterFrame,
-    nebula_cloud,
-    ouster_ros_cloud,
-    read_ouster_frame,
-    read_vlp16_scans,
-    velodyne_cloud,
-    xyz_of,
-)
+from velodyne_recordings import VLP16_BAG, nebula_cloud, read_vlp16_scans, velodyne_cloud, xyz_of
 
 LABELS = topics.OUTPUT_TOPIC
 BYTE_SCALE = 1 / 255  # both drivers' intensities (Ouster reflectivity, Velodyne) are 0-255

@@ -1,9 +1,9 @@
 """The real Ouster and Velodyne recordings decode to what their references say.
 
-Ouster: the packet decoder in ``sensor_recordings`` against what the recordings fix (one frame,
+Ouster: the packet decoder in ``ouster_recordings`` against what the recordings fix (one frame,
 every column valid), the geometry Ouster documents ("Lidar Range to XYZ", the firmware user
 manual) computed here from the metadata json alone, and a fingerprint of Ouster's own decode;
-VLP-16: the decoder in ``sensor_recordings`` against nebula's own decoded cloud of the same packets."""
+VLP-16: the decoder in ``velodyne_recordings`` against nebula's own decoded cloud of the same packets."""
 
 from __future__ import annotations
 
@@ -16,25 +16,27 @@ import pytest
 from fmvnet_core.errors import DataError
 from fmvnet_core.scan.pointcloud import CloudBuffer, cloud_to_array
 
-from sensor_recordings import (
-    NEBULA_XYZIRCAEDT,
+from ouster_recordings import (
     OUSTER_BAG,
     OUSTER_COLUMN_VALID,
     OUSTER_PCAP,
     OUSTER_ROS_ORIGINAL,
+    OusterFrame,
+    complete_ouster_frames,
+    decode_ouster_packets,
+    ouster_ros_cloud,
+    ouster_section,
+    read_ouster_frame,
+    read_ouster_packets,
+)
+from velodyne_recordings import (
+    NEBULA_XYZIRCAEDT,
     VELODYNE_XYZIRT,
     VLP16_BAG,
     VLP16_ELEVATION_DEG,
     VLP16_REFERENCE,
-    OusterFrame,
-    complete_ouster_frames,
-    decode_ouster_packets,
     nebula_cloud,
-    ouster_ros_cloud,
-    ouster_section,
     read_nebula_pcd,
-    read_ouster_frame,
-    read_ouster_packets,
     read_vlp16_scans,
     velodyne_cloud,
 )
