@@ -19,10 +19,7 @@ import numpy as np
 
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.support.compiled import kernel
-
-# ScanRejected is re-exported: the node, offline replay and the bench catch it from here.
-from fmvnet_ros.scan_input import InputScan
-from fmvnet_ros.scan_input import ScanRejected as ScanRejected
+from fmvnet_ros.scan_input import InputScan, ScanRejected
 
 OUTPUT_FIELDS = ("rgb", "confidence", "label")
 
