@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fmvnet_core.config import sensor_profile
+from fmvnet_core.config import SweepConvention, sensor_profile
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.errors import DataError
 from fmvnet_core.evaluation.metrics import k_ratio
@@ -12,7 +12,6 @@ from fmvnet_core.scan.lie import so3_exp
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.scan.skew import (
     KITTI_SWEEP,
-    SweepConvention,
     constant_velocity,
     deskew,
     relative_time_from_azimuth,
