@@ -7,6 +7,7 @@ problem; none of them returns a partly valid array.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -98,15 +99,20 @@ def read_calib(path: str | Path) -> dict[str, np.ndarray]:
     return calib
 
 
-def read_poses(path: str | Path) -> np.ndarray:
-    """SemanticKITTI / KITTI ``poses.txt``: (M, 4, 4) camera-frame poses (cam0 of scan i -> world)."""
-    path = Path(path)
+def _numbers(path: Path, ndmin: Literal[1, 2], what: str) -> np.ndarray:
+    """The float64 numbers of a whitespace-separated text file, or a :class:`DataError` naming it."""
     if not path.is_file():
         raise DataError(f"{path}: no such file")
     try:
-        values = np.loadtxt(path, ndmin=2)
+        return np.loadtxt(path, ndmin=ndmin, dtype=np.float64)
     except ValueError as err:
-        raise DataError(f"{path}: not a table of numbers: {err}") from err
+        raise DataError(f"{path}: not a {what} of numbers: {err}") from err
+
+
+def read_poses(path: str | Path) -> np.ndarray:
+    """SemanticKITTI / KITTI ``poses.txt``: (M, 4, 4) camera-frame poses (cam0 of scan i -> world)."""
+    path = Path(path)
+    values = _numbers(path, 2, "table")
     if values.shape[1] != 12:
         raise DataError(f"{path}: {values.shape[1]} columns per pose, expected 12 (3x4 row-major)")
     poses = np.tile(np.eye(4), (len(values), 1, 1))
@@ -117,12 +123,7 @@ def read_poses(path: str | Path) -> np.ndarray:
 def read_times(path: str | Path) -> np.ndarray:
     """KITTI ``times.txt``: (M,) float64 seconds since the start of the sequence."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: no such file")
-    try:
-        times = np.loadtxt(path, ndmin=1, dtype=np.float64)
-    except ValueError as err:
-        raise DataError(f"{path}: not a column of numbers: {err}") from err
+    times = _numbers(path, 1, "column")
     if (np.diff(times) <= 0).any():
         raise DataError(f"{path}: timestamps are not strictly increasing")
     return times
