@@ -78,7 +78,7 @@ fmvnet_node:
 
     skew:
       # nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back before
-      # projection (sec. skew the deskewing scans); empty = off.
+      # projection (Sec. IV-B); empty = off.
       odometry_topic: ""
       # Per-point time field used for skewing; when the cloud lacks it, time comes from the azimuth
       # and the sensor's scan period.

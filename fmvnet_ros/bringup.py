@@ -25,7 +25,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -296,15 +296,6 @@ def publish_diagnostics(node: Node, period_s: float, status: Callable[[], Diagno
 
 
 # --- the executables ------------------------------------------------------------------------------
-
-class SegmentationNode(Protocol):
-    """What :func:`run` needs of a node besides rclpy's: whether it is done, and its teardown."""
-
-    @property
-    def finished(self) -> bool: ...
-
-    def close(self) -> None: ...
-
 
 def run(make_node: Callable[[], Node], executable: str, args: list[str] | None = None) -> int:
     """Main loop of ``executable``: 0 after SIGINT/SIGTERM (the scan in hand is finished and

@@ -197,9 +197,9 @@ class ScanLabeller:
     def retune(self, settings: NodeSettings) -> None:
         """Take the live input parameters of ``settings`` (intensity_scale, min_points,
         max_points) from the next scan on; the others were fixed at construction."""
+        given = settings.input.for_sensor(self.sensor, self.settings.read_rings)
         tuned = dataclasses.replace(self.settings, **{
-            name: getattr(settings.input.for_sensor(self.sensor, self.settings.read_rings), name)
-            for name in ("intensity_scale", "min_points", "max_points")})
+            name: getattr(given, name) for name in ("intensity_scale", "min_points", "max_points")})
         if tuned.intensity_scale != self.settings.intensity_scale:
             self._intensity_warned = False  # the check of the first scan's intensities starts over
         self.settings = tuned
@@ -219,8 +219,8 @@ class ScanLabeller:
         assert confidence is not None  # the engine gives confidences
         # A softmax maximum lies in [1/C, 1]; NaN weights give NaN on ONNX Runtime's CPU kernels
         # but 0 on OpenVINO's, so both count.
-        broken = ~(confidence >= self._min_confidence)  # NaN compares False
-        if broken.any():
+        if confidence.size and not confidence.min() >= self._min_confidence:  # NaN propagates, compares False
+            broken = ~(confidence >= self._min_confidence)
             raise ScanRejected(
                 "non_finite_output",
                 f"the model gave non-finite or impossible confidences (outside [1/{self.engine.metadata.num_classes}, "

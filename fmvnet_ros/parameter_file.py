@@ -15,7 +15,7 @@ import json
 import sys
 import textwrap
 
-from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, ParameterSpec, described, is_live
+from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, ParameterSpec, described, is_live, takes_effect
 
 HEADER = f"""\
 # Parameters of {NODE_NAME} (fmvnet_ros/node.py) and fmvnet_lifecycle_node, every one with its default.
@@ -41,8 +41,7 @@ def _comment(spec: ParameterSpec, indent: str) -> list[str]:
         text += f" Range:{NBSP}{spec.range[0]:g}{NBSP}..{NBSP}{spec.range[1]:g}."
     lines = [line.replace(NBSP, " ") for line in textwrap.wrap(text, WIDTH - len(indent) - 2, break_on_hyphens=False)]
     if is_live(spec.name):
-        reread = "/diagnostics report" if spec.name.startswith("diagnostics.") else "scan"
-        lines.append(f"Live: takes effect from the next {reread}.")
+        lines.append(f"Live: takes effect from {takes_effect(spec)}.")
     return [f"{indent}# {line}" for line in lines]
 
 

@@ -26,10 +26,10 @@ from fmvnet_core.scan.ring_order import RING_ORDERS
 from fmvnet_core.settings import require_choice, require_range, typed
 from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
-# The CPU-sized model: Fast FMVNet at 64x512. The 64x2048 one (models/fast_fmvnet_semantickitti.onnx)
-# is for robots with a GPU execution provider.
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
+# The CPU-sized default (docs/cpu_models.md); the 64x2048 Fast FMVNet
+# (models/fast_fmvnet_semantickitti.onnx) is for robots with a GPU execution provider.
 SHIPPED_MODEL = "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
 RELIABILITIES = ("best_effort", "reliable")
 
@@ -103,7 +103,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "removed from ~/output/filtered (the robot's own body); all zeros = no box."),
     ParameterSpec("skew.odometry_topic", "",
         "nav_msgs/Odometry topic whose twist skews deskewed (motion-compensated) input back "
-        "before projection (sec. skew the deskewing scans); empty = off."),
+        "before projection (Sec. IV-B); empty = off."),
     ParameterSpec("skew.time_field", "time",
         "Per-point time field used for skewing; when the cloud lacks it, time comes from the "
         "azimuth and the sensor's scan period."),
@@ -189,11 +189,17 @@ def described(spec: ParameterSpec) -> str:
     return spec.description
 
 
+def takes_effect(spec: ParameterSpec) -> str:
+    """When a new value of the live parameter ``spec`` applies: the diagnostics thresholds at the
+    next ``/diagnostics`` report, the others with the next scan."""
+    return "the next /diagnostics report" if spec.name.startswith("diagnostics.") else "the next scan"
+
+
 def descriptor_text(spec: ParameterSpec) -> str:
     """What ``ros2 param describe`` shows: the description, then whether and how it may change."""
     if is_live(spec.name):
-        return (f"{described(spec)} Live: a new value applies from the next scan, checked as at start-up (an "
-                "invalid one is refused with the reason and the old one stays).")
+        return (f"{described(spec)} Live: a new value applies from {takes_effect(spec)}, checked as at start-up "
+                "(an invalid one is refused with the reason and the old one stays).")
     return f"{described(spec)} Read-only: {READ_ONLY_BECAUSE[spec.name]}; restart the node to change it."
 
 

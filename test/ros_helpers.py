@@ -37,6 +37,11 @@ PARAM_FILE = REPO / "config" / "fmvnet_node.yaml"
 NODE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_node"
 LIFECYCLE_EXECUTABLE = Path(sys.executable).parent / "fmvnet_lifecycle_node"
 THREADS = 2  # the node and the offline engine use the same ONNX Runtime threading
+#: The node and the offline engine on one runtime, so that their labels compare exactly: under
+#: ``providers: [auto]`` each times the runtimes that run the model and keeps the faster, which
+#: two processes can decide apart where several run it (an Intel CPU with the OpenVINO plugin).
+#: test_engine checks auto's choice itself. A test's own ``providers`` replaces this one.
+RUNTIME = {"providers": "[cpu]"}
 # x y z intensity (f32), ring (u16): 18 bytes, padded to an odd 22 to exercise the byte copy.
 KITTI_DTYPE = np.dtype({"names": ["x", "y", "z", "intensity", "ring"],
                         "formats": ["<f4", "<f4", "<f4", "<f4", "<u2"],
@@ -93,7 +98,7 @@ def export_random_model(path: Path, dataset: str, height: int, width: int, verif
 def offline_engine(model: Path):
     from fmvnet_core.inference.engine import InferenceEngine
 
-    engine = InferenceEngine(model, threads=THREADS)
+    engine = InferenceEngine(model, providers=["cpu"], threads=THREADS)  # RUNTIME, as the node runs
     return engine, Pipeline(engine.pipeline_config)
 
 
@@ -113,7 +118,7 @@ class NodeProcess:
                  param_file: Path = PARAM_FILE, env: dict[str, str] | None = None,
                  remaps: dict[str, str] | None = None) -> None:
         args = [str(executable), "--ros-args", "--params-file", str(param_file)]
-        for name, value in parameters.items():
+        for name, value in {**RUNTIME, **parameters}.items():
             args += ["-p", f"{name}:={value}"]
         for name, value in (remaps or {}).items():
             args += ["-r", f"{name}:={value}"]

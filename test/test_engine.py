@@ -121,25 +121,29 @@ def test_run_gives_argmax_labels_and_max_softmax(model_path, weights, providers)
         assert engine.providers == ["CPUExecutionProvider"]
 
 
-GPU_SKIPS = [
-    "TensorrtExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu with TensorRT)",
-    "CUDAExecutionProvider: not in this onnxruntime build (install onnxruntime-gpu)",
-]
+#: Why the GPU providers are skipped here, as the runtime reports it (CI has no GPU build).
+GPU_SKIPS = [f"{spec.name}: {provider_problem(spec)}" for spec in map(provider, ("tensorrt", "cuda"))
+             if provider_problem(spec)]
 
 
-def test_auto_takes_openvino_where_its_plugin_lists_a_device(model_path, caplog):
+def test_auto_times_openvino_beside_the_cpu_where_its_plugin_lists_a_device(model_path, caplog):
     problem = provider_problem(provider("openvino"))
     if problem:
         pytest.skip(f"OpenVINO cannot run on this machine: {problem}")
     with caplog.at_level(logging.INFO, logger="fmvnet_core.inference.engine"):
         engine = InferenceEngine(model_path)
-    assert engine.provider == "OpenVINOExecutionProvider"
-    assert engine.providers[0] == "OpenVINOExecutionProvider"
+    # Both run it in fp32 (bf16 was not verified for this graph); auto keeps the faster, which
+    # depends on the machine, so the rule is checked, not a winner.
+    timed = {(t.provider, t.precision): t for t in engine.timings}
+    assert set(timed) == {("OpenVINOExecutionProvider", "fp32"), ("CPUExecutionProvider", "fp32")}
+    assert timed[(engine.provider, engine.precision)].median_ms == min(t.median_ms for t in engine.timings)
+    assert engine.providers[0] == engine.provider
     assert engine.skipped == GPU_SKIPS
     assert engine.passed_over == ["bf16: not verified on real scans at export (re-export with this provider installed)"]
     messages = [r.getMessage() for r in caplog.records]
-    assert any("on OpenVINOExecutionProvider in fp32" in m for m in messages)
-    assert sum("execution provider skipped" in m for m in messages) == 2
+    assert any(f"on {engine.provider} in fp32" in m for m in messages)
+    assert any("runtimes timed at warm-up" in m for m in messages)
+    assert sum("execution provider skipped" in m for m in messages) == len(GPU_SKIPS)
 
 
 def test_auto_falls_back_to_the_cpu_naming_why_openvino_cannot_run(model_path):

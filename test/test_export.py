@@ -124,9 +124,12 @@ def test_runtime_bf16_is_verified_on_the_real_scans_and_auto_follows_it(exported
         total += int(valid.sum())
     assert entry["argmax_agreement"] == pytest.approx(agree / total, abs=1e-6)
     assert entry["passed"] == (agree / total >= MIN_RUNTIME_AGREEMENT)
+    # auto times OpenVINO bf16 only where the export verified it, and keeps the fastest runtime.
     engine = InferenceEngine(exported)
-    assert engine.provider == openvino.name
-    assert engine.precision == ("bf16" if entry["passed"] else "fp32")
+    assert ((openvino.name, "bf16") in {(t.provider, t.precision) for t in engine.timings}) == entry["passed"]
+    [chosen] = [t for t in engine.timings if t.chosen]
+    assert (chosen.provider, chosen.precision) == (engine.provider, engine.precision)
+    assert chosen.median_ms == min(t.median_ms for t in engine.timings)
 
 
 @pytest.mark.slow

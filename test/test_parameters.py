@@ -105,7 +105,8 @@ def test_every_parameter_is_live_or_says_why_it_is_read_only():
     for spec in PARAMETERS:
         text = descriptor_text(spec)
         assert text.startswith(spec.description)
-        assert ("Live: a new value applies from the next scan" in text) == (spec.name in LIVE_PARAMETERS)
+        assert ("Live: a new value applies from the next" in text) == (spec.name in LIVE_PARAMETERS)
+    assert "applies from the next /diagnostics report" in descriptor_text(SPECS["diagnostics.max_drop_ratio"])
     assert "Sensors: hdl64e, " in descriptor_text(SPECS["sensor_profile"])  # the names a robot team can pick
     assert descriptor_text(SPECS["qos.input.depth"]).endswith(
         "Read-only: the input subscription is created with this QoS; restart the node to change it.")

@@ -26,8 +26,9 @@ from ros_helpers import domain_id, wait_until
 
 INPUT_FIELDS = ("x", "y", "z", "intensity", "time", "ring")
 # 64 x 256 test models see all ~124k points of a scan; the node's default cap (2 x rings x width)
-# is meant for full-width models.
-MAX_POINTS = ["-p", "max_points:=200000"]
+# is meant for full-width models. One runtime for the offline replay and the node (ros_helpers.RUNTIME:
+# auto may choose apart in two processes where several runtimes run the model).
+NODE_PARAMETERS = ["-p", "max_points:=200000", "-p", "providers:=[cpu]"]
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def scan_bag(tmp_path_factory, kitti_sequence):
 @pytest.fixture(scope="module")
 def offline(scan_bag, model, tmp_path_factory):
     out = tmp_path_factory.mktemp("offline") / "labelled"
-    assert fmvnet(["replay", str(scan_bag), "--model", str(model), "--out", str(out), *MAX_POINTS]) == 0
+    assert fmvnet(["replay", str(scan_bag), "--model", str(model), "--out", str(out), *NODE_PARAMETERS]) == 0
     return out
 
 
@@ -86,7 +87,7 @@ def test_live_replay_through_the_node_matches_offline(offline, scan_bag, model, 
     out = tmp_path / "live"
     code = fmvnet([
         "replay", str(scan_bag), "--model", str(model), "--out", str(out), "--live", "--lockstep",
-        "--domain-id", str(domain_id()), "--timeout", "60", "--json", *MAX_POINTS,
+        "--domain-id", str(domain_id()), "--timeout", "60", "--json", *NODE_PARAMETERS,
     ])
     summary = _summary(capsys)
     assert code == 0, summary
