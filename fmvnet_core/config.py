@@ -52,7 +52,7 @@ def config_dir() -> Path:
 
 def load_yaml(path: Path) -> dict[str, Any]:
     """The mapping a YAML configuration file holds, or a :class:`ConfigError` naming the file
-    (missing, not YAML, not a mapping at the top level): the one reader of fmvnet's YAML files."""
+    (missing, not YAML, not a mapping at the top level): the reader of config/ and training YAMLs."""
     try:
         with path.open() as f:
             data = yaml.safe_load(f)

@@ -35,7 +35,7 @@ from fmvnet_ros import health
 from fmvnet_ros.offline import ReplaySummary, input_topic, params_file
 from fmvnet_ros.pacing import PacedSender, as_recorded
 from fmvnet_ros.parameters import NODE_NAME
-from fmvnet_ros.topics import INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
+from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
 
 #: The node must come up (load the model, warm up, match topics) within this many seconds.
 STARTUP_TIMEOUT_S = 120.0
@@ -140,7 +140,7 @@ def record_diagnostics(recorder: Recorder, into: dict[str, str]) -> None:
                     into.update({kv.key: kv.value for kv in status.values})
                     recorder.lock.notify_all()
 
-    recorder.node.create_subscription(DiagnosticArray, "/diagnostics", record, 10)
+    recorder.node.create_subscription(DiagnosticArray, DIAGNOSTICS, record, 10)
 
 
 def wait_for_totals(recorder: Recorder, diagnostics: dict[str, str], sent: int, timeout: float = 5.0) -> None:

@@ -23,8 +23,6 @@ from ros_helpers import REPO, domain_id
 @pytest.mark.parametrize("which", ["random_init", "shipped"])
 def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which):
     if which == "shipped":
-        if not (REPO / SHIPPED_MODEL).is_file():
-            pytest.skip(f"{SHIPPED_MODEL} is not there yet (the training engineer ships it)")
         model_args, width = [], int(read_metadata(REPO / SHIPPED_MODEL).pipeline["width"])
     else:
         model_args, width = ["--model", str(random_model(tmp_path_factory, kitti_sequence)), "-p", "max_points:=200000"], 256

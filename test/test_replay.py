@@ -216,5 +216,7 @@ def test_eval_of_a_model_on_held_out_simulated_streets(model, capsys):
     assert scores["miou"] == pytest.approx(expected.miou())
     assert fmvnet(["eval", str(model), "--simulated", "0-1"]) == 1  # the demo's street: never a held-out one
     assert "seeds [0] are the demo's" in capsys.readouterr().err
+    assert fmvnet(["eval", str(model), "--simulated", "2005-2002"]) == 1  # not an empty score
+    assert "--simulated '2005-2002': expected 0 <= A <= B" in capsys.readouterr().err
     assert fmvnet(["eval", str(model), "../somewhere", "--simulated", "2000"]) == 2
     assert "a dataset folder or --simulated SEEDS, not both" in capsys.readouterr().err

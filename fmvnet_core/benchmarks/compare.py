@@ -39,7 +39,6 @@ from ..support.timing import cpu_description
 #: The project's packages, and the suffix their copies from another checkout are imported under.
 PACKAGES = ("fmvnet_core", "fmvnet_ros")
 OTHER_SUFFIX = "_other"
-OTHER_PACKAGE = "fmvnet_core" + OTHER_SUFFIX
 #: numba's settings, set at run time (mypy sees none of them).
 numba_config: Any = _numba_config
 #: numba's cache of the other checkout's kernels (under it, a folder per source folder).

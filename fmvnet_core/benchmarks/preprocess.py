@@ -143,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     allocator = "allocator: glibc defaults" if args.default_allocator else retain_freed_memory()
     results = run_benchmark(scans, widths, args.repeats, sequence.dataset)
     if args.json:
-        print(json.dumps({str(w): r for w, r in results.items()}, indent=2))
+        print(json.dumps({"cpu": cpu_description(), "allocator": allocator,
+                          "widths": {str(w): r for w, r in results.items()}}, indent=2))
     else:
         height = dataset_config(sequence.dataset).sensor.num_rings
         print(f"{len(scans)} scans x {args.repeats} repetitions, median ms per scan (wall time); {allocator}; "

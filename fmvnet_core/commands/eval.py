@@ -30,9 +30,8 @@ from pathlib import Path
 
 from ..config import dataset_config
 from ..data.bags import BagError
-from ..datasets import parse_inclusive_range
 from ..datasets.registry import open_folder
-from ..datasets.simulated import SimulatedSequence
+from ..datasets.simulated import SimulatedSequence, parse_seed_range
 from ..errors import DataError, UsageError
 from ..evaluation.metrics import ConfusionMatrix
 from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
@@ -75,8 +74,7 @@ def run_bag(args: argparse.Namespace) -> int:
 def _simulated(dataset: str, seeds: str) -> SimulatedSequence:
     if dataset != SimulatedSequence.dataset:
         raise DataError(f"--simulated: the simulator labels {SimulatedSequence.dataset} classes; the model has {dataset}'s")
-    first, last = parse_inclusive_range(seeds, "--simulated", "seeds")
-    return SimulatedSequence(list(range(first, last + 1)), option="--simulated")
+    return SimulatedSequence(parse_seed_range(seeds, "--simulated"), option="--simulated")
 
 
 def run_model(args: argparse.Namespace) -> int:

@@ -101,17 +101,26 @@ class InferenceEngine:
         for spec in resolve_providers(providers):
             try:
                 allowed, passed_over = eligible_precisions(spec, precision, self.metadata)
-                for chosen in allowed if measure else allowed[:1]:
-                    session = load_session(self.path, lambda source: create_session(source, spec, chosen, threads))
-                    self._run(session, warmup)
-                    opened.append((spec, chosen, session))
             except ModelError as err:  # ProviderUnavailable included
                 self.skipped.append(f"{spec.name}: {err}")
                 model_failed |= not isinstance(err, ProviderUnavailable)
                 continue
-            self.passed_over += passed_over
-            if not measure:
-                break
+            before = len(opened)
+            # Each precision on its own: a bf16 session that fails to load leaves the fp32 one.
+            for chosen in allowed if measure else allowed[:1]:
+                try:
+                    session = load_session(self.path, lambda source: create_session(source, spec, chosen, threads))
+                    self._run(session, warmup)
+                except ModelError as err:  # ProviderUnavailable included
+                    self.skipped.append(f"{spec.name}: {err}" if len(allowed) == 1 or not measure
+                                        else f"{spec.name} {chosen}: {err}")
+                    model_failed |= not isinstance(err, ProviderUnavailable)
+                    continue
+                opened.append((spec, chosen, session))
+            if len(opened) > before:
+                self.passed_over += passed_over
+                if not measure:
+                    break
         if not opened:
             error = ModelError if model_failed else ProviderUnavailable
             raise error(f"{self.path}: no execution provider could run it: " + "; ".join(self.skipped))

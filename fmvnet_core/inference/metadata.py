@@ -37,7 +37,7 @@ class ModelError(FmvnetError, RuntimeError):
 class ModelMetadata:
     """What an exported model says about itself (stored as JSON in the ONNX file)."""
 
-    architecture: str  # "fmvnet" | "fmvnet_bn" | "fast_fmvnet"
+    architecture: str  # one of fmvnet_core.models.ARCHITECTURES
     stem: str
     dataset: str  # config/datasets/<dataset>.yaml the class map came from
     num_classes: int

@@ -24,7 +24,7 @@ def create_model(
     *,
     drop_path_rate: float | None = None,
 ) -> FMVNet:
-    """Build the named variant ("fmvnet", "fmvnet_bn", "fast_fmvnet") with the given stem."""
+    """Build the named variant (one of :data:`ARCHITECTURES`) with the given stem."""
     if name not in ARCHITECTURES:
         raise ValueError(f"unknown model {name!r}; known: {', '.join(ARCHITECTURES)}")
     if stem not in STEMS:

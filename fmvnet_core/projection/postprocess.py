@@ -1,8 +1,8 @@
 """Back-projection of per-pixel predictions onto the points.
 
 :func:`lut_pixels` and :func:`nla_pixels` answer *which pixel* a point takes its label from;
-callers gather ``label_image.ravel()[idx]`` (and the confidence the same way), so one lookup
-serves labels, confidences and any other per-pixel output. :func:`knn_vote` votes among
+callers gather the per-pixel outputs there (:func:`read_pixels`,
+one compiled pass per output), so one lookup serves every per-pixel output. :func:`knn_vote` votes among
 several pixels and so returns the labels themselves.
 
 * :func:`lut_pixels`: the paper's LUT (Sec. IV, Fig. 4): each point

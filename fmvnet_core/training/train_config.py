@@ -2,7 +2,7 @@
 
 Sections ``model``, ``data``, ``augment``, ``optim``, ``loss`` and ``run``: each key is a field
 of its section's dataclass, so a misspelt key, a value of the wrong type or out of its range (each
-section's ``__post_init__``) is a :class:`~fmvnet_core.config.ConfigError` naming ``section.key``
+section's ``__post_init__``) is a :class:`~fmvnet_core.errors.ConfigError` naming ``section.key``
 and what it must be when the file is read, not a failure deep inside the trainer. What only a run
 can check (folders, checkpoints, the number of ranks) the trainer checks first, in the same words
 (:func:`config_error`).

@@ -140,12 +140,12 @@ def run_bench(bench: StageBench) -> dict[str, Any]:
         raise DataError("no clouds to time")
     if bench.repeat < 1:
         raise DataError(f"--repeat must be >= 1, got {bench.repeat}")
+    # Before the model's warm-up, so that its scan-sized blocks stay in the heap (as the node does).
+    allocator = "glibc defaults" if bench.default_allocator else retain_freed_memory()
     labeller, model, why = _labeller(bench)
     config = labeller.pipeline.config if labeller is not None else PipelineConfig.from_dataset("semantickitti")
     if bench.height or bench.width:
         config = dataclasses.replace(config, height=bench.height or config.height, width=bench.width or config.width)
-
-    allocator = "glibc defaults" if bench.default_allocator else retain_freed_memory()
     pre: dict[str, list[float]] = {}
     scans = [_points(m) for m in messages]
     for points in scans:  # all repeats of a scan in one call: it builds and warms the pipelines
