@@ -17,6 +17,7 @@ from ..errors import DataError
 from ..inference.engine import InferenceEngine
 from ..projection.pipeline import PipelineConfig
 from ..training.evaluate import Predictor
+from ..training.setting import can_skew
 from .metrics import ConfusionMatrix
 
 
@@ -71,9 +72,7 @@ def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_top
 def default_setting(config: PipelineConfig, sequence: ScanSequence) -> str:
     """The setting the models here are trained in: skewed (``*_sk``) where the scans can be
     (poses and times, or the simulator's true raw sweeps), else as stored."""
-    skewable = hasattr(sequence, "raw_points") or (
-        getattr(sequence, "poses_lidar", None) is not None and getattr(sequence, "times", None) is not None)
-    name = ("su" if config.projection == "su++" else "sp") + ("_sk" if skewable else "_dsk")
+    name = ("su" if config.projection == "su++" else "sp") + ("_sk" if can_skew(sequence) else "_dsk")
     return name + ("_knni" if config.knni_variant != "none" else "")
 
 

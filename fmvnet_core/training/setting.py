@@ -42,6 +42,13 @@ def setting_pipeline_config(base: PipelineConfig, setting: Setting) -> PipelineC
     return replace(base, projection=setting.projection, knni_variant=variant)
 
 
+def can_skew(sequence: ScanSequence) -> bool:
+    """Whether :func:`scan_points` can give ``sequence``'s scans skewed: the adapter has the true
+    raw sweeps, or poses and times to skew its deskewed scans with."""
+    return hasattr(sequence, "raw_points") or (
+        getattr(sequence, "poses_lidar", None) is not None and getattr(sequence, "times", None) is not None)
+
+
 def scan_points(sequence: ScanSequence, index: int, setting: Setting) -> tuple[Scan, np.ndarray]:
     """The scan and its points as the setting wants them (skewed for ``*_sk``).
 
@@ -52,15 +59,15 @@ def scan_points(sequence: ScanSequence, index: int, setting: Setting) -> tuple[S
     scan = sequence[index]
     if not setting.skewed:
         return scan, scan.points
-    raw = getattr(sequence, "raw_points", None)
-    if raw is not None:  # the adapter has the true raw sweep (the simulator): no skew model needed
-        return scan, raw(index)
-    poses, times = getattr(sequence, "poses_lidar", None), getattr(sequence, "times", None)
-    if poses is None or times is None:
+    if not can_skew(sequence):
         raise DataError(
             f"setting {setting.name!r} skews the scans, which needs poses and times; "
             f"{type(sequence).__name__} {getattr(sequence, 'path', '')} has none (use a *_dsk setting)"
         )
+    raw = getattr(sequence, "raw_points", None)
+    if raw is not None:  # the adapter has the true raw sweep (the simulator): no skew model needed
+        return scan, raw(index)
+    poses, times = sequence.poses_lidar, sequence.times  # type: ignore[attr-defined]  # can_skew saw them
     number = sequence.scan_number(index) if hasattr(sequence, "scan_number") else index
     period = dataset_config(sequence.dataset).sensor.scan_period_s
     return scan, skew_sequence_scan(scan.points, poses, times, number, period)

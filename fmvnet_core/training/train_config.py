@@ -143,15 +143,15 @@ class DataConfig:
         try:
             dataset = dataset_config(self.dataset)
         except ConfigError as err:
-            raise ConfigError(f"training config: data.dataset: {err}") from err
+            raise ConfigError(f"{CONFIG_ERROR_PREFIX} data.dataset: {err}") from err
         try:
             parse_setting(self.setting)
         except DataError as err:
-            raise ConfigError(f"training config: data.setting: {err}") from err
+            raise ConfigError(f"{CONFIG_ERROR_PREFIX} data.setting: {err}") from err
         try:
             sensor = dataset.sensor if self.sensor is None else sensor_profile(self.sensor)
         except ConfigError as err:
-            raise ConfigError(f"training config: data.sensor: {err}") from err
+            raise ConfigError(f"{CONFIG_ERROR_PREFIX} data.sensor: {err}") from err
         _at_least(self.width, "data.width", 1, optional=True)
         _at_least(self.crop_width, "data.crop_width", 1, optional=True)
         width = self.width or sensor.width
@@ -250,7 +250,7 @@ class TrainConfig:
         sections = [f.name for f in fields(cls)]
         unknown = set(data) - set(sections)
         if unknown:
-            raise ConfigError(f"training config: unknown sections {sorted(unknown)}; known: {', '.join(sections)}")
+            raise ConfigError(f"{CONFIG_ERROR_PREFIX} unknown sections {sorted(unknown)}; known: {', '.join(sections)}")
         augment = data.get("augment", {})
         return cls(
             model=load(ModelConfig, data.get("model"), "model", LABEL),
