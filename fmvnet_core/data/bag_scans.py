@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from numpy.lib.recfunctions import repack_fields
 
 from ..config import SensorProfile, dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
@@ -72,12 +73,16 @@ def nuscenes_scan(path: Path, sensor: SensorProfile, time_offset: float) -> BagS
     return BagScan(stamp_ns=stamp_ns, points=points, ring_index=ring, time=sweep_time(points, sensor))
 
 
-def kitti_clouds(path: Path, scans: str | None) -> list[tuple[int, np.ndarray]]:
+def kitti_clouds(path: Path, scans: str | None, with_ring: bool = True) -> list[tuple[int, np.ndarray]]:
     """(stamp ns, structured cloud) of real scans in the ``fmvnet kitti2bag`` layout (x, y, z,
-    intensity, time, ring from RIG), stamped from ``times.txt``."""
+    intensity, time, ring from RIG), stamped from ``times.txt``; ``with_ring=False``: without the
+    ring field, as a driver that gives none publishes them (the node then runs RIG itself)."""
     sequence = SemanticKittiSequence(path, scans)
     sensor = dataset_config(sequence.dataset).sensor
-    return [
+    clouds = [
         (scan.stamp_ns, scan_cloud(scan.points, scan.ring_index, scan.time))
         for scan in kitti_scans(sequence, sensor, 0.0, skew=False)
     ]
+    if with_ring:
+        return clouds
+    return [(stamp, repack_fields(cloud[["x", "y", "z", "intensity", "time"]])) for stamp, cloud in clouds]

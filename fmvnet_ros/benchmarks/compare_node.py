@@ -38,7 +38,6 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
-from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.benchmarks.compare import import_other, interleaved_ms
 from fmvnet_core.data.bag_scans import kitti_clouds
@@ -133,9 +132,7 @@ def _serialized_clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[
 
     from fmvnet_ros.messages import array_message
 
-    clouds = [cloud for _, cloud in kitti_clouds(sequence_dir, scans)]
-    if not with_ring:
-        clouds = [repack_fields(cloud[["x", "y", "z", "intensity", "time"]]) for cloud in clouds]
+    clouds = [cloud for _, cloud in kitti_clouds(sequence_dir, scans, with_ring)]
     return [serialize_message(array_message(cloud, 1_000_000_000 + i, "velodyne")) for i, cloud in enumerate(clouds)]
 
 

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.lib.recfunctions import repack_fields
 
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
@@ -41,14 +40,6 @@ from fmvnet_ros.topics import qualified, stage_time
 
 #: Seconds to wait for each labelled cloud.
 RESULT_TIMEOUT_S = 120.0
-
-
-def _clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[np.ndarray[Any, Any]]:
-    """The scans in the ``fmvnet kitti2bag`` layout (ring from RIG, per-point time)."""
-    clouds = [cloud for _, cloud in kitti_clouds(sequence_dir, scans)]
-    if not with_ring:
-        clouds = [repack_fields(cloud[["x", "y", "z", "intensity", "time"]]) for cloud in clouds]
-    return clouds
 
 
 class NoLabelledCloud(FmvnetError):
@@ -156,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.rate < 0:
         parser.error(f"--rate must be >= 0, got {args.rate}")
-    clouds = _clouds(args.kitti, args.scans, not args.no_ring)
+    clouds = [cloud for _, cloud in kitti_clouds(args.kitti, args.scans, with_ring=not args.no_ring)]
     with tempfile.TemporaryDirectory(prefix="fmvnet-bench-node-") as tmp:
         try:
             result = measure(args.model.resolve(), clouds, args.repeats, args.rate, args.threads, args.precision,
