@@ -21,8 +21,7 @@ import importlib.machinery
 import importlib.util
 import sys
 import tempfile
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from types import CodeType, ModuleType
 from typing import Any
@@ -34,7 +33,7 @@ from ..datasets.semantickitti import SemanticKittiSequence
 from ..errors import DataError
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..support.allocator import retain_freed_memory
-from ..support.timing import cpu_description
+from ..support.timing import cpu_description, interleaved_ms
 
 #: The project's packages, and the suffix their copies from another checkout are imported under.
 PACKAGES = ("fmvnet_core", "fmvnet_ros")
@@ -128,22 +127,6 @@ def load_other_pipeline(checkout: Path) -> ModuleType:
 PIPELINE_MODULES = ("fmvnet_core.projection.pipeline", "fmvnet_core.pipeline")
 
 
-def interleaved_ms(calls: dict[str, Callable[[Any], Any]], inputs: list[Any], repeats: int) -> dict[str, list[float]]:
-    """ms of every call on every input, ``repeats`` times, the calls alternating input by input,
-    their order reversed every round: the call that runs second on an input finds it in the
-    cache, which is worth 10-15 % here. Warm the calls up first."""
-    times: dict[str, list[float]] = {name: [] for name in calls}
-    order = list(calls.items())
-    for _ in range(repeats):
-        for item in inputs:
-            for name, call in order:
-                start = time.perf_counter()
-                call(item)
-                times[name].append((time.perf_counter() - start) * 1e3)
-        order.reverse()
-    return times
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmvnet_core.benchmarks.compare", description=__doc__.splitlines()[0])
     parser.add_argument("--kitti", required=True, help="SemanticKITTI sequence folder")
@@ -164,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     that = other.Pipeline(other.PipelineConfig.from_dataset(sequence.dataset, width=args.width))
     # Also the warm-up: every kernel of both is compiled (or loaded) before the timing.
     same = all([np.array_equal(this.preprocess(p).tensor, that.preprocess(p).tensor) for p in scans])
-    times = interleaved_ms({"this": this.preprocess, "other": that.preprocess}, scans, args.repeats)
-    mine, theirs = (float(np.median(times[name])) for name in ("this", "other"))
+    mine, theirs = (float(np.median(ms)) for ms in interleaved_ms([this.preprocess, that.preprocess], scans,
+                                                                   args.repeats * len(scans)))
     height = this.config.height
     print(f"SU++ +KNNI-A at {height}x{args.width}, {len(scans)} scans x {args.repeats}, interleaved, on "
           f"{cpu_description()}; median ms per scan:")

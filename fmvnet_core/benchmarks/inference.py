@@ -24,7 +24,6 @@ import json
 import logging
 import statistics
 import tempfile
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from fmvnet_core.inference.providers import PROVIDERS
 from fmvnet_core.inference.verification import scan_tensors
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.support.options import parse_widths
-from fmvnet_core.support.timing import cpu_description
+from fmvnet_core.support.timing import cpu_description, interleaved_ms
 
 DATASET = "semantickitti"
 FILE_PRECISIONS = ("fp32", "fp16", "int8")
@@ -81,18 +80,7 @@ def engines_for(path: Path, precisions: tuple[str, ...], threads: int | None) ->
 def time_interleaved(engines: list[InferenceEngine], tensors: list[np.ndarray], repeats: int) -> list[list[float]]:
     """ms of each engine per round: every engine runs the round's tensor in turn, the order
     reversed each round (two untimed rounds first)."""
-    times: list[list[float]] = [[] for _ in engines]
-    for round_index in range(repeats + 2):
-        order = list(range(len(engines)))
-        if round_index % 2:
-            order.reverse()
-        tensor = tensors[round_index % len(tensors)]
-        for i in order:
-            start = time.perf_counter()
-            engines[i].run(tensor)
-            if round_index >= 2:
-                times[i].append((time.perf_counter() - start) * 1e3)
-    return times
+    return interleaved_ms([engine.run for engine in engines], tensors, repeats, warm_rounds=2)
 
 
 def random_models(

@@ -8,10 +8,10 @@ range-image tensor at a time.
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import statistics
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,7 @@ import onnxruntime as ort
 from fmvnet_core.config import dataset_config, input_limits
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.projection.range_image import INPUT_CHANNELS
+from fmvnet_core.support.timing import interleaved_ms
 
 from .metadata import INPUT_NAME, OUTPUT_NAMES, ModelError, ModelMetadata, checked_metadata
 from .precision import eligible_precisions
@@ -53,14 +54,9 @@ class RuntimeTiming:
 def fastest(sessions: list[Any], tensor: np.ndarray, rounds: int) -> tuple[int, list[float]]:
     """Index of the fastest of ``sessions`` on ``tensor`` and each one's median ms over ``rounds``
     interleaved rounds (the order reversed every round: this kind of machine drifts)."""
-    times: list[list[float]] = [[] for _ in sessions]
     feed = {INPUT_NAME: np.ascontiguousarray(tensor, dtype=np.float32)[None]}
-    for round_index in range(rounds):
-        order = range(len(sessions)) if round_index % 2 == 0 else reversed(range(len(sessions)))
-        for i in order:
-            start = time.perf_counter()
-            sessions[i].run(list(OUTPUT_NAMES[:2]), feed)
-            times[i].append(1000 * (time.perf_counter() - start))
+    names = list(OUTPUT_NAMES[:2])
+    times = interleaved_ms([functools.partial(session.run, names) for session in sessions], [feed], rounds)
     medians = [statistics.median(t) for t in times]
     return medians.index(min(medians)), medians
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import platform
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +25,25 @@ PROJECTING_STAGES = ("rings", "project", "tensor")
 #: The node's stages, each published as ``~/debug/processing_time/<stage>_ms``: the labeller's,
 #: then publish and the total.
 SCAN_STAGES = (*LABELLER_STAGES, "publish", "total")
+
+
+def interleaved_ms(calls: Sequence[Callable[[Any], object]], inputs: Sequence[Any], rounds: int,
+                   warm_rounds: int = 0) -> list[list[float]]:
+    """ms of each of ``calls`` in each of ``rounds`` rounds, after ``warm_rounds`` untimed ones:
+    round ``r`` runs every call on ``inputs[r % len(inputs)]`` in turn, in reversed order every
+    other round. The one way this project compares runtimes or versions: these machines drift from
+    minute to minute, and the call that runs second on an input finds it in the cache."""
+    times: list[list[float]] = [[] for _ in calls]
+    order = list(range(len(calls)))
+    for round_index in range(warm_rounds + rounds):
+        item = inputs[round_index % len(inputs)]
+        for i in order:
+            start = time.perf_counter()  # looked up each call: compare_node swaps the clock
+            calls[i](item)
+            if round_index >= warm_rounds:
+                times[i].append((time.perf_counter() - start) * 1e3)
+        order.reverse()
+    return times
 
 
 def stage_ms(stages: Sequence[str], instants: Sequence[float]) -> dict[str, float]:

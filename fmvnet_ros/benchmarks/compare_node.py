@@ -12,7 +12,7 @@ happens in the process before DDS delivers it; ``node_stages`` times the real on
 
 Two versions timed minutes apart compare the minutes (the development VMs change speed by up to
 1.7x), so both run in this process on the same scans, call by call, in alternating order
-(:func:`fmvnet_core.benchmarks.compare.interleaved_ms`). The other checkout (``git worktree add
+(:func:`fmvnet_core.support.timing.interleaved_ms`). The other checkout (``git worktree add
 /tmp/old REV``) is imported with its own ``fmvnet_core`` and ``fmvnet_ros``. The model runs once per
 scan, untimed, and both versions then replay its output, so that inference neither costs time
 nor varies between them (ONNX Runtime's threads need not give the same bits twice); the two
@@ -39,11 +39,11 @@ from typing import Any
 
 import numpy as np
 
-from fmvnet_core.benchmarks.compare import import_other, interleaved_ms
+from fmvnet_core.benchmarks.compare import import_other
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.support.allocator import retain_freed_memory
-from fmvnet_core.support.timing import cpu_description
+from fmvnet_core.support.timing import cpu_description, interleaved_ms
 
 #: Stages reported, in the node's order, then the node's overhead (total - inference).
 STAGES = ("convert", "project", "knni", "nla", "publish", "overhead")
@@ -153,7 +153,7 @@ def compare(model: Path, sequence_dir: Path, other: Path, scans: str = "0-5", re
     for path in paths.values():
         path.times = {stage: [] for stage in STAGES}
     with _clock(clock):
-        interleaved_ms(dict(paths), items, repeats)
+        interleaved_ms(list(paths.values()), items, repeats * len(items))
     return {
         "cpu": cpu_description(),
         "clock": clock,
