@@ -26,8 +26,9 @@ setup(
     # from the PyPI wheels in the "ros" extra elsewhere; torch only for training and export.
     # numba compiles the per-point / per-pixel loops of SU++, KNNI and NLA (fmvnet_core.support.compiled).
     # onnxruntime >= 1.23 loads plugin execution providers; the OpenVINO one (wheels for x86-64
-    # Linux and Windows only) runs Fast FMVNet several times faster than ONNX Runtime's own CPU
-    # kernels (bf16 on CPUs that have it), so it comes by default where it exists.
+    # Linux and Windows only) runs a model several times faster than ONNX Runtime's own CPU kernels
+    # in bf16 on CPUs with AMX (README, Latency), and the engine times it against them, so it comes
+    # by default where it exists.
     install_requires=[
         "numpy", "numba", "onnxruntime>=1.23", "pyyaml", "mcap", "mcap-ros2-support", "rosbags>=0.11",
         # tqdm (progress bars) and Pillow (PNG images) for the commands; the node imports neither.

@@ -18,12 +18,12 @@ from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 
-SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "fast_fmvnet_semantickitti_64x512.onnx"
+FAST_FMVNET_64X512 = Path(__file__).resolve().parent.parent / "models" / "fast_fmvnet_semantickitti_64x512.onnx"
 
 
 @pytest.fixture(scope="module")
 def engine() -> InferenceEngine:
-    return InferenceEngine(SHIPPED_MODEL, ["CPUExecutionProvider"])
+    return InferenceEngine(FAST_FMVNET_64X512, ["CPUExecutionProvider"])
 
 
 @pytest.fixture(scope="module")

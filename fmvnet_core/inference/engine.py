@@ -51,12 +51,15 @@ class RuntimeTiming:
         return f"{self.provider} {self.precision} {self.median_ms:.1f} ms" + (" (chosen)" if self.chosen else "")
 
 
+#: The outputs each run fetches: the label and confidence images (not the logits).
+RUN_OUTPUTS = list(OUTPUT_NAMES[:2])
+
+
 def fastest(sessions: list[Any], tensor: np.ndarray, rounds: int) -> tuple[int, list[float]]:
     """Index of the fastest of ``sessions`` on ``tensor`` and each one's median ms over ``rounds``
     interleaved rounds (the order reversed every round: this kind of machine drifts)."""
     feed = {INPUT_NAME: np.ascontiguousarray(tensor, dtype=np.float32)[None]}
-    names = list(OUTPUT_NAMES[:2])
-    times = interleaved_ms([functools.partial(session.run, names) for session in sessions], [feed], rounds)
+    times = interleaved_ms([functools.partial(session.run, RUN_OUTPUTS) for session in sessions], [feed], rounds)
     medians = [statistics.median(t) for t in times]
     return medians.index(min(medians)), medians
 
@@ -87,6 +90,7 @@ class InferenceEngine:
         self.path = Path(path)
         self.metadata = read_metadata(self.path)
         height, width = int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"])
+        self._image_shape = None if self.metadata.dynamic_shape else (height, width)
         warmup = np.zeros((len(INPUT_CHANNELS), height, width), dtype=np.float32)
         explicit = providers is not None and [p.lower() for p in providers] != ["auto"]
         measure = not explicit and precision == "auto"
@@ -147,19 +151,17 @@ class InferenceEngine:
         """(6, H, W) float32 network input -> (label_image (H, W) uint16, confidence (H, W) float32)."""
         if tensor.ndim != 3 or tensor.shape[0] != len(INPUT_CHANNELS):
             raise ModelError(f"input must be ({len(INPUT_CHANNELS)}, H, W), got shape {tensor.shape}")
-        if not self.metadata.dynamic_shape:
-            expected = (int(self.metadata.pipeline["height"]), int(self.metadata.pipeline["width"]))
-            if tensor.shape[1:] != expected:
-                raise ModelError(
-                    f"{self.path.name} was exported for {expected[0]}x{expected[1]} images, got "
-                    f"{tensor.shape[1]}x{tensor.shape[2]}"
-                )
+        if self._image_shape is not None and tensor.shape[1:] != self._image_shape:
+            raise ModelError(
+                f"{self.path.name} was exported for {self._image_shape[0]}x{self._image_shape[1]} images, got "
+                f"{tensor.shape[1]}x{tensor.shape[2]}"
+            )
         return self._run(self._session, tensor)
 
     def _run(self, session: ort.InferenceSession, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         batch = np.ascontiguousarray(tensor, dtype=np.float32)[None]
         try:
-            label, confidence = session.run(list(OUTPUT_NAMES[:2]), {INPUT_NAME: batch})
+            label, confidence = session.run(RUN_OUTPUTS, {INPUT_NAME: batch})
         except Exception as err:  # onnxruntime's own types: a graph whose shape disagrees with its metadata
             raise ModelError(f"{self.path.name} failed to run a {tensor.shape[1]}x{tensor.shape[2]} input: {err}") from err
         return label[0].astype(np.uint16), confidence[0]

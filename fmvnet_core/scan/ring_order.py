@@ -22,16 +22,16 @@ RING_ORDERS = ("auto", "top_first", "bottom_first", "by_elevation")
 
 #: Fewest rings with points, as a fraction of the rings, that a learned order is trusted on.
 MIN_POPULATED_FRACTION = 0.5
-#: Subsample strides of :func:`learn_ring_order` and :meth:`RingOrder.consistent`: a few hundred
-#: points per ring suffice for a median. Primes, because unorganised Velodyne and Hesai clouds
-#: store each firing's lasers in turn: a stride sharing a factor with the ring count (8 of 32)
-#: would see a few lasers only.
 #: |Spearman rank correlation| of ring value and median elevation above which ``auto`` takes the
 #: numbering as exactly top-first or bottom-first. Real top-first rings are not strictly sorted:
 #: near an Ouster, the beams' offset from the sensor origin swaps neighbouring rings' medians
 #: (the OS-0-128 frame in ../shared/data: -0.9996, not strict); laser ids correlate far less
 #: (VLP-16, VLP-32C and HDL-32E tables: 0.50 to 0.59).
 MONOTONIC_RANK_CORRELATION = 0.9
+#: Subsample strides of :func:`learn_ring_order` and :meth:`RingOrder.consistent`: a few hundred
+#: points per ring suffice for a median. Primes, because unorganised Velodyne and Hesai clouds
+#: store each firing's lasers in turn: a stride sharing a factor with the ring count (8 of 32)
+#: would see a few lasers only.
 LEARN_STRIDE = 7
 CHECK_STRIDE = 13
 #: Elevations lie in [-90, 90] deg; ``ring * _RING_KEY_SPAN + elevation`` sorts by ring, then
