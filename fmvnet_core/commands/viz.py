@@ -21,9 +21,10 @@ from ..config import dataset_config
 from ..errors import UsageError
 from ..projection.pipeline import PipelineConfig
 from ..projection.range_image import RangeImage
+from ..projection.views import range_images
 from ..scan.readers import read_kitti_labels, read_kitti_scan, read_nuscenes_scan
 from ..scan.rings import checked_ring_indices
-from ..support.images import label_colors, range_colors, range_images, write_png
+from ..support.images import label_colors, range_colors, write_png
 from ..support.outputs import make_folder
 
 
@@ -50,7 +51,7 @@ def render(
     dataset: str,
     width: int | None = None,
 ) -> dict[str, RangeImage]:
-    """The three range images of Fig. 1 (:func:`~fmvnet_core.support.images.range_images`): SP,
+    """The three range images of Fig. 1 (:func:`~fmvnet_core.projection.views.range_images`): SP,
     SU++ and SU++ with the dataset's KNNI (window and variant of :meth:`PipelineConfig.from_dataset`:
     KNNI-A 3); rings from RIG where the scan has none."""
     sensor = dataset_config(dataset).sensor

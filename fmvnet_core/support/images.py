@@ -1,21 +1,19 @@
-"""Range images as pictures: a scan's range images as the paper's Fig. 1 shows them
-(:func:`range_images`, which ``fmvnet viz`` and ``fmvnet demo`` draw), range through a colour
-map, labels in their class colours, and PNG files of them (Pillow, imported when one is written)."""
+"""Range images as pictures: range through a colour map, labels in their class colours, and PNG
+files of them (Pillow, imported when one is written). The images themselves, as the paper's
+Fig. 1 shows them, are :func:`fmvnet_core.projection.views.range_images`."""
 
 from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..projection.pipeline import PipelineConfig
-from ..projection.projection import scan_unfolding, spherical_projection
-from ..projection.range_image import RangeImage, build_range_image, knni
 from . import outputs
 
-#: The views of :func:`range_images`: SP, SU++, SU++ filled by KNNI.
-VIEWS = ("sp", "su", "su_knni")
+if TYPE_CHECKING:  # only the type: support/ depends on no pipeline stage
+    from ..projection.range_image import RangeImage
 
 #: Anchor colours of the range colour map, near (t = 0) to far (t = 1): yellow, orange,
 #: magenta, violet, dark blue.
@@ -24,34 +22,6 @@ _RANGE_ANCHORS = np.array(
 )
 #: Ranges beyond this many metres share the farthest colour.
 MAX_RANGE_M = 80.0
-
-
-def range_images(
-    points: np.ndarray,
-    ring_index: np.ndarray,
-    pipeline: PipelineConfig,
-    labels: np.ndarray | None = None,
-    views: tuple[str, ...] = VIEWS,
-) -> dict[str, RangeImage]:
-    """A scan's range images at the pipeline's size, each carrying ``labels`` (per-point train
-    ids) per pixel when given, keyed by view in :data:`VIEWS` order: ``"sp"`` the spherical projection (the
-    pipeline's vertical FOV), ``"su"`` SU++ of the rings ``ring_index``, ``"su_knni"`` SU++ filled
-    by the pipeline's KNNI (window and variant; left out when its variant is ``"none"``)."""
-    unknown = [view for view in views if view not in VIEWS]
-    if unknown:
-        raise ValueError(f"range_images: unknown views {unknown}; known: {', '.join(VIEWS)}")
-    height, width = pipeline.height, pipeline.width
-    images: dict[str, RangeImage] = {}
-    if "sp" in views:
-        sp = spherical_projection(points, height, width, pipeline.fov_up_deg, pipeline.fov_down_deg)
-        images["sp"] = build_range_image(points, sp, labels)
-    if "su" in views or "su_knni" in views:
-        su = build_range_image(points, scan_unfolding(points, ring_index, height, width), labels)
-        if "su" in views:
-            images["su"] = su
-        if "su_knni" in views and pipeline.knni_variant != "none":
-            images["su_knni"] = knni(su, pipeline.knni_window, pipeline.knni_variant)
-    return images
 
 
 def range_colors(image: RangeImage) -> np.ndarray:

@@ -32,8 +32,9 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.evaluation.scoring import evaluate_bags
 from fmvnet_core.inference.engine import read_metadata
 from fmvnet_core.projection.pipeline import PipelineConfig
+from fmvnet_core.projection.views import range_images
 from fmvnet_core.simulation.simulator import simulate_sequence
-from fmvnet_core.support.images import label_colors, range_colors, range_images, write_png
+from fmvnet_core.support.images import label_colors, range_colors, write_png
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.support.progress import Progress
 from fmvnet_ros.live import LiveReplay, replay_live
@@ -74,7 +75,7 @@ def simulated_scans(num_scans: int, seed: int) -> list[BagScan]:
 
 
 def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) -> list[Path]:
-    """PNGs of the first labelled scan (:func:`~fmvnet_core.support.images.range_images`): SU++
+    """PNGs of the first labelled scan (:func:`~fmvnet_core.projection.views.range_images`): SU++
     range (with the model's KNNI, if it has one), predicted labels, ground truth."""
     metadata = read_metadata(model)
     pipeline = PipelineConfig.from_dict(metadata.pipeline)
