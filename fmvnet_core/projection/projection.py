@@ -22,8 +22,9 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import DataError
+from ..scan.angles import atan_octant32
 from ..scan.readers import check_point_shape
-from ..scan.rings import _atan_octant32, azimuth_deg
+from ..scan.rings import azimuth_deg
 from ..support.compiled import kernel
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
@@ -95,7 +96,7 @@ def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, 
 
 
 #: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 125 float32
-#: ulps at pi. Its float32 azimuth is within 2e-6 rad (rings.ATAN32_ERROR_RAD, the float32 pi
+#: ulps at pi. Its float32 azimuth is within 2e-6 rad (angles.ATAN32_ERROR_RAD, the float32 pi
 #: and 2 pi and their subtractions, the product with the columns per radian); numpy's float32
 #: arctan2 within a few ulps (glibc's 1, its SVML loops' a few), its degrees and the product
 #: with the columns per degree within 1.5e-6 rad more.
@@ -111,7 +112,7 @@ def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarr
     and points on an axis always do) or is not finite.
 
     ``u = floor(theta / 360 * W)`` from a float32 arctan2 of the point's x, y that vectorises
-    (:func:`fmvnet_core.scan.rings._atan_octant32`), where numpy's float32 arctan2 calls libm per
+    (:func:`fmvnet_core.scan.angles.atan_octant32`), where numpy's float32 arctan2 calls libm per
     point on CPUs without AVX-512. A column decided here is the one of ``azimuth_deg``'s: the two
     angles are closer than the margin. The caller computes the others as ``azimuth_deg`` does.
     """
@@ -127,7 +128,7 @@ def _azimuth_columns(xyzi: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarr
         x, y = xyzi[4 * i], xyzi[4 * i + 1]
         ax, ay = abs(x), abs(y)
         steep = ay > ax
-        angle = _atan_octant32(ax if steep else ay, ay if steep else ax)
+        angle = atan_octant32(ax if steep else ay, ay if steep else ax)
         angle = _PI_2_32 - angle if steep else angle
         angle = _PI_32 - angle if x < 0 else angle
         angle = _TWO_PI_32 - angle if y < 0 else angle

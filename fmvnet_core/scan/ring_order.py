@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..support.compiled import kernel
-from .rings import _atan_octant
+from .angles import atan_octant
 
 #: How ring values become range-image rows (the node's ``ring_order`` parameter).
 RING_ORDERS = ("auto", "top_first", "bottom_first", "by_elevation")
@@ -72,7 +72,7 @@ def _median_per_ring(elevation: np.ndarray, ring: np.ndarray, num_values: int) -
 
 
 #: How far (deg) :func:`_approximate_elevations_deg`, and so the medians of its values, may be
-#: from numpy's: its arctan2's error (rings.ATAN_ERROR_RAD, 2.3e-7 deg) with room for the rounding.
+#: from numpy's: its arctan2's error (angles.ATAN_ERROR_RAD, 2.3e-7 deg) with room for the rounding.
 ELEVATION_MARGIN_DEG = 1e-5
 
 
@@ -80,7 +80,7 @@ ELEVATION_MARGIN_DEG = 1e-5
 def _approximate_elevations_deg(points: np.ndarray, stride: int) -> tuple[np.ndarray, bool]:
     """(elevation of every ``stride``-th point as :func:`ring_elevations_deg` computes it, to
     within ELEVATION_MARGIN_DEG; whether all were finite), from
-    :func:`~fmvnet_core.scan.rings._atan_octant` instead of numpy's float64 arctan2 and hypot
+    :func:`~fmvnet_core.scan.angles.atan_octant` instead of numpy's float64 arctan2 and hypot
     (libm calls, point by point, on CPUs without AVX-512)."""
     elevations = np.empty((points.shape[0] + stride - 1) // stride, dtype=np.float64)
     finite = True
@@ -89,7 +89,7 @@ def _approximate_elevations_deg(points: np.ndarray, stride: int) -> tuple[np.nda
         x, y, z = np.float64(points[i, 0]), np.float64(points[i, 1]), np.float64(points[i, 2])
         horizontal, height = np.sqrt(x * x + y * y), abs(z)
         steep = height > horizontal
-        angle = _atan_octant(horizontal if steep else height, height if steep else horizontal)
+        angle = atan_octant(horizontal if steep else height, height if steep else horizontal)
         angle = np.pi / 2 - angle if steep else angle
         elevations[j] = np.degrees(-angle if z < 0 else angle)
         finite = finite and np.isfinite(elevations[j])
