@@ -11,7 +11,7 @@ import numpy as np
 from fmvnet_core.projection.range_image import INPUT_CHANNELS
 
 from .metadata import ModelError, ModelMetadata
-from .providers import Provider, ProviderUnavailable, classic_providers, plugin_devices
+from .providers import Provider, ProviderUnavailable, plugin_devices, uses_plugin
 
 #: Precisions a provider can run an fp32 model file in (``precision`` of the node and commands).
 RUNTIME_PRECISIONS = ("fp32", "bf16", "fp16")
@@ -26,7 +26,7 @@ def precision_problem(spec: Provider, precision: str) -> str | None:
     if precision not in spec.precisions:
         return f"runs fp32 files in {', '.join(spec.precisions)} only, not {precision}"
     if spec.short == "openvino" and precision == "bf16":
-        if spec.name in classic_providers():
+        if not uses_plugin(spec):
             return None  # the classic onnxruntime-openvino build: no device list to ask
         try:
             capabilities = str(plugin_devices(spec)[0].ep_metadata.get("OPTIMIZATION_CAPABILITIES", ""))
@@ -88,10 +88,7 @@ def eligible_precisions(
         return [requested], []
     allowed: list[str] = []
     passed_over: list[str] = []
-    for precision in spec.precisions:
-        if precision == "fp32":
-            allowed.append(precision)
-            break
+    for precision in spec.reduced_precisions:
         problem = capability(spec, precision)
         agreement = recorded_agreement(metadata, spec.name, precision)
         if problem is None:
@@ -103,4 +100,4 @@ def eligible_precisions(
                 allowed.append(precision)
                 continue
         passed_over.append(f"{precision}: {problem}")
-    return allowed, passed_over
+    return [*allowed, "fp32"], passed_over

@@ -38,6 +38,11 @@ class Provider:
     install: str
     plugin: str | None = None
 
+    @property
+    def reduced_precisions(self) -> tuple[str, ...]:
+        """The precisions ``auto`` may take over fp32 (those before it: the faster ones)."""
+        return self.precisions[: self.precisions.index("fp32")]
+
 
 PROVIDERS: tuple[Provider, ...] = (
     Provider("TensorrtExecutionProvider", "tensorrt", ("fp16", "fp32"), "onnxruntime-gpu with TensorRT"),
@@ -123,7 +128,7 @@ def plugin_devices(spec: Provider) -> list[Any]:
 def provider_problem(spec: Provider) -> str | None:
     """Why ``spec`` cannot run on this machine, as far as can be told without a model, or None."""
     try:
-        if spec.plugin and spec.name not in classic_providers():
+        if uses_plugin(spec):
             plugin_devices(spec)
         elif spec.name not in ort.get_available_providers():
             return f"not in this onnxruntime build (install {spec.install})"
@@ -147,7 +152,7 @@ def create_session(
             raise ValueError(f"threads must be >= 1, got {threads}")
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
-    plugin = bool(spec.plugin) and spec.name not in classic_providers()
+    plugin = uses_plugin(spec)
     entry_options = _provider_options(spec, precision, threads, plugin)
     if plugin:
         options.add_provider_for_devices(plugin_devices(spec), entry_options)
@@ -158,6 +163,12 @@ def create_session(
     if spec is not PROVIDERS[-1]:
         entries.append("CPUExecutionProvider")
     return ort.InferenceSession(model, sess_options=options, providers=entries)
+
+
+def uses_plugin(spec: Provider) -> bool:
+    """Whether ``spec`` runs through its plugin library here: it has one, and this onnxruntime
+    has no built-in provider of that name (the classic onnxruntime-openvino build)."""
+    return bool(spec.plugin) and spec.name not in classic_providers()
 
 
 def classic_providers() -> set[str]:

@@ -30,7 +30,7 @@ from fmvnet_core.errors import DataError
 from fmvnet_core.models import FMVNet
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
 
-from .metadata import INPUT_NAME
+from .metadata import INPUT_NAME, OUTPUT_NAMES
 from .precision import MIN_RUNTIME_AGREEMENT, label_agreement, precision_problem
 from .providers import PROVIDERS, create_session
 
@@ -134,7 +134,7 @@ def verify(
     max_d = max_logit = 0.0
     agree = total = 0
     for tensor, ref in zip(tensors, reference):
-        label, _, logits = session.run(["label", "confidence", "logits"], {INPUT_NAME: tensor[None]})
+        label, _, logits = session.run(list(OUTPUT_NAMES), {INPUT_NAME: tensor[None]})
         max_d = max(max_d, float(np.abs(logits[0] - ref).max()))
         max_logit = max(max_logit, float(np.abs(ref).max()))
         agree += int((label[0] == ref.argmax(axis=0)).sum())
@@ -157,12 +157,12 @@ def verify_runtime_precisions(
     fp32_labels = [ref.argmax(axis=0) for ref in reference]
     results = []
     for spec in PROVIDERS:
-        for precision in spec.precisions[: spec.precisions.index("fp32")]:
+        for precision in spec.reduced_precisions:
             problem = precision_problem(spec, precision)
             if problem is None:
                 try:
                     session = create_session(onnx_bytes, spec, precision)
-                    labels = [session.run(["label"], {INPUT_NAME: t[None]})[0][0] for t in tensors]
+                    labels = [session.run([OUTPUT_NAMES[0]], {INPUT_NAME: t[None]})[0][0] for t in tensors]
                 except Exception as err:  # not installed here, or onnxruntime's own errors
                     problem = str(err)
             if problem is not None:
