@@ -57,6 +57,8 @@ LOST_REPORTED, LOST_FROM_STAMPS = "lost in transit: reported by DDS", "lost in t
 REJECTED, IDLE = "rejected", "idle"
 STAMP_JUMP = "stamp jump"
 COUNTERS = (RECEIVED, PROCESSED, DROPPED, LOST, LOST_REPORTED, LOST_FROM_STAMPS, REJECTED, IDLE, STAMP_JUMP)
+#: What becomes of each received scan: these add up to RECEIVED.
+HANDLED = (PROCESSED, DROPPED, REJECTED, IDLE)
 WINDOW_KEYS = {
     **{counter: counter for counter in COUNTERS},
     DROPPED: "dropped (newer scan arrived first)",

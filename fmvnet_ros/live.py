@@ -87,7 +87,6 @@ class Recorder:
         self.publisher: Any = node.create_publisher(PointCloud2, INPUT_TOPIC, reliable_qos)
         self.subscription: Any = node.create_subscription(PointCloud2, OUTPUT_TOPIC, self._on_output, reliable_qos, raw=True)
 
-        self.stage_names = SCAN_STAGES
         for stage in SCAN_STAGES:
             node.create_subscription(Float64, qualified(stage_time(stage)), self._stage_callback(stage), 50)
 
@@ -112,7 +111,7 @@ class Recorder:
         """Wait until every stage topic has one figure per labelled cloud received (or timeout)."""
         deadline = time.perf_counter() + timeout
         with self.lock:
-            while any(len(self.stages.get(s, ())) < len(self.outputs) for s in self.stage_names):
+            while any(len(self.stages.get(s, ())) < len(self.outputs) for s in SCAN_STAGES):
                 left = deadline - time.perf_counter()
                 if left <= 0:
                     return

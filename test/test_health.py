@@ -225,7 +225,7 @@ def test_counters_add_up_to_the_scans_sent_whatever_the_stamps_do(stretches, dds
 
     assert total(health.LOST_FROM_STAMPS) == lost and total(health.LOST) == lost
     assert total(health.RECEIVED) + total(health.LOST) == sent
-    assert sum(total(c) for c in (health.PROCESSED, health.DROPPED, health.REJECTED, health.IDLE)) == total(health.RECEIVED)
+    assert sum(total(c) for c in health.HANDLED) == total(health.RECEIVED)
     assert total(health.STAMP_JUMP) == len(stretches) - 1
     assert values[health.LAST_JUMP_KEY] == ("-" if last_jump is None else f"{last_jump * 1e-9:+.9g}")
 

@@ -147,7 +147,7 @@ def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losse
 
         def settled() -> bool:
             with recorder.lock:
-                return sum(total(c) for c in (health.PROCESSED, health.DROPPED, health.REJECTED, health.IDLE)) == sent
+                return sum(total(c) for c in health.HANDLED) == sent
         assert wait_until(settled, 60), diagnostics
         assert process.poll() is None
     assert (total(health.RECEIVED), total(health.LOST), total(health.LOST_FROM_STAMPS)) == (sent, 0, 0), diagnostics

@@ -56,8 +56,6 @@ DIAGNOSTICS_PERIOD_S = 1.0
 #: After the last scan, at most how long to wait for the node's final totals and labelled clouds.
 DRAIN_S = 10.0
 DEFAULT_SEQUENCE = Path("..") / "shared" / "data" / "semantickitti" / "sequences" / "00"
-#: The node's counters the report reads from its /diagnostics totals.
-COUNTERS = health.COUNTERS
 
 
 @dataclass
@@ -69,7 +67,7 @@ class SoakResult:
     reliable: bool
     sent: int = 0
     labelled: int = 0
-    totals: dict[str, int] = field(default_factory=dict)  # COUNTERS -> the node's total
+    totals: dict[str, int] = field(default_factory=dict)  # health.COUNTERS -> the node's total
     latency: list[tuple[float, float]] = field(default_factory=list)  # (s since start published, ms)
     rss: list[tuple[float, float]] = field(default_factory=list)  # (s since start, MiB)
     labelled_span: tuple[int, int] | None = None  # indices of the first and last scans labelled back
@@ -110,7 +108,7 @@ def report(result: SoakResult) -> str:
     """The printed summary of a soak."""
     totals = result.totals
     received, lost = totals[health.RECEIVED], totals[health.LOST]
-    handled = sum(totals[key] for key in (health.PROCESSED, health.DROPPED, health.REJECTED, health.IDLE))
+    handled = sum(totals[key] for key in health.HANDLED)
     qos = "reliable" if result.reliable else "best effort (the node's default input QoS, as a driver publishes)"
     lines = [
         f"soak: {result.sent} real SemanticKITTI scans sent at {result.rate_hz:g} Hz for {result.seconds / 60:.2f} min, "
@@ -244,9 +242,9 @@ def _settled_totals(recorder: Recorder, diagnostics: dict[str, str]) -> dict[str
     while True:
         time.sleep(DIAGNOSTICS_PERIOD_S)
         with recorder.lock:
-            totals = {key: int(diagnostics.get(health.total_key(key), 0)) for key in COUNTERS}
+            totals = {key: int(diagnostics.get(health.total_key(key), 0)) for key in health.COUNTERS}
             back = len(recorder.outputs)
-        handled = sum(totals[key] for key in (health.PROCESSED, health.DROPPED, health.REJECTED, health.IDLE))
+        handled = sum(totals[key] for key in health.HANDLED)
         if (totals == previous and handled == totals[health.RECEIVED] and back >= totals[health.PROCESSED]) or (
             time.perf_counter() > deadline
         ):
