@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmvnet_core.scan.pointcloud import CloudBuffer, array_to_cloud
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
@@ -25,6 +27,14 @@ def structured_cloud(points: np.ndarray, dtype: np.dtype, **fields: np.ndarray) 
     for name, values in fields.items():
         cloud[name] = values
     return cloud
+
+
+def cloud_buffer(cloud: np.ndarray, height: int = 1) -> CloudBuffer:
+    """The :class:`CloudBuffer` of the structured array ``cloud`` in ``height`` packed rows, as a
+    PointCloud2 message would carry it."""
+    fields, step, data = array_to_cloud(cloud)
+    width = len(cloud) // height
+    return CloudBuffer(data, tuple(fields), width, height, step, width * step)
 
 
 def png_size(path: Path) -> tuple[int, int]:

@@ -15,11 +15,11 @@ import pytest
 from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.projection.pipeline import Pipeline
-from fmvnet_core.scan import pointcloud as pc
 from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.offline import node_parameters
 
 from bag_helpers import random_model
+from helpers import cloud_buffer
 from ros_helpers import export_random_model
 
 # Runs in its own interpreter, so that no other test has compiled a kernel before warm_up.
@@ -79,8 +79,7 @@ def test_a_model_on_spherical_projection_ignores_rings_and_uses_the_sensor_fov(k
     assert (labeller.pipeline.config.fov_up_deg, labeller.pipeline.config.fov_down_deg) == (2.5, -24.0)
     # Ring values far out of range would reject the scan under SU++; SP never reads them.
     cloud = scan_cloud(scan.points, np.full(len(scan.points), 200), np.zeros(len(scan.points), np.float32))
-    fields, step, data = pc.array_to_cloud(cloud)
-    result = labeller.label(pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step))
+    result = labeller.label(cloud_buffer(cloud))
     expected = Pipeline(dataclasses.replace(labeller.engine.pipeline_config, fov_up_deg=2.5, fov_down_deg=-24.0))
     prepared = expected.preprocess(scan.points)
     np.testing.assert_array_equal(result.prepared.tensor, prepared.tensor)
@@ -101,11 +100,6 @@ def _kitti_scan(sequence):
     return points, ring_indices(points).ring_index
 
 
-def _buffer(cloud: np.ndarray) -> pc.CloudBuffer:
-    fields, step, data = pc.array_to_cloud(cloud)
-    return pc.CloudBuffer(data, tuple(fields), cloud.size, 1, step, cloud.size * step)
-
-
 def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_sequence, nuscenes_scan,
                                                                           tmp_path_factory):
     from fmvnet_core.scan.readers import read_nuscenes_scan
@@ -116,7 +110,7 @@ def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_
     points, ring = read_nuscenes_scan(nuscenes_scan)
     cloud = scan_cloud(points, ring, np.zeros(len(points), np.float32))
     with pytest.raises(ScanRejected) as err:
-        labeller.label(_buffer(cloud))
+        labeller.label(cloud_buffer(cloud))
     assert err.value.kind == "ring_count"
     message = str(err.value)
     assert message.startswith("the cloud has 32 rings ('ring' values 0..31) but ") and "needs 64" in message
@@ -132,7 +126,7 @@ def test_intensities_outside_the_training_range_are_warned_once_with_the_scale_t
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
     points, ring = _kitti_scan(kitti_sequence)
     points[:, 3] *= np.float32(scale)  # what a driver with another intensity range publishes
-    cloud = _buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
+    cloud = cloud_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
     with caplog.at_level(logging.WARNING, logger="test_labeller"):
         labeller.label(cloud)
         labeller.label(cloud)
@@ -156,7 +150,7 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
     onnx.save(graph, model)
     labeller = _kitti_labeller(model)
     with pytest.raises(ScanRejected) as err:
-        labeller.label(_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32))))
+        labeller.label(cloud_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32))))
     assert err.value.kind == "non_finite_output"
     assert "non-finite or impossible confidences" in str(err.value) and "labels not published" in str(err.value)
     # The node finds out before its first scan: its warm-up stops it, naming the parameter.
@@ -169,7 +163,7 @@ def test_retune_takes_the_live_input_parameters_from_the_next_scan(kitti_sequenc
 
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
     points, ring = _kitti_scan(kitti_sequence)
-    cloud = _buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
+    cloud = cloud_buffer(scan_cloud(points, ring, np.zeros(len(points), np.float32)))
     before = labeller.label(cloud)
     np.testing.assert_array_equal(before.scan.points[:, 3], points[:, 3])
     labeller.retune(node_parameters(None, {"model_path": "elsewhere.onnx", "max_points": 200000,

@@ -20,11 +20,9 @@ from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from bag_helpers import random_model
-from helpers import structured_cloud
-from ros_helpers import LIFECYCLE_EXECUTABLE, NODE_NAME, THREADS, NodeProcess, Peer, offline_labels, wait_until
+from ros_helpers import LIFECYCLE_EXECUTABLE, NODE_NAME, THREADS, NodeProcess, Peer, kitti_cloud, offline_labels, wait_until
 
 LABELS = topics.qualified(topics.LABELS)
-CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("ring", "<u2")])
 # 64 x 256 test models see all ~124k points of a scan; the node's default cap is for full-width models.
 PARAMETERS = {"threads": THREADS, "qos.input.reliability": "reliable", "diagnostics.period_s": 0.5,
               "max_points": 200000}
@@ -57,7 +55,7 @@ def model(tmp_path_factory, kitti_sequence):
 def scan(kitti_sequence):
     points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")
     ring = ring_indices(points).ring_index
-    return points, ring, structured_cloud(points, CLOUD_DTYPE, ring=ring)
+    return points, ring, kitti_cloud(points, ring)
 
 
 TRANSITIONS = f"/{NODE_NAME}/transition_event"

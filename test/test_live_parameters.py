@@ -18,12 +18,10 @@ from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from bag_helpers import random_model
-from helpers import structured_cloud
-from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, offline_engine, wait_until
+from ros_helpers import NODE_NAME, THREADS, NodeProcess, Peer, kitti_cloud, offline_engine, wait_until
 
 LABELS = topics.qualified(topics.LABELS)
 FILTERED = topics.qualified(topics.FILTERED)
-CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("ring", "<u2")])
 #: Seconds between two scans of the flow: a 64 x 256 model labels one in about this time here.
 FLOW_PERIOD_S = 0.3
 START_NS = 1_600_000_000_000_000_000
@@ -109,7 +107,7 @@ def test_live_parameters_apply_from_the_next_scan_and_bad_or_read_only_ones_are_
     from sensor_msgs.msg import PointCloud2
 
     points = read_kitti_scan(kitti_sequence / "velodyne" / "000000.bin")
-    cloud = structured_cloud(points, CLOUD_DTYPE, ring=ring_indices(points).ring_index)
+    cloud = kitti_cloud(points, ring_indices(points).ring_index)
     node = NodeProcess(tmp_path / "node.log", {"model_path": model, "threads": THREADS, "max_points": 200000,
                                                "qos.input.reliability": "reliable", "diagnostics.period_s": 0.5})
     peer = Peer({LABELS: PointCloud2, FILTERED: PointCloud2, topics.DIAGNOSTICS: DiagnosticArray})

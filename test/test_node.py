@@ -246,7 +246,7 @@ def test_kitti_rings_renumbered_bottom_first_or_as_laser_ids_give_the_same_label
 def test_a_32_beam_cloud_into_the_64_row_model_is_refused_on_its_first_scan(kitti_node, nuscenes_scan):
     node, peer = kitti_node
     points, ring = read_nuscenes_scan(nuscenes_scan)  # 32 rings in its 'ring' field; no sensor parameters
-    cloud = structured_cloud(points, KITTI_DTYPE, ring=ring)
+    cloud = kitti_cloud(points, ring)
     before = len(peer.received[LABELS])
     peer.publisher.publish(array_message(cloud, 11, "lidar_top"))
     log = node.wait_for_log("[ring_count]", timeout=30)

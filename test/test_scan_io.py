@@ -13,7 +13,7 @@ from fmvnet_core.scan.rings import azimuth_deg, ring_indices
 from fmvnet_ros.scan_input import InputSettings, ScanRejected, read_scan
 from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered, write_labelled
 
-from helpers import structured_cloud
+from helpers import cloud_buffer, structured_cloud
 
 SETTINGS = InputSettings(ring_field="ring", intensity_field="intensity", intensity_scale=1.0, time_field="time",
                          time_scale=1.0, num_rings=64, max_ring_points=2180, min_points=100, max_points=300_000,
@@ -24,14 +24,8 @@ def _layout(names, formats, offsets, itemsize):
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": itemsize})
 
 
-def _buffer(cloud: np.ndarray, height: int = 1) -> pc.CloudBuffer:
-    fields, step, data = pc.array_to_cloud(cloud)
-    width = len(cloud) // height
-    return pc.CloudBuffer(data, tuple(fields), width, height, step, width * step)
-
-
 def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
-    return read_scan(_buffer(cloud, height), settings)
+    return read_scan(cloud_buffer(cloud, height), settings)
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +126,7 @@ def test_labelled_output_keeps_every_input_byte_and_labels_only_valid_points(kit
     valid_labels = (np.arange(len(points) - 1) % 20).astype(np.uint16)
     confidence = np.linspace(0.1, 1.0, len(points) - 1, dtype=np.float32)
     colors = np.arange(60, dtype=np.uint8).reshape(20, 3)
-    labelled = write_labelled(_buffer(cloud), scan, valid_labels, confidence, pc.pack_rgb(colors))
+    labelled = write_labelled(cloud_buffer(cloud), scan, valid_labels, confidence, pc.pack_rgb(colors))
     assert labelled.point_step == 36 and [f.name for f in labelled.fields][-3:] == ["rgb", "confidence", "label"]
     assert (labelled.width, labelled.height, labelled.row_step) == (len(cloud), 1, 36 * len(cloud))
     out = np.frombuffer(labelled.data, dtype=pc.fields_to_dtype(labelled.fields, labelled.point_step))
@@ -157,7 +151,7 @@ def test_an_input_label_field_is_kept_as_input_label(kitti_sequence, kitti):
     cloud["ring"], cloud["label"] = ring, truth
     scan = _read(cloud)
     predicted = (np.arange(len(points)) % 20).astype(np.uint16)
-    labelled = write_labelled(_buffer(cloud), scan, predicted, np.ones(len(points), np.float32),
+    labelled = write_labelled(cloud_buffer(cloud), scan, predicted, np.ones(len(points), np.float32),
                               pc.pack_rgb(np.zeros((20, 3), np.uint8)))
     assert labelled_layout(scan.fields, scan.point_step).renamed == ("label",)
     out = np.frombuffer(labelled.data, dtype=pc.fields_to_dtype(labelled.fields, labelled.point_step))
