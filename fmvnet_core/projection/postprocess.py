@@ -26,7 +26,7 @@ from numba.core import cgutils, types
 from numba.extending import intrinsic
 
 from ..errors import DataError, check_odd_window
-from ..support.compiled import kernel
+from ..support.compiled import inline, kernel
 from .projection import Projection
 
 
@@ -104,6 +104,17 @@ def _padded_range(windows: _Windows, range_image: np.ndarray) -> np.ndarray:
     return windows.pad(range_image, np.inf, keep=range_image > 0)
 
 
+@inline
+def _image_pixel(row: int, column: int, width: int) -> int:
+    """The flat pixel of the range image at ``row`` and ``column``, a column up to one image width
+    outside it wrapped around (the azimuth is periodic; the padding repeats the far edge)."""
+    if column < 0:
+        column += width
+    elif column >= width:
+        column -= width
+    return row * width + column
+
+
 @kernel
 def _nla(
     padded_range: np.ndarray,
@@ -136,13 +147,7 @@ def _nla(
                     closest = distance
                     chosen = candidate
         if chosen >= 0:
-            row = chosen // padded_width - half
-            column = chosen % padded_width - half
-            if column < 0:
-                column += width
-            elif column >= width:
-                column -= width
-            pixels[i] = row * width + column
+            pixels[i] = _image_pixel(chosen // padded_width - half, chosen % padded_width - half, width)
 
 
 def _nearest_in_window_ir(
@@ -233,13 +238,7 @@ def _nla_lanes(
         if (packed >> 32) >= _INF_BITS:
             continue  # no non-empty pixel around: the own pixel
         key = packed & 0xFFFFFFFF
-        row = v[i] + key // _LANES - half
-        column = u[i] + key % _LANES - half
-        if column < 0:
-            column += width
-        elif column >= width:
-            column -= width
-        pixels[i] = row * width + column
+        pixels[i] = _image_pixel(v[i] + key // _LANES - half, u[i] + key % _LANES - half, width)
 
 
 def nla_pixels(
