@@ -66,7 +66,11 @@ def simulator_version() -> str:
 
 
 class SimulatedSequence:
-    """``scans_per_seed`` sweeps of each seed's street, simulated once and kept in memory."""
+    """``scans_per_seed`` sweeps of each seed's street, simulated on demand.
+
+    Only the last street simulated is kept: a training run streams thousands of seeds (a street
+    takes a fraction of a second to simulate, an HDL-64E sweep about 4 MB to keep).
+    """
 
     dataset = "semantickitti"
 
@@ -96,7 +100,7 @@ class SimulatedSequence:
         if sensor is not None:
             sensor_profile(sensor)  # an unknown name fails here, naming the known ones
         self._scan_ids = [f"s{seed}_{i}" for seed in self.seeds for i in range(self.scans_per_seed)]
-        self._streets: dict[int, list[SimulatedScan]] = {}
+        self._street: tuple[int, list[SimulatedScan]] | None = None
 
     @property
     def description(self) -> str:
@@ -121,9 +125,9 @@ class SimulatedSequence:
     def simulated(self, index: int) -> SimulatedScan:
         """The :class:`fmvnet_core.simulation.simulator.SimulatedScan` of scan ``index``."""
         seed, i = self._locate(index)
-        if seed not in self._streets:
-            self._streets[seed] = simulate_sequence(self.scans_per_seed, seed, self.speed_mps, self.yaw_rate, self._model())
-        return self._streets[seed][i]
+        if self._street is None or self._street[0] != seed:
+            self._street = (seed, simulate_sequence(self.scans_per_seed, seed, self.speed_mps, self.yaw_rate, self._model()))
+        return self._street[1][i]
 
     def _model(self) -> SensorModel | None:
         return None if self.sensor is None else SensorModel.from_profile(sensor_profile(self.sensor))

@@ -10,14 +10,19 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .layers import DropPath, norm_2d
+from .layers import DropPath, activation, norm_2d
 from .stems import build_stem
 
 
 class ConvNeXtBlock(nn.Module):
-    """dwconv 7x7 -> norm -> pointwise 4x -> GELU -> pointwise -> layer scale -> drop path + skip."""
+    """dwconv 7x7 -> norm -> pointwise 4x -> activation -> pointwise -> layer scale -> drop path + skip.
 
-    def __init__(self, channels: int, norm: str, drop_path: float, layer_scale_init: float) -> None:
+    The activation is ConvNeXt's exact GELU, or ReLU for the CPU family: ONNX Runtime fuses a ReLU
+    into the convolution before it, while the erf GELU runs as a node of its own over the 4x
+    widened tensor.
+    """
+
+    def __init__(self, channels: int, norm: str, drop_path: float, layer_scale_init: float, act: str = "gelu") -> None:
         super().__init__()
         self.channels_last = norm == "ln"
         self.dwconv = nn.Conv2d(channels, channels, 7, padding=3, groups=channels)
@@ -29,7 +34,7 @@ class ConvNeXtBlock(nn.Module):
             self.norm = nn.BatchNorm2d(channels)
             self.pwconv1 = nn.Conv2d(channels, 4 * channels, 1)
             self.pwconv2 = nn.Conv2d(4 * channels, channels, 1)
-        self.act = nn.GELU()
+        self.act = activation(act)
         scale_shape = (channels,) if self.channels_last else (channels, 1, 1)
         self.gamma = nn.Parameter(torch.full(scale_shape, layer_scale_init))
         self.drop_path = DropPath(drop_path)
@@ -56,6 +61,7 @@ class ConvNeXt(nn.Module):
         stem: str,
         drop_path_rate: float,
         layer_scale_init: float,
+        act: str = "gelu",
     ) -> None:
         super().__init__()
         if len(depths) != len(dims):
@@ -69,7 +75,7 @@ class ConvNeXt(nn.Module):
         start = 0
         for depth, dim in zip(depths, dims):
             self.stages.append(
-                nn.Sequential(*[ConvNeXtBlock(dim, norm, rates[start + j], layer_scale_init) for j in range(depth)])
+                nn.Sequential(*[ConvNeXtBlock(dim, norm, rates[start + j], layer_scale_init, act) for j in range(depth)])
             )
             start += depth
         self.out_norms = nn.ModuleList([norm_2d(norm, dim) for dim in dims])

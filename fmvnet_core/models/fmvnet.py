@@ -38,13 +38,17 @@ class ArchConfig:
     drop_path_rate: float = 0.4
     layer_scale_init: float = 1.0
     fuse_kernel: int = 3  # the UPer head's fpn_bottleneck (UPerHead.fuse_kernel)
+    fpn_kernel: int = 3  # the UPer head's fpn_convs (UPerHead.fpn_kernel)
+    act: str = "gelu"  # the ConvNeXt blocks' activation (layers.ACTIVATIONS)
 
 
-def _cpu_variant(depths: tuple[int, ...], dims: tuple[int, ...], head: int) -> ArchConfig:
+def _cpu_variant(
+    depths: tuple[int, ...], dims: tuple[int, ...], head: int, act: str = "gelu", fpn_kernel: int = 3
+) -> ArchConfig:
     """A CPU-sized Fast FMVNet: the same blocks, full-resolution FMVNet-Stem (Sec. VII-D: a 4x4
     stem cost 8.5 mIoU points) and UPer head, narrower stages, and a 1x1 fusion in the head."""
     return ArchConfig(depths, dims, "bn", head_channels=head, aux_channels=max(head, dims[2] // 2),
-                      drop_path_rate=0.1, fuse_kernel=1)
+                      drop_path_rate=0.1, fuse_kernel=1, fpn_kernel=fpn_kernel, act=act)
 
 
 ARCHITECTURES: dict[str, ArchConfig] = {
@@ -60,6 +64,12 @@ ARCHITECTURES: dict[str, ArchConfig] = {
     "cpu_fmvnet_u40": _cpu_variant((3, 4, 6, 3), (40, 40, 40, 40), head=40),
     "cpu_fmvnet_p24": _cpu_variant((2, 2, 6, 2), (24, 48, 96, 192), head=32),
     "cpu_fmvnet_p32": _cpu_variant((2, 3, 6, 2), (32, 64, 96, 128), head=32),
+    # The profile-guided rungs (issue 24): ReLU in the blocks (ONNX Runtime fuses it into the
+    # convolution; the erf GELU was a fifth of p24's time) and 1x1 FPN convolutions in the head
+    # (its 3x3 at full resolution was p24's largest node), widths growing 2x per stage.
+    "cpu_fmvnet_r16": _cpu_variant((2, 2, 6, 2), (16, 32, 64, 128), head=24, act="relu", fpn_kernel=1),
+    "cpu_fmvnet_r20": _cpu_variant((2, 2, 6, 2), (20, 40, 80, 160), head=24, act="relu", fpn_kernel=1),
+    "cpu_fmvnet_r24": _cpu_variant((2, 2, 6, 2), (24, 48, 96, 192), head=32, act="relu", fpn_kernel=1),
 }
 
 
@@ -76,9 +86,11 @@ class FMVNet(nn.Module):
         super().__init__()
         self.config = config
         self.backbone = ConvNeXt(
-            in_channels, config.depths, config.dims, config.norm, stem, config.drop_path_rate, config.layer_scale_init
+            in_channels, config.depths, config.dims, config.norm, stem, config.drop_path_rate, config.layer_scale_init,
+            config.act,
         )
-        self.decode_head = UPerHead(config.dims, config.head_channels, num_classes, fuse_kernel=config.fuse_kernel)
+        self.decode_head = UPerHead(config.dims, config.head_channels, num_classes, fuse_kernel=config.fuse_kernel,
+                                    fpn_kernel=config.fpn_kernel)
         self.aux_heads = nn.ModuleList(
             [FCNHead(config.dims[i], config.aux_channels, num_classes) for i in config.aux_stages] if aux_heads else []
         )

@@ -24,13 +24,15 @@ class UPerHead(nn.Module):
         pool_scales: tuple[int, ...] = (1, 2, 3, 6),
         dropout: float = 0.1,
         fuse_kernel: int = 3,
+        fpn_kernel: int = 3,
     ) -> None:
         super().__init__()
         self.pool_scales = tuple(pool_scales)
         self.ppm = nn.ModuleList([ConvNormAct(in_channels[-1], channels, 1, "bn") for _ in pool_scales])
         self.bottleneck = ConvNormAct(in_channels[-1] + len(pool_scales) * channels, channels, 3, "bn")
         self.lateral_convs = nn.ModuleList([ConvNormAct(c, channels, 1, "bn") for c in in_channels[:-1]])
-        self.fpn_convs = nn.ModuleList([ConvNormAct(channels, channels, 3, "bn") for _ in in_channels[:-1]])
+        # fpn_convs[0] runs at full resolution: as a 3x3 it is the CPU family's largest head node.
+        self.fpn_convs = nn.ModuleList([ConvNormAct(channels, channels, fpn_kernel, "bn") for _ in in_channels[:-1]])
         # The fusion runs at the first stage's (full) resolution over all stages' channels: with
         # a 3x3 kernel it is 40 % of Fast FMVNet's arithmetic, so the CPU variants fuse with a 1x1.
         self.fpn_bottleneck = ConvNormAct(len(in_channels) * channels, channels, fuse_kernel, "bn")

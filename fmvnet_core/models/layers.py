@@ -25,6 +25,18 @@ def norm_2d(kind: str, channels: int) -> nn.Module:
     raise ValueError(f"unknown norm {kind!r}; expected 'ln' or 'bn'")
 
 
+ACTIVATIONS = ("gelu", "relu")
+
+
+def activation(kind: str) -> nn.Module:
+    """The ConvNeXt blocks' activation: "gelu" (exact, as ConvNeXt) or "relu"."""
+    if kind == "gelu":
+        return nn.GELU()
+    if kind == "relu":
+        return nn.ReLU()
+    raise ValueError(f"unknown activation {kind!r}; expected one of {', '.join(ACTIVATIONS)}")
+
+
 class DropPath(nn.Module):
     """Stochastic depth: drop a whole residual branch per sample while training."""
 

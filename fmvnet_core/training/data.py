@@ -47,6 +47,8 @@ from .augment import AugmentConfig, LabelledPoints, augment
 from .setting import parse_setting, scan_points, setting_pipeline_config
 
 CACHE_FORMAT = 1
+#: Scans of a computed sequence that :meth:`RangeImageDataset.label_counts` simulates.
+COUNTED_SCANS = 64
 
 
 def _file_stats(paths: list[Path]) -> list[tuple[str, int, int]]:
@@ -198,12 +200,29 @@ class RangeImageDataset(Dataset[dict[str, Any]]):
         }
 
     def label_counts(self) -> np.ndarray:
-        """Per-class point counts over the items' labels (train ids), for the WCE weights."""
-        counts = np.zeros(self.classes.num_classes, dtype=np.int64)
-        for seq_index, index in self.scans:
+        """Per-class point counts over the items' labels (train ids), for the WCE weights.
+
+        A computed sequence (the simulator) of more than :data:`COUNTED_SCANS` scans is counted on
+        that many of them, spread evenly, and scaled to its length: its streets are drawn from one
+        distribution, and simulating thousands only to count them would take longer than training.
+        """
+        counts = np.zeros(self.classes.num_classes, dtype=np.float64)
+        for seq_index, index, weight in self._counted_scans():
             scan = self.sequences[seq_index][index]
             if scan.labels is None:
                 raise DataError(f"{self.dataset} scan {scan.scan_id} of {getattr(self.sequences[seq_index], 'path', 'a sequence')}: "
                                 "no labels to train on; list only labelled scans (data.train)")
-            counts += np.bincount(self.classes.to_train(scan.labels), minlength=counts.size)
-        return counts
+            counts += weight * np.bincount(self.classes.to_train(scan.labels), minlength=counts.size)
+        return np.rint(counts).astype(np.int64)
+
+    def _counted_scans(self) -> list[tuple[int, int, float]]:
+        """(sequence, scan, weight) of the scans :meth:`label_counts` reads."""
+        out: list[tuple[int, int, float]] = []
+        for seq_index, sequence in enumerate(self.sequences):
+            size = len(sequence)
+            if getattr(sequence, "cache_identity", None) is None or size <= COUNTED_SCANS:
+                out += [(seq_index, i, 1.0) for i in range(size)]
+            else:
+                picked = np.linspace(0, size - 1, COUNTED_SCANS).round().astype(int)
+                out += [(seq_index, int(i), size / COUNTED_SCANS) for i in picked]
+        return out
