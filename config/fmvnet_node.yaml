@@ -12,8 +12,15 @@ fmvnet_node:
 
     # ONNX model written by `fmvnet export` (its metadata gives classes, colours and the range-image
     # pipeline). A relative path is looked up in the working directory, then in the source tree,
-    # then in share/fmvnet_ros/ of the install.
-    model_path: "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
+    # then in share/fmvnet_ros/ of the install. auto = the shipped CPU family (config/models.yaml):
+    # at start-up each is timed through the whole per-scan path and the most accurate whose scan
+    # time leaves 15 % of the sensor's period free is kept (logged, and in /diagnostics); a named
+    # file is kept as it is.
+    model_path: "auto"
+    # Scans per second the node must keep up with, for model_path auto; 0 = the sensor's
+    # (sensor_profile's scan period; empty: the model's training sensor, 10 Hz for HDL-64E).
+    # Range: 0 .. 1000.
+    scan_rate_hz: 0.0
     # ONNX Runtime execution providers in order of preference, full or short names (tensorrt, cuda,
     # openvino, cpu), CPU always last; [auto] with precision auto times every provider and precision
     # that runs the model here on the warm-up input and keeps the fastest; named providers keep the

@@ -249,6 +249,27 @@ def _named(entries: dict[str, T], kind: str, name: str) -> T:
     return entries[name]
 
 
+@dataclass(frozen=True)
+class ModelFamily:
+    """``family:`` of config/models.yaml: the shipped models ``model_path: auto`` chooses from."""
+
+    candidates: tuple[str, ...]  # model files relative to the project, most accurate first
+    free_share: float  # of the sensor's period the chosen model must leave free
+    rounds: int  # timed rounds per candidate
+
+    def __post_init__(self) -> None:
+        require(len(self.candidates) >= 1, "family.candidates", "a list of at least one model file", self.candidates)
+        require(0.0 <= self.free_share < 1.0, "family.free_share", "a number in [0, 1)", self.free_share)
+        require(self.rounds >= 1, "family.rounds", "an integer >= 1", self.rounds)
+
+
+@cache
+def model_family() -> ModelFamily:
+    """The shipped model family, from config/models.yaml."""
+    path = config_dir() / "models.yaml"
+    return _entry(path, lambda: load(ModelFamily, load_yaml(path).get("family"), "family"))
+
+
 @cache
 def driver_facts() -> dict[str, DriverFacts]:
     """Every driver in config/drivers.yaml, by name."""

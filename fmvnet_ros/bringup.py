@@ -43,12 +43,14 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
 from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
+from fmvnet_core.scan.pointcloud import CloudBuffer
 from fmvnet_core.scan.stamps import stamp_ns
 from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.timing import scan_timings
 from fmvnet_ros import health, topics
 from fmvnet_ros.labeller import ScanLabeller, StartupError
-from fmvnet_ros.messages import RawCloud, parse_cloud
+from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud
+from fmvnet_ros.model_choice import open_labeller
 from fmvnet_ros.node_outputs import NodeOutputs, output_filter
 from fmvnet_ros.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
 from fmvnet_ros.scan_input import ScanRejected
@@ -68,6 +70,12 @@ def qos(settings: QosSettings) -> QoSProfile:
 
 # --- the per-scan work ----------------------------------------------------------------------------
 
+def _label_and_build_message(labeller: ScanLabeller, cloud: CloudBuffer) -> PointCloud2:
+    """What one scan costs the node, for ``model_path: auto``'s timing: label it, write the
+    labelled cloud and build its message (publishing aside)."""
+    return cloud_message(Header(), labeller.labelled_cloud(labeller.label(cloud)))
+
+
 class Segmentation:
     """One bring-up of the segmentation on ``node``: model, outputs, health counters, worker.
 
@@ -79,9 +87,8 @@ class Segmentation:
         log = node.get_logger()
         self._node = node
         self.settings = settings
-        self.labeller = ScanLabeller(settings, log)
+        self.labeller, self.model_choice = open_labeller(settings, log, _label_and_build_message)
         filtering = output_filter(settings, self.labeller.class_names)  # StartupError: a class the model lacks
-        log.info(f"warmed up in {self.labeller.warm_up():.2f} s (compiled loops, first inference)")
         self._outputs = NodeOutputs(node, settings, self.labeller, filtering, qos(settings.output_qos), managed)
         self.health = health.HealthMonitor(settings.diagnostics.max_processing_ms, settings.diagnostics.max_drop_ratio,
                                            self.labeller.sensor.scan_period_s)
@@ -272,9 +279,13 @@ def diagnostic_status(node: Node, segmentation: Segmentation | None, state: str 
             level, message = DiagnosticStatus.OK, f"{state}: model loaded, not taking scans"
         values += [KeyValue(key=k, value=v) for k, v in report.values.items()]
         engine = segmentation.labeller.engine
-        values += [KeyValue(key="execution provider", value=engine.provider),
+        values += [KeyValue(key="model", value=str(segmentation.labeller.model_path)),
+                   KeyValue(key="execution provider", value=engine.provider),
                    KeyValue(key="inference precision", value=engine.precision),
                    KeyValue(key="runtimes timed at start-up", value="; ".join(t.describe() for t in engine.timings))]
+        if segmentation.model_choice is not None:
+            values.append(KeyValue(key="model chosen at start-up (model_path auto)",
+                                   value=segmentation.model_choice.summary()))
         hardware_id = segmentation.labeller.model_path.name
     else:
         level, message = DiagnosticStatus.OK, f"{state}: no model loaded"

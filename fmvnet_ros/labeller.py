@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -266,8 +268,45 @@ class ScanLabeller:
         """
         start = time.perf_counter()
         settings = self.settings
+        cloud = self._cylinder(max(1, min(self.pipeline.config.width, settings.max_points // self.sensor.num_rings,
+                                          settings.max_ring_points)))
+        names = ("x", "y", "z", settings.intensity_field)
+        twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
+        try:
+            with self.synthetic_scans():
+                result = self.label(pc.CloudBuffer.of_array(cloud), twist)
+                self.labelled_cloud(result)
+                if self._ring_order is not None and result.scan.ring_index is not None:
+                    self._ring_order.consistent(result.scan.points, result.scan.ring_index)  # as on every later scan
+                if settings.missing_ring != "reject":
+                    self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
+        except (ScanRejected, ModelError) as err:  # a graph whose size disagrees with its metadata, NaN weights
+            raise StartupError(f"parameter model_path: {self.model_path.name} failed on the warm-up scan: {err}") from err
+        return time.perf_counter() - start
+
+    @contextmanager
+    def synthetic_scans(self) -> Iterator[None]:
+        """Label synthetic scans (:meth:`warm_up`'s, :meth:`timing_cloud`) inside: their ring order
+        is not the sensor's, so it is neither logged nor kept."""
+        self._warming = True
+        try:
+            yield
+        finally:
+            self._warming, self._ring_order = False, None
+
+    def timing_cloud(self) -> pc.CloudBuffer:
+        """A sensor-sized scan (one point per ring and sensor column, as :meth:`warm_up`'s) to time
+        the per-scan path on (inside :meth:`synthetic_scans`): per-point stages cost what a real
+        scan of the sensor costs."""
+        settings = self.settings
+        return pc.CloudBuffer.of_array(self._cylinder(
+            max(1, min(self.sensor.width, settings.max_points // self.sensor.num_rings, settings.max_ring_points))))
+
+    def _cylinder(self, columns: int) -> np.ndarray:
+        """``columns`` points per ring on a cylinder of :data:`WARM_UP_RANGE_M`, in the configured
+        field names, ring field included."""
+        settings = self.settings
         rings = self.sensor.num_rings
-        columns = max(1, min(self.pipeline.config.width, settings.max_points // rings, settings.max_ring_points))
         azimuth = np.tile(np.linspace(0.0, 2.0 * np.pi, columns, endpoint=False), rings)
         elevation = np.repeat(np.radians(np.linspace(self.sensor.fov_up_deg, self.sensor.fov_down_deg, rings)), columns)
         names = ("x", "y", "z", settings.intensity_field)
@@ -276,20 +315,7 @@ class ScanLabeller:
         cloud["y"] = WARM_UP_RANGE_M * np.cos(elevation) * np.sin(azimuth)
         cloud["z"] = WARM_UP_RANGE_M * np.sin(elevation)
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
-        twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
-        self._warming = True  # the synthetic scan's ring order is not the sensor's: neither logged nor kept
-        try:
-            result = self.label(pc.CloudBuffer.of_array(cloud), twist)
-            self.labelled_cloud(result)
-            if self._ring_order is not None and result.scan.ring_index is not None:
-                self._ring_order.consistent(result.scan.points, result.scan.ring_index)  # as on every later scan
-            if settings.missing_ring != "reject":
-                self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
-        except (ScanRejected, ModelError) as err:  # a graph whose size disagrees with its metadata, NaN weights
-            raise StartupError(f"parameter model_path: {self.model_path.name} failed on the warm-up scan: {err}") from err
-        finally:
-            self._warming, self._ring_order = False, None
-        return time.perf_counter() - start
+        return cloud
 
     def _rows_by_elevation(self, scan: InputScan) -> RingOrder | None:
         """The ring order of ``ring_order``: learned on the first scan and re-checked on each

@@ -54,7 +54,7 @@ def node_executable() -> Path:
     return exe
 
 
-def node_command(model: Path, params: Path | None, overrides: dict[str, object] | None = None) -> list[str]:
+def node_command(model: Path | str, params: Path | None, overrides: dict[str, object] | None = None) -> list[str]:
     """The node's command line: parameter file, model, reliable QoS both ways (replay must not lose scans)."""
     command = [str(node_executable()), "--ros-args"]
     file = params_file(params)
@@ -154,7 +154,7 @@ def wait_for_totals(recorder: Recorder, diagnostics: dict[str, str], sent: int, 
 
 @contextmanager
 def live_node(
-    model: Path,
+    model: Path | str,
     params: Path | None,
     overrides: dict[str, object] | None,
     domain: int,

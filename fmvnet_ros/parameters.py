@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from fmvnet_core.config import sensor_profiles
+from fmvnet_core.config import model_family, sensor_profiles
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.scan.ring_order import RING_ORDERS
@@ -28,9 +28,11 @@ from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
-# The CPU-sized default (docs/cpu_models.md); the 64x2048 Fast FMVNet
-# (models/fast_fmvnet_semantickitti.onnx) is for robots with a GPU execution provider.
-SHIPPED_MODEL = "models/cpu_fmvnet_p24_semantickitti_64x512.onnx"
+#: ``model_path`` naming the shipped CPU family (config/models.yaml, fmvnet_ros.model_choice).
+AUTO_MODEL = "auto"
+#: The offline commands' default model, which keep no rate: the family's most accurate. The
+#: 64x2048 Fast FMVNet (models/fast_fmvnet_semantickitti.onnx) is for robots with a GPU provider.
+SHIPPED_MODEL = model_family().candidates[0]
 RELIABILITIES = ("best_effort", "reliable")
 
 
@@ -44,10 +46,17 @@ class ParameterSpec:
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("model_path", SHIPPED_MODEL,
+    ParameterSpec("model_path", AUTO_MODEL,
         "ONNX model written by `fmvnet export` (its metadata gives classes, colours and the "
         "range-image pipeline). A relative path is looked up in the working directory, then in "
-        "the source tree, then in share/fmvnet_ros/ of the install."),
+        "the source tree, then in share/fmvnet_ros/ of the install. auto = the shipped CPU family "
+        "(config/models.yaml): at start-up each is timed through the whole per-scan path and the "
+        "most accurate whose scan time leaves 15 % of the sensor's period free is kept (logged, "
+        "and in /diagnostics); a named file is kept as it is."),
+    ParameterSpec("scan_rate_hz", 0.0,
+        "Scans per second the node must keep up with, for model_path auto; 0 = the sensor's "
+        "(sensor_profile's scan period; empty: the model's training sensor, 10 Hz for HDL-64E).",
+        (0.0, 1000.0)),
     ParameterSpec("providers", ["auto"],
         "ONNX Runtime execution providers in order of preference, full or short names (tensorrt, "
         "cuda, openvino, cpu), CPU always last; [auto] with precision auto times every provider and "
@@ -146,6 +155,7 @@ _LAYOUT = "it describes the driver's cloud layout, which does not change while t
 #: Why each of the other parameters is read-only: what the node builds from it at start-up.
 READ_ONLY_BECAUSE = {
     "model_path": _MODEL,
+    "scan_rate_hz": "model_path auto chooses the model for this rate at start-up",
     "providers": _MODEL,
     "precision": _MODEL,
     "threads": _MODEL,
@@ -302,6 +312,7 @@ class NodeSettings:
     diagnostics: DiagnosticsSettings
     publish_timings: bool
     strict_parameters: bool
+    scan_rate_hz: float  # 0 = the sensor's
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any], warn: Callable[[str], object]) -> NodeSettings:
@@ -321,7 +332,7 @@ class NodeSettings:
         if not v["model_path"].strip():
             raise ParameterValueError(
                 f"parameter model_path is empty; pass -p model_path:=/path/to/model.onnx "
-                f"(or leave it out for the shipped {SHIPPED_MODEL})"
+                f"(or leave it out for the shipped family: {AUTO_MODEL})"
             )
         fov = (v["fov_up_deg"], v["fov_down_deg"])
         if any(fov) and fov[0] <= fov[1]:
@@ -347,6 +358,7 @@ class NodeSettings:
                                             v["diagnostics.period_s"]),
             publish_timings=v["debug.publish_timings"],
             strict_parameters=v["strict_parameters"],
+            scan_rate_hz=v["scan_rate_hz"],
         )
 
     def with_model(self, path: str) -> NodeSettings:

@@ -1,6 +1,6 @@
 """Per-stage latency of the running ``fmvnet_node`` on real KITTI scans, read from its debug topics.
 
-    python -m fmvnet_ros.benchmarks.node_stages --model MODEL.onnx --kitti SEQUENCE_DIR [--scans 0-5]
+    python -m fmvnet_ros.benchmarks.node_stages --kitti SEQUENCE_DIR [--model MODEL.onnx] [--scans 0-5]
         [--repeats 2] [--no-ring] [--threads N] [--precision auto] [--rate HZ]
 
 Starts the installed ``fmvnet_node`` in its own process as ``fmvnet replay --live`` does
@@ -11,8 +11,9 @@ labelled cloud, and collects ``~/debug/processing_time/<stage>_ms``. Prints the 
 stage over all scans and repetitions, and the node's own overhead: total minus inference.
 With ``--rate HZ`` it publishes at that rate instead of one scan at a time, as a LiDAR does,
 and also prints how many scans the node received, processed and dropped (its ``/diagnostics``
-totals): whether it keeps up. The execution provider and precision are the node's own, as it
-reports them in ``/diagnostics``.
+totals): whether it keeps up. The model (without ``--model``, the node's default ``auto``: the
+shipped family's choice for this machine), execution provider and precision are the node's own, as
+it reports them in ``/diagnostics``.
 A random-init model is fine for timing: ``fmvnet export --random-init fast_fmvnet --width 2048``.
 """
 
@@ -36,6 +37,7 @@ from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
 from fmvnet_ros.live import STAGE_WAIT_S, Recorder, live_node, record_diagnostics, wait_for_totals
 from fmvnet_ros.messages import array_message
 from fmvnet_ros.pacing import PacedSender, at_rate
+from fmvnet_ros.parameters import AUTO_MODEL
 from fmvnet_ros.topics import qualified, stage_time
 
 #: Seconds to wait for each labelled cloud.
@@ -69,7 +71,8 @@ def _wait_for_stage_topics(recorder: Recorder, timeout: float) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--model", type=Path, required=True)
+    parser.add_argument("--model", type=Path, default=None,
+                        help=f"ONNX model (default: the node's own, model_path {AUTO_MODEL})")
     parser.add_argument("--kitti", type=Path, required=True, metavar="SEQUENCE_DIR")
     parser.add_argument("--scans", default="0-5", metavar="A-B")
     parser.add_argument("--repeats", type=int, default=2)
@@ -81,9 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def measure(model: Path, clouds: list[np.ndarray[Any, Any]], repeats: int, rate_hz: float, threads: int,
+def measure(model: Path | str, clouds: list[np.ndarray[Any, Any]], repeats: int, rate_hz: float, threads: int,
             precision: str, node_log: Path) -> NodeStages:
-    """Publish ``clouds`` ``repeats`` times to the node running ``model`` (``threads``,
+    """Publish ``clouds`` ``repeats`` times to the node running ``model`` (a file or ``auto``; ``threads``,
     ``precision``): at ``rate_hz``, or with 0 each once the previous one's result and timings are
     back (a :class:`NoLabelledCloud` if none comes within :data:`RESULT_TIMEOUT_S`)."""
     overrides = {"threads": threads, "precision": precision, "debug.publish_timings": True}
@@ -128,7 +131,8 @@ def report(result: NodeStages, args: argparse.Namespace, scans: int) -> None:
     overhead = times["total"][:scored] - times["inference"][:scored]
     pace = f"published at {args.rate:g} Hz" if args.rate else "one at a time"
     print(f"fmvnet_node stage medians over {labelled} labelled of {sent} scans ({scans} real scans x "
-          f"{args.repeats}, {pace}), model {args.model.name} on {diagnostics.get('execution provider', '?')} in "
+          f"{args.repeats}, {pace}), model {Path(diagnostics.get('model', '?')).name}"
+          f"{' (model_path auto)' if args.model is None else ''} on {diagnostics.get('execution provider', '?')} in "
           f"{diagnostics.get('inference precision', '?')}, input {'without' if args.no_ring else 'with'} ring field, "
           f"CPU {cpu_description()}:")
     for stage in SCAN_STAGES:
@@ -150,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     clouds = [cloud for _, cloud in kitti_clouds(args.kitti, args.scans, with_ring=not args.no_ring)]
     with tempfile.TemporaryDirectory(prefix="fmvnet-bench-node-") as tmp:
         try:
-            result = measure(args.model.resolve(), clouds, args.repeats, args.rate, args.threads, args.precision,
+            result = measure(AUTO_MODEL if args.model is None else args.model.resolve(), clouds, args.repeats, args.rate, args.threads, args.precision,
                              Path(tmp) / "fmvnet_node.log")
         except NoLabelledCloud as err:
             print(err, file=sys.stderr)
