@@ -25,7 +25,7 @@ from ..errors import DataError
 from ..scan.angles import atan_octant32
 from ..scan.readers import check_point_shape
 from ..scan.rings import azimuth_deg
-from ..support.compiled import kernel
+from ..support.compiled import inline, kernel
 
 #: Marks a pixel that no point projects to, in :attr:`Projection.pixel_point`.
 EMPTY = -1
@@ -77,22 +77,39 @@ def _check_size(height: int, width: int, who: str) -> None:
         raise DataError(f"{who}: the range image must be at least 1x1, got {height}x{width}")
 
 
+#: The key of a pixel that no point claimed (:func:`_claim`): above every point's.
+_UNCLAIMED = np.uint64(2**64 - 1)
+
+
+@inline
+def _claim(keys: np.ndarray, pixel: int, range_bits: np.uint32, point: int) -> None:
+    """The nearest point owns a pixel, the lowest index of equally near ones: each pixel keeps
+    the smallest ``(range bits << 32) | point`` of the points on it, as the bits of a
+    non-negative float32 order as its value (a NaN range ranks after every other), whatever
+    order the points come in. A minimum needs neither a branch on which point is nearer nor a
+    read of the owner's range, which "strictly nearer replaces" did: at 64x512 several
+    consecutive points share a pixel, and each waited for the one before."""
+    keys[pixel] = min(keys[pixel], (np.uint64(range_bits) << np.uint64(32)) | np.uint64(point))
+
+
+@inline
+def _pixel_points(keys: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H, W) int32 owner of each pixel of :func:`_claim`'s ``keys``, EMPTY where none claimed it."""
+    pixel_point = np.empty(keys.shape[0], dtype=np.int32)
+    for pixel in range(keys.shape[0]):
+        key = keys[pixel]
+        pixel_point[pixel] = EMPTY if key == _UNCLAIMED else np.int32(key & np.uint64(0xFFFFFFFF))
+    return pixel_point.reshape(height, width)
+
+
 @kernel
 def _owners(v: np.ndarray, u: np.ndarray, point_range: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY.
-
-    One pass in point order; a point takes its pixel if the pixel is empty or it is strictly
-    nearer than the pixel's point, so the lowest index wins ties, whatever order the sensor
-    stored its points in. (The rule is written out again in ``_unfold``: a shared helper made
-    both 6x slower.)
-    """
-    pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
+    """(H, W) int32: per pixel the nearest point (lowest index on equal range), else EMPTY."""
+    keys = np.full(height * width, _UNCLAIMED, dtype=np.uint64)
+    range_bits = point_range.view(np.uint32)
     for i in range(v.shape[0]):
-        pixel = v[i] * width + u[i]
-        owner = pixel_point[pixel]
-        if owner == EMPTY or point_range[i] < point_range[owner]:
-            pixel_point[pixel] = i
-    return pixel_point.reshape(height, width)
+        _claim(keys, v[i] * width + u[i], range_bits[i], i)
+    return _pixel_points(keys, height, width)
 
 
 #: Azimuth error (rad) below which :func:`_azimuth_columns` trusts its own column: 125 float32
@@ -149,33 +166,30 @@ def _exact_columns(points: np.ndarray, width: int) -> np.ndarray:
 def _unfold(
     points: np.ndarray, ring_index: np.ndarray, theta: np.ndarray, columns: np.ndarray, height: int, width: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """SU++'s LUT in one pass over the points: (u, point_range, (H, W) pixel_point, -1), or
-    at the first point whose ring index is not a row of the image, (..., that point's index).
+    """SU++'s LUT: (u, point_range, (H, W) pixel_point, -1), or at the first point whose ring
+    index is not a row of the image, (..., that point's index).
 
     The column of each point is ``columns[i]``, or where ``columns`` is empty Eq. (7) of its
     azimuth ``theta[i]`` (degrees). The same results as ``point_ranges`` + Eq. (7) +
-    ``_owners``, without their scan-sized passes and temporaries: at 64x2048 every pass costs,
-    as the scan (2 MB) and its images outgrow the core's 2 MB cache.
+    ``_owners``, in two passes over the points: ranges and columns (a loop that vectorises),
+    then the pixels' owners.
     """
     num_points = points.shape[0]
     u = np.empty(num_points, dtype=np.int32)
     point_range = np.empty(num_points, dtype=np.float32)
-    pixel_point = np.full(height * width, EMPTY, dtype=np.int32)
     columns_per_degree = np.float32(width / 360.0)
     given = columns.shape[0] > 0
     for i in range(num_points):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        distance = np.sqrt(x * x + y * y + z * z)
-        column = columns[i] if given else min(np.int32(theta[i] * columns_per_degree), width - 1)
-        point_range[i] = distance
-        u[i] = column
+        point_range[i] = np.sqrt(x * x + y * y + z * z)
+        u[i] = columns[i] if given else min(np.int32(theta[i] * columns_per_degree), width - 1)
+    keys = np.full(height * width, _UNCLAIMED, dtype=np.uint64)
+    range_bits = point_range.view(np.uint32)
+    for i in range(num_points):
         if ring_index[i] < 0 or ring_index[i] >= height:
-            return u, point_range, pixel_point.reshape(height, width), i
-        pixel = ring_index[i] * width + column
-        owner = pixel_point[pixel]
-        if owner == EMPTY or distance < point_range[owner]:  # _owners' rule
-            pixel_point[pixel] = i
-    return u, point_range, pixel_point.reshape(height, width), -1
+            return u, point_range, _pixel_points(keys, height, width), i
+        _claim(keys, ring_index[i] * width + u[i], range_bits[i], i)
+    return u, point_range, _pixel_points(keys, height, width), -1
 
 
 _NO_VALUES = np.zeros(0, dtype=np.float32)
