@@ -19,7 +19,8 @@ Dispatch on the first argument:
   (``fmvnet_core.datasets.simulated``, one sweep each), exact ground truth that no real
   recording has; held-out seeds are ones no training config lists.
 
-The library side is :mod:`fmvnet_core.evaluation.scoring`.
+The library side is :mod:`fmvnet_core.evaluation.scoring` (bags) and
+:mod:`fmvnet_core.training.evaluate` (models).
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ from ..datasets.registry import open_folder
 from ..datasets.simulated import SimulatedSequence, parse_seed_range
 from ..errors import DataError, UsageError
 from ..evaluation.metrics import ConfusionMatrix
-from ..evaluation.scoring import default_setting, evaluate_bags, is_bag, load_model
+from ..evaluation.scoring import evaluate_bags, is_bag
 from ..inference.precision import PRECISION_CHOICES
-from ..training.evaluate import evaluate_sequences
+from ..training.evaluate import default_setting, evaluate_sequences, load_model
 from ..training.setting import parse_setting
 
 

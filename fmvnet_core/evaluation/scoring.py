@@ -1,9 +1,10 @@
-"""Per-class IoU of labelled bags and the models that ``fmvnet eval`` scores (ONNX without torch).
+"""Per-class IoU of labelled bags: what ``fmvnet eval`` scores when given bags.
 
 :func:`evaluate_bags` compares a bag's ground truth (a ``label`` field) with the predictions
 of a labelled bag (``label`` + ``confidence``, as ``fmvnet replay`` and the node write them),
-scan by scan, matched by header stamp; :func:`load_model` opens a checkpoint or an ONNX file
-as a predictor for :func:`fmvnet_core.training.evaluate.evaluate_sequences`.
+scan by scan, matched by header stamp. Models are scored by
+:func:`fmvnet_core.training.evaluate.evaluate_sequences` (training imports evaluation, never
+the reverse).
 """
 
 from __future__ import annotations
@@ -12,12 +13,7 @@ from pathlib import Path
 
 from ..config import dataset_config
 from ..data.bags import read_clouds, resolve_cloud_topic
-from ..datasets import ScanSequence
 from ..errors import DataError
-from ..inference.engine import InferenceEngine
-from ..projection.pipeline import PipelineConfig
-from ..training.evaluate import Predictor
-from ..training.setting import can_skew
 from .metrics import ConfusionMatrix
 
 
@@ -67,31 +63,3 @@ def evaluate_bags(truth_bag: Path, prediction_bag: Path, dataset: str, truth_top
     if scans == 0:
         raise DataError(f"no scan of {truth_topic} has a prediction with the same stamp on {prediction_topic}")
     return matrix, scans
-
-
-def default_setting(config: PipelineConfig, sequence: ScanSequence) -> str:
-    """The setting the models here are trained in: skewed (``*_sk``) where the scans can be
-    (poses and times, or the simulator's true raw sweeps), else as stored."""
-    name = ("su" if config.projection == "su++" else "sp") + ("_sk" if can_skew(sequence) else "_dsk")
-    return name + ("_knni" if config.knni_variant != "none" else "")
-
-
-def load_model(
-    path: Path, providers: list[str] | None = None, precision: str = "auto"
-) -> tuple[Predictor, PipelineConfig, str, str]:
-    """(predictor, pipeline config, dataset name, description) of a checkpoint or ONNX file;
-    ``providers`` and ``precision`` are the ONNX engine's (a checkpoint runs in torch fp32)."""
-    if path.suffix == ".onnx":
-        engine = InferenceEngine(path, providers, precision=precision)
-        meta = engine.metadata
-        return engine.run, engine.pipeline_config, meta.dataset, (
-            f"{path.name}: {meta.architecture} ({meta.precision} file) on {engine.provider} in {engine.precision}")
-    # torch only for checkpoints; the ONNX path above runs without it.
-    import torch
-
-    from ..inference.export import load_checkpoint
-    from ..training.trainer import torch_predictor
-
-    model, info = load_checkpoint(path)
-    predictor = torch_predictor(model, torch.device("cpu"))
-    return predictor, PipelineConfig.from_dict(info["pipeline"]), info["dataset"], f"{path.name}: {info['arch']} step {info.get('step')}"

@@ -18,10 +18,9 @@ from ..config import dataset_config
 from ..datasets.registry import open_folder
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..errors import DataError, OutputError
-from ..evaluation.scoring import default_setting, load_model
 from ..projection.pipeline import Pipeline
 from ..support.interrupts import uninterrupted
-from .evaluate import predict_scan
+from .evaluate import default_setting, load_model, predict_scan
 from .setting import parse_setting
 
 #: What a sequence folder holds beside ``labels/``, linked as it is.
