@@ -5,17 +5,17 @@
 # starts from stage 3 (model.init) and adds the three unlabelled real scans 3-5, labelled by the
 # shipped Fast FMVNet 64x512 (the teacher) with
 #   fmvnet pseudolabel models/fast_fmvnet_semantickitti_64x512.onnx \
-#       ../shared/data/semantickitti/sequences/00 /work/runs/distill/semantickitti/sequences/00 --scans 3-5
+#       ../shared/data/semantickitti/sequences/00 runs/distill/semantickitti/sequences/00 --scans 3-5
 # which links the recordings and their ground truth (scans 0-2) and writes the teacher's labels.
 # Scan 2 stays held out (val). All 32 training streets (seeds 1000-1031) come back: with stage 3's
 # 16 only, the variants lagged Fast FMVNet by 8 points on the held-out streets.
 model:
   arch: cpu_fmvnet_p24
   stem: fmvnet
-  init: /work/runs/p24_s3/checkpoints/last.pt
+  init: runs/p24_s3/checkpoints/last.pt
 data:
   dataset: semantickitti
-  root: /work/runs/distill/semantickitti
+  root: runs/distill/semantickitti
   width: 512
   train:
     - {sequence: "00", scans: "0-1", repeat: 16}
@@ -38,7 +38,7 @@ optim:
   warmup_steps: 4
   min_lr_ratio: 0.01
 run:
-  out_dir: /work/runs/p24_s4b
+  out_dir: runs/p24_s4b
   seed: 123
   threads: 1           # one thread: with two, on a shared 2-core machine, a step took 20x longer
   workers: 0

@@ -38,7 +38,7 @@ optim:
   warmup_steps: 10
   min_lr_ratio: 0.01
 run:
-  out_dir: /work/runs/fast_fmvnet_cpu_64x512
+  out_dir: runs/fast_fmvnet_cpu_64x512
   seed: 123
   threads: 2
   workers: 0

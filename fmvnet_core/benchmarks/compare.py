@@ -34,6 +34,7 @@ from ..errors import DataError
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..support.allocator import retain_freed_memory
 from ..support.timing import cpu_description, interleaved_ms
+from .options import positive
 
 #: The project's packages, and the suffix their copies from another checkout are imported under.
 PACKAGES = ("fmvnet_core", "fmvnet_ros")
@@ -131,8 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmvnet_core.benchmarks.compare", description=__doc__.splitlines()[0])
     parser.add_argument("--kitti", required=True, help="SemanticKITTI sequence folder")
     parser.add_argument("--other", required=True, type=Path, help="the other checkout (its root folder)")
-    parser.add_argument("--width", type=int, default=2048)
-    parser.add_argument("--repeats", type=int, default=40)
+    parser.add_argument("--width", type=positive, default=2048)
+    parser.add_argument("--repeats", type=positive, default=40)
     parser.add_argument("--scans", help="scan range A-B, default all")
     args = parser.parse_args(argv)
     try:

@@ -4,8 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
+from fmvnet_core.benchmarks.options import positive
 from fmvnet_core.config import dataset_config
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.models import model_names
 from fmvnet_core.models.complexity import PAPER_FIGURES, count_macs, parameter_count
 
@@ -13,10 +16,14 @@ from fmvnet_core.models.complexity import PAPER_FIGURES, count_macs, parameter_c
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--dataset", default="semantickitti")
-    parser.add_argument("--height", type=int, default=64)
-    parser.add_argument("--width", type=int, default=2048)
+    parser.add_argument("--height", type=positive, default=64)
+    parser.add_argument("--width", type=positive, default=2048)
     args = parser.parse_args(argv)
-    num_classes = dataset_config(args.dataset).classes.num_classes
+    try:
+        num_classes = dataset_config(args.dataset).classes.num_classes
+    except FmvnetError as err:  # an unknown dataset, a malformed class map
+        print(f"complexity: {err}", file=sys.stderr)
+        return 1
     shape = (6, args.height, args.width)
     print(f"{num_classes} classes, input {shape[0]}x{shape[1]}x{shape[2]}; MACs of convolutions and matmuls")
     print(f"{'model':<12} {'stem':<9} {'params M':>9} {'paper M':>8} {'diff':>7} {'GMACs':>9} {'GFLOPs':>9} "

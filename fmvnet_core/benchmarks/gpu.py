@@ -39,6 +39,7 @@ from ..config import dataset_config
 from ..models import create_model
 from ..support.timing import cpu_description, stats
 from ..training.losses import SegmentationLoss, class_weights
+from .options import int_at_least, non_negative, positive
 from .preprocess import time_call
 
 ARCH = "fast_fmvnet"
@@ -188,34 +189,18 @@ def build_parser() -> argparse.ArgumentParser:
                              "cuda, bf16 on cpu, where torch has no fast fp16 convolutions)")
     parser.add_argument("--channels-last", action=argparse.BooleanOptionalAction, default=True)
     parser.add_argument("--cuda-graphs", action=argparse.BooleanOptionalAction, default=True)
-    parser.add_argument("--height", type=_positive, default=64)
-    parser.add_argument("--width", type=_positive, default=2048)
-    parser.add_argument("--batch", type=_positive, default=1, help="inference batch (default 1)")
-    parser.add_argument("--train-batch", type=_at_least_two, default=8,
+    parser.add_argument("--height", type=positive, default=64)
+    parser.add_argument("--width", type=positive, default=2048)
+    parser.add_argument("--batch", type=positive, default=1, help="inference batch (default 1)")
+    parser.add_argument("--train-batch", type=int_at_least(2), default=8,
                         help="training batch, >= 2 for the BatchNorm after the PPM's pooling (default 8)")
-    parser.add_argument("--repeats", type=_positive, default=100)
-    parser.add_argument("--warmup", type=_non_negative, default=None,
+    parser.add_argument("--repeats", type=positive, default=100)
+    parser.add_argument("--warmup", type=non_negative, default=None,
                         help="untimed calls before the timed ones (default 10 on cuda, 1 on cpu)")
     parser.add_argument("--train", action=argparse.BooleanOptionalAction, default=True,
                         help="also time one training step (default on)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     return parser
-
-
-def _int_at_least(low: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
-        return value
-
-    return parse
-
-
-_positive, _non_negative, _at_least_two = _int_at_least(1), _int_at_least(0), _int_at_least(2)
 
 
 def main(argv: list[str] | None = None) -> int:

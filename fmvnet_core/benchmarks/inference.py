@@ -30,8 +30,9 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
+from fmvnet_core.benchmarks.options import positive
 from fmvnet_core.config import dataset_config
-from fmvnet_core.errors import DataError
+from fmvnet_core.errors import DataError, FmvnetError
 from fmvnet_core.inference.engine import InferenceEngine, read_metadata
 from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.inference.precision import label_agreement
@@ -85,12 +86,14 @@ def time_interleaved(engines: list[InferenceEngine], tensors: list[np.ndarray], 
 
 def random_models(
     folder: Path, width: int, files: list[str], scans: Path, arch: str
-) -> tuple[list[Path], list[np.ndarray]]:
+) -> tuple[list[Path], list[np.ndarray], list[str]]:
     """Random-init ``arch`` files at ``width`` in each precision of ``files`` (exported and
-    verified on scans 0-2, int8 calibrated on 3-5), and the tensors of scans 0-2."""
+    verified on scans 0-2, int8 calibrated on 3-5), the tensors of scans 0-2, and why a file is
+    missing: its export failed verification (a random-init model's int8 labels can agree with
+    fp32's on fewer pixels than the threshold), which skips that file, not the benchmark."""
     import torch  # only to make the models; the timed path is ONNX Runtime's
 
-    from fmvnet_core.inference.export import build_metadata, export_model
+    from fmvnet_core.inference.export import ExportError, build_metadata, export_model
     from fmvnet_core.models import create_model
 
     torch.manual_seed(0)
@@ -98,15 +101,19 @@ def random_models(
     pipeline = PipelineConfig.from_dataset(DATASET, width=width)
     ids, tensors = scan_tensors(scans, pipeline, "0-2")
     _, calibration = scan_tensors(scans, pipeline, "3-5") if "int8" in files else ([], [])
-    paths = []
+    paths, skipped = [], []
     for precision in files:
         path = folder / f"{arch}_64x{width}_{precision}.onnx"
         meta = build_metadata(arch, "fmvnet", DATASET, pipeline, trained=False,
                               training_data="untrained: random initialisation, benchmark only",
                               precision=precision, dynamic_shape=False)
-        export_model(model, meta, path, tensors, ids, calibration or None)
+        try:
+            export_model(model, meta, path, tensors, ids, calibration or None)
+        except ExportError as err:
+            skipped.append(f"{path.name}: not exported: {err}")
+            continue
         paths.append(path)
-    return paths, tensors
+    return paths, tensors, skipped
 
 
 def benchmark_width(paths: list[Path], tensors: list[np.ndarray], precisions: tuple[str, ...], repeats: int,
@@ -162,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--files", default="fp32", help="precisions of the random-init model files: fp32, fp16, int8")
     parser.add_argument("--precisions", default="fp32,bf16,fp16", help="runtime precisions to try on fp32 files")
     parser.add_argument("--model", type=Path, nargs="+", help="time these model files instead of random-init ones")
-    parser.add_argument("--repeats", type=int, default=10, help="timed rounds (default 10)")
+    parser.add_argument("--repeats", type=positive, default=10, help="timed rounds (default 10)")
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: the runtime's)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     args = parser.parse_args(argv)
@@ -174,8 +181,6 @@ def main(argv: list[str] | None = None) -> int:
     precisions = tuple(p for p in args.precisions.split(",") if p)
     if bad := sorted(set(files) - set(FILE_PRECISIONS)):
         parser.error(f"--files: unknown precision {', '.join(bad)} (have {', '.join(FILE_PRECISIONS)})")
-    if args.repeats < 1:
-        parser.error(f"--repeats must be >= 1, got {args.repeats}")
     archs = [a for a in args.archs.split(",") if a]
     if args.model is None:
         from fmvnet_core.models import ARCHITECTURES  # torch: only where models are made, as in random_models
@@ -197,13 +202,18 @@ def main(argv: list[str] | None = None) -> int:
             for width in widths if args.model is None else ():
                 paths = []
                 for arch in archs:
-                    arch_paths, tensors = random_models(Path(tmp), width, files, args.scans, arch)
+                    arch_paths, tensors, why = random_models(Path(tmp), width, files, args.scans, arch)
                     paths += arch_paths
-                found, why = benchmark_width(paths, tensors, precisions, args.repeats, args.threads)
-                rows += found
-                skipped += why
-    except (DataError, ModelError) as err:
+                    skipped += why
+                if paths:
+                    found, why = benchmark_width(paths, tensors, precisions, args.repeats, args.threads)
+                    rows += found
+                    skipped += why
+    except FmvnetError as err:  # a missing or malformed scan folder or model file, a failed export
         print(f"benchmarks.inference: {err}")
+        return 1
+    if not rows:
+        print(f"benchmarks.inference: nothing to time: {'; '.join(skipped)}")
         return 1
     if args.json:
         print(json.dumps({"header": header, "rows": [asdict(r) for r in rows], "skipped": skipped}, indent=2))

@@ -41,6 +41,7 @@ from ..projection.postprocess import nla_pixels
 from ..support.allocator import retain_freed_memory
 from ..support.options import parse_widths
 from ..support.timing import cpu_description
+from .options import positive
 
 #: The three pre-processings of Table XIV, as (projection, KNNI variant).
 PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--kitti", required=True, help="SemanticKITTI sequence folder")
     parser.add_argument("--scans", help="scan range A-B, default all")
     parser.add_argument("--widths", default="512,1024,2048")
-    parser.add_argument("--repeats", type=int, default=50)
+    parser.add_argument("--repeats", type=positive, default=50)
     parser.add_argument("--json", action="store_true", help="print the medians as JSON")
     parser.add_argument(
         "--default-allocator", action="store_true", help="leave glibc's allocator settings as they are"
