@@ -104,12 +104,38 @@ def test_unknown_names_are_refused_with_the_known_ones():
         create_model("fmvnet_xl", NUM_CLASSES)
     with pytest.raises(ValueError, match="unknown stem 'resnet'.*mm_c"):
         create_model("fast_fmvnet", NUM_CLASSES, stem="resnet")
-    names = model_names()  # the paper's three, then the CPU-sized family (issue 18)
+    names = model_names()  # the paper's three, the CPU-sized family (issue 18), its profile-guided rungs (issue 24)
     assert names[:3] == ["fmvnet", "fmvnet_bn", "fast_fmvnet"]
-    assert names[3:] == CPU_FAMILY
+    assert names[3:] == CPU_FAMILY + PROFILED_RUNGS
 
 
 CPU_FAMILY = ["cpu_fmvnet_u32", "cpu_fmvnet_u40", "cpu_fmvnet_p24", "cpu_fmvnet_p32"]
+PROFILED_RUNGS = ["cpu_fmvnet_r16", "cpu_fmvnet_r20", "cpu_fmvnet_r24"]
+
+
+@pytest.mark.parametrize("name", PROFILED_RUNGS)
+def test_the_profiled_rungs_use_relu_and_1x1_head_convolutions_within_their_budget(name):
+    # Issue 24 item 3: no erf GELU (ONNX Runtime fuses a ReLU into its convolution), no 3x3 FPN
+    # convolution at full resolution, and 1-2.5 G MACs at 64x512, growing with the rung's width.
+    macs = count_macs(name, NUM_CLASSES, (6, 64, 512))
+    assert 1.0e9 < macs < 2.5e9
+    model = create_model(name, NUM_CLASSES).eval()
+    kinds = {type(m) for m in model.modules()}
+    assert torch.nn.ReLU in kinds and torch.nn.GELU not in kinds
+    assert all(conv[0].kernel_size == (1, 1) for conv in model.decode_head.fpn_convs)
+    assert model.backbone.downsamples[0][0].kernel_size == (1, 1)  # FMVNet-Stem, full resolution
+    with torch.no_grad():
+        assert model(torch.zeros(1, 6, 64, 128)).shape == (1, NUM_CLASSES, 64, 128)
+
+
+def test_the_rungs_grow_in_cost_and_keep_p24s_gelu_free_twin():
+    costs = [count_macs(name, NUM_CLASSES, (6, 64, 512)) for name in PROFILED_RUNGS]
+    assert costs == sorted(costs)
+    # r24 is p24 with ReLU and 1x1 FPN convolutions: the same parameters but the FPN's 3x3 kernels.
+    p24, r24 = create_model("cpu_fmvnet_p24", NUM_CLASSES), create_model("cpu_fmvnet_r24", NUM_CLASSES)
+    fpn = sum(p.numel() for p in p24.decode_head.fpn_convs.parameters()) - sum(
+        p.numel() for p in r24.decode_head.fpn_convs.parameters())
+    assert sum(p.numel() for p in p24.parameters()) - sum(p.numel() for p in r24.parameters()) == fpn > 0
 
 
 @pytest.mark.parametrize("name", CPU_FAMILY)

@@ -19,7 +19,8 @@ from fmvnet_core.training.distributed import DistContext
 from fmvnet_ros.cli import main as fmvnet
 
 REPO = Path(__file__).resolve().parent.parent
-KNOWN_ARCHS = "fmvnet, fmvnet_bn, fast_fmvnet, cpu_fmvnet_u32, cpu_fmvnet_u40, cpu_fmvnet_p24, cpu_fmvnet_p32"
+KNOWN_ARCHS = ("fmvnet, fmvnet_bn, fast_fmvnet, cpu_fmvnet_u32, cpu_fmvnet_u40, cpu_fmvnet_p24, cpu_fmvnet_p32, "
+               "cpu_fmvnet_r16, cpu_fmvnet_r20, cpu_fmvnet_r24")
 KITTI_CLASSES = (
     "unlabeled, car, bicycle, motorcycle, truck, other-vehicle, person, bicyclist, motorcyclist, road, parking, "
     "sidewalk, other-ground, building, fence, vegetation, trunk, terrain, pole, traffic-sign"
@@ -116,9 +117,9 @@ def test_missing_data_root_and_sequence_folders_are_named(kitti_sequence, tmp_pa
         "set data.root to the dataset's folder")
     root = kitti_sequence.parent.parent
     config = _write_config(tmp_path, root)
-    assert _one_line(capsys, [str(config), "data.train=[{sequence: '07'}]"]) == (
-        f"{config}: training config: data.train[0] names sequence '07', but there is no folder "
-        f"{root / 'sequences' / '07'}; sequences there: {', '.join(sorted(p.name for p in (root / 'sequences').iterdir()))}")
+    assert _one_line(capsys, [str(config), "data.train=[{sequence: '09'}]"]) == (
+        f"{config}: training config: data.train[0] names sequence '09', but there is no folder "
+        f"{root / 'sequences' / '09'}; sequences there: {', '.join(sorted(p.name for p in (root / 'sequences').iterdir()))}")
     assert _one_line(capsys, [str(config), "data.val=[{sequence: '00', scans: 0-x}]"]) == (
         f"{config}: training config: data.val[0].scans '0-x': expected A-B with integer scan numbers")
 
