@@ -27,6 +27,7 @@ from fmvnet_core.support.interrupts import Interrupted, signals_raise
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "stats": ("fmvnet_core.commands.stats", "K_ratio and upper-bound mIoU of SP vs SU++ (Table V)"),
+    "simstats": ("fmvnet_core.commands.simstats", "per-class statistics of real labelled scans beside the simulator's"),
     "viz": ("fmvnet_core.commands.viz", "write PNG range images (SP, SU++, SU++ +KNNI) of a scan"),
     "export": ("fmvnet_core.commands.export", "export a checkpoint to a self-describing ONNX file"),
     "train": ("fmvnet_core.commands.train", "train a model from a YAML config (torchrun for many GPUs)"),
