@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -188,7 +189,9 @@ def _layout(facts: DriverFacts, intensity_dtype: str) -> Layout:
                           f"{facts.ring_field!r} is not one of {', '.join(LAYOUTS)} with its ring field")
     if intensity_dtype not in INTENSITY_DTYPES:
         raise ValueError(f"intensity_dtype must be one of {', '.join(INTENSITY_DTYPES)}, got {intensity_dtype!r}")
-    fields = [(name, *layout.dtype.fields[name][:2]) for name in layout.dtype.names]  # type: ignore[index, union-attr]
+    fields: list[tuple[str, np.dtype[Any], int]] = [
+        (name, *layout.dtype.fields[name][:2]) for name in layout.dtype.names  # type: ignore[index, union-attr, misc]
+    ]
     offset = next(o for name, _, o in fields if name == "intensity")
     room = min([o for _, _, o in fields if o > offset], default=layout.dtype.itemsize) - offset
     wanted = np.dtype(intensity_dtype).newbyteorder("<")
