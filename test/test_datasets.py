@@ -138,7 +138,7 @@ def test_scan_range_errors_name_the_option(tmp_path, nuscenes_scan):
 def test_simulated_scans_are_deterministic_labelled_and_skewed(tmp_path):
     from fmvnet_core.config import dataset_config
     from fmvnet_core.datasets.simulated import SimulatedSequence
-    from fmvnet_core.simulation.street import MATERIALS
+    from fmvnet_core.simulation.materials import MATERIALS
 
     seq = SimulatedSequence([1000, 1001], scans_per_seed=1)
     assert seq.dataset == "semantickitti" and seq.scan_ids == ["s1000_0", "s1001_0"] and seq.source_files(0) == []

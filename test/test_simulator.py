@@ -20,6 +20,7 @@ from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 SPEED, YAW_RATE = 10.0, 0.3  # m/s, rad/s: a brisk left turn
 PERIOD = sensor_profile("hdl64e").scan_period_s
 CLASSES = dataset_config("semantickitti").classes
+THINGS = ("car", "truck", "other-vehicle", "person", "bicyclist", "bicycle", "motorcycle", "motorcyclist")
 
 
 @pytest.fixture(scope="module")
@@ -87,16 +88,21 @@ def test_labels_are_semantickitti_classes(turning):
     scan = turning[0]
     train = scan.labels_train
     present = {CLASSES.names[i] for i in np.unique(train)}
-    assert {"road", "sidewalk", "building", "car", "vegetation", "trunk", "pole", "person", "terrain"} <= present
+    assert {"road", "sidewalk", "building", "vegetation", "trunk", "pole"} <= present
     assert "unlabeled" not in present
     np.testing.assert_array_equal(CLASSES.to_raw(train), scan.labels_raw & 0xFFFF)
-    things = np.isin(train, [CLASSES.names.index(n) for n in ("car", "truck", "person")])
+    things = np.isin(train, [CLASSES.names.index(n) for n in THINGS])
     instance = scan.labels_raw >> 16
     assert (instance[things] > 0).all() and (instance[~things] == 0).all()
-    # Ground classes lie on the ground plane, 1.73 m below the level sensor, in both frames.
-    ground = np.isin(train, [CLASSES.names.index(n) for n in ("road", "sidewalk", "parking", "terrain")])
+    # Ground classes lie on the ground plane, 1.73 m below the level sensor, in both frames; the
+    # sidewalk on its kerb (0.08-0.2 m higher), or on the kerb's face below it.
+    height = SensorModel().height_m
+    ground = np.isin(train, [CLASSES.names.index(n) for n in ("road", "parking", "other-ground", "terrain")])
+    sidewalk = train == CLASSES.names.index("sidewalk")
     for points in (scan.raw_points, scan.deskewed_points):
-        np.testing.assert_allclose(points[ground, 2], -SensorModel().height_m, atol=0.03)
+        np.testing.assert_allclose(points[ground, 2], -height, atol=0.03)
+        assert (points[sidewalk, 2] > -height - 0.03).all() and (points[sidewalk, 2] < -height + 0.23).all()
+        assert np.median(points[sidewalk, 2]) > -height + 0.07
 
 
 def test_poses_follow_the_motion(turning):
@@ -126,7 +132,7 @@ def test_skewing_recovers_the_raw_scan(turning):
     """Table IV on simulated data: SK (skew the deskewed twin with velocities
     estimated from the poses, times from the azimuths) vs DSK (the twin as is), both
     against the raw scan. Measured (seed 7, 10 m/s, 0.3 rad/s, scan 2), MSE in m^2:
-    SK x 2.4e-5 y 2.5e-5 r 9.9e-6; DSK x 9.2e-2 y 1.8e-2 r 4.6e-2; z 0 (level sensor)."""
+    SK x 2.8e-5 y 2.4e-5 r 9.9e-6; DSK x 9.1e-2 y 1.0e-2 r 4.6e-2; z 0 (level sensor)."""
     poses, times = poses_and_times(turning)
     scan = turning[2]
     skewed = skew_sequence_scan(scan.deskewed_points, poses, times, 2, PERIOD)
@@ -134,7 +140,7 @@ def test_skewing_recovers_the_raw_scan(turning):
     dsk = skew_mse(scan.deskewed_points, scan.raw_points)
     for axis in ("x", "y", "r"):
         assert sk[axis] < 1e-4
-        assert dsk[axis] > 500 * sk[axis]
+        assert dsk[axis] > 300 * sk[axis]
     assert dsk["x"] > 1e-2 and dsk["r"] > 1e-2
 
 

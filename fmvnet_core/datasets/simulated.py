@@ -57,11 +57,13 @@ def check_seeds(seeds: list[int], forbidden: tuple[int, ...] = (DEMO_SEED,), opt
 
 @lru_cache(maxsize=1)
 def simulator_version() -> str:
-    """Hash of the simulator's source (the sensor, the street and its solids) and of its default
-    sensor model: a cached image of a simulated scan is valid only while both are unchanged."""
-    from ..simulation import simulator, solids, street
+    """Hash of the simulator's source (the sensor, the street, its solids and materials), of its
+    default sensor model and of its measured facts (config/simulator.yaml): a cached image of a
+    simulated scan is valid only while all are unchanged."""
+    from ..simulation import materials, simulator, solids, street
 
-    text = "".join(inspect.getsource(module) for module in (simulator, street, solids)) + repr(simulator.SensorModel())
+    text = ("".join(inspect.getsource(module) for module in (simulator, street, solids, materials))
+            + repr(simulator.SensorModel()) + repr(materials.simulator_facts()))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -4,18 +4,21 @@ through a procedural street.
 It produces what SemanticKITTI cannot: the *raw* (skewed) scan, its exact deskewed twin, the
 true per-point firing times and ring indices, LiDAR-frame poses and per-point SemanticKITTI
 labels. Tests use it where real data cannot show exact ground truth (skew vs deskew, RIG),
-and ``fmvnet demo`` uses it as a stand-in sensor (training does not use it).
+``fmvnet demo`` uses it as a stand-in sensor and training streams its streets
+(:mod:`fmvnet_core.datasets.simulated`).
 
 The street (:mod:`fmvnet_core.simulation.street`) is a seeded procedural one along the
-vehicle's path; every ray is intersected analytically with its ground plane and with the solids
-(:mod:`fmvnet_core.simulation.solids`) inside its azimuth window (vectorised over rays; the only
+vehicle's path; every ray is intersected analytically with its ground (the road's plane, the
+sidewalks' raised on it) and with the solids (:mod:`fmvnet_core.simulation.solids`) inside its
+azimuth window and beam rows (vectorised over rays; the only
 loop is over solids).
 
 Sensor: by default the 64 beams of the HDL-64E S2 nominal layout (``beam_blocks_deg`` in
 config/sensors.yaml: +2.0 .. -8.33 deg in 1/3 deg steps, -8.83 .. -24.8 deg in ~0.515 deg
 steps), :meth:`SensorModel.from_profile` any other profile's beams; ``firings_per_ring``
 firings per sweep, clockwise from the back, with a random phase per sweep; range noise,
-range-dependent dropouts, a minimum and maximum range; remission per material plus noise.
+range-dependent dropouts, a minimum and maximum range; remission drawn from each class's
+distribution measured on real scans (config/simulator.yaml).
 
 Time convention: that of SemanticKITTI as established in :mod:`fmvnet_core.scan.skew`
 (:data:`~fmvnet_core.scan.skew.KITTI_SWEEP`): the sweep starts behind the car, turns clockwise and
@@ -32,6 +35,7 @@ import numpy as np
 
 from ..config import SensorProfile, dataset_config, sensor_profile
 from ..scan.skew import KITTI_SWEEP
+from .materials import draw_remission
 from .solids import hit_solid
 from .street import StreetScene, Trajectory, lay_out_street
 
@@ -54,7 +58,6 @@ class SensorModel:
     range_noise_m: float = 0.01
     dropout: float = 0.02  # base probability that a return is lost
     far_dropout: float = 0.25  # extra loss probability at max range (grows with range^2)
-    remission_noise: float = 0.04
     scan_period_s: float = field(default_factory=lambda: sensor_profile("hdl64e").scan_period_s)
 
     @classmethod
@@ -125,10 +128,10 @@ def _simulate_scan(index: int, rng: np.random.Generator, scene: StreetScene, sen
     """Sweep ``index``: fire the rays, find what each hits first, keep the returns, label them and
     store them in KITTI's order, raw and deskewed. Draws from ``rng`` in that order."""
     sweep = _Sweep.fire(index, rng, scene.trajectory, sensor)
-    hit_range, hit_solid_index = _ground_ranges(sweep, sensor)
+    hit_range, hit_solid_index = _ground_ranges(sweep, scene, sensor)
     _cast_on_solids(sweep, scene, sensor, hit_range, hit_solid_index)
     measured, valid = _returns(rng, sensor, hit_range)
-    labels, remission = _labels_and_remission(rng, sweep, scene, sensor, hit_range, hit_solid_index, valid)
+    labels, remission = _labels_and_remission(rng, sweep, scene, hit_range, hit_solid_index, valid)
     return _stored_scan(sweep, measured, valid, labels, remission)
 
 
@@ -176,13 +179,10 @@ class _Sweep:
                    mid_x=float(px), mid_y=float(py), mid_heading=float(trajectory.yaw_rate * stamp))
 
 
-def _ground_ranges(sweep: _Sweep, sensor: SensorModel) -> tuple[np.ndarray, np.ndarray]:
-    """(R, F) range of each ray to the ground (the sensor stays level at z = 0, the ground is
+def _ground_ranges(sweep: _Sweep, scene: StreetScene, sensor: SensorModel) -> tuple[np.ndarray, np.ndarray]:
+    """(R, F) range of each ray to the ground (the sensor stays level at z = 0, the road is
     z = -height; inf above the horizon) and (R, F) -1: no solid hit yet."""
-    sin_e = np.sin(sweep.elevation[:, 0])
-    with np.errstate(divide="ignore"):
-        t_ground = np.where(sin_e < 0, -sensor.height_m / sin_e, np.inf)
-    hit_range = np.broadcast_to(t_ground[:, None], sweep.shape).copy()
+    hit_range = scene.ground_ranges(sweep.origin, sweep.direction, -sensor.height_m)
     return hit_range, np.full(sweep.shape, -1, dtype=np.int64)
 
 
@@ -198,21 +198,36 @@ def _cast_on_solids(
     offset = centers[:, :2] - np.array([sweep.mid_x, sweep.mid_y])
     dist = np.hypot(offset[:, 0], offset[:, 1])
     bearing = np.arctan2(offset[:, 1], offset[:, 0])
-    for p in np.flatnonzero(dist - extent < sensor.max_range_m):
+    rows = _beam_rows(sweep.elevation[:, 0], centers[:, 2] - sizes[:, 2], centers[:, 2] + sizes[:, 2],
+                      np.maximum(dist - extent, 0.1), dist + extent)
+    for p in np.flatnonzero((dist - extent < sensor.max_range_m) & (rows[:, 1] > rows[:, 0])):
         if dist[p] <= extent[p] + 0.5:
             cols = np.arange(n_fire)
         else:
             half_angle = np.arcsin(extent[p] / dist[p])
-            cols = np.flatnonzero(np.abs(np.angle(np.exp(1j * (sweep.world_azimuth - bearing[p])))) <= half_angle)
+            off_bearing = np.mod(sweep.world_azimuth - bearing[p] + np.pi, 2 * np.pi) - np.pi
+            cols = np.flatnonzero(np.abs(off_bearing) <= half_angle)
         if cols.size == 0:
             continue
-        t = hit_solid(solids.kind[p], sweep.origin[cols][None], sweep.direction[:, cols], centers[p], sizes[p],
+        r0, r1 = rows[p]
+        t = hit_solid(solids.kind[p], sweep.origin[cols][None], sweep.direction[r0:r1, cols], centers[p], sizes[p],
                       solids.yaw[p])
-        current = hit_range[:, cols]
+        current = hit_range[r0:r1, cols]
         closer = t < current
         if closer.any():
-            hit_range[:, cols] = np.where(closer, t, current)
-            hit_solid_index[:, cols] = np.where(closer, p, hit_solid_index[:, cols])
+            hit_range[r0:r1, cols] = np.where(closer, t, current)
+            hit_solid_index[r0:r1, cols] = np.where(closer, p, hit_solid_index[r0:r1, cols])
+
+
+def _beam_rows(elevation: np.ndarray, bottom: np.ndarray, top: np.ndarray, near: np.ndarray,
+               far: np.ndarray) -> np.ndarray:
+    """(P, 2) the slice of beams (``elevation``, highest first) that can reach each solid spanning
+    heights ``bottom`` .. ``top`` (sensor at z = 0) between horizontal distances ``near`` and ``far``."""
+    highest = np.arctan2(top, np.where(top > 0, near, far))
+    lowest = np.arctan2(bottom, np.where(bottom < 0, near, far))
+    descending = -elevation  # increasing, for searchsorted
+    return np.stack([np.searchsorted(descending, -highest - 1e-6, side="left"),
+                     np.searchsorted(descending, -lowest + 1e-6, side="right")], axis=1)
 
 
 def _returns(rng: np.random.Generator, sensor: SensorModel, hit_range: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -225,11 +240,11 @@ def _returns(rng: np.random.Generator, sensor: SensorModel, hit_range: np.ndarra
 
 
 def _labels_and_remission(
-    rng: np.random.Generator, sweep: _Sweep, scene: StreetScene, sensor: SensorModel, hit_range: np.ndarray,
-    hit_solid_index: np.ndarray, valid: np.ndarray,
+    rng: np.random.Generator, sweep: _Sweep, scene: StreetScene, hit_range: np.ndarray, hit_solid_index: np.ndarray,
+    valid: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(R, F) SemanticKITTI raw labels and noisy remissions of what each ray hits: the solid's
-    material, the ground's from where it is hit."""
+    """(R, F) SemanticKITTI raw labels and remissions of what each ray hits: the solid's
+    material, the ground's from where it is hit; remissions drawn from the material's distribution."""
     material = np.where(hit_solid_index >= 0, scene.material[np.maximum(hit_solid_index, 0)], 0)
     ground = valid & (hit_solid_index < 0)
     ring_g, fire_g = np.nonzero(ground)
@@ -237,8 +252,7 @@ def _labels_and_remission(
     material[ground] = scene.ground_material(hit_xy[:, 0], hit_xy[:, 1])
     instance = scene.instance[hit_solid_index]  # -1 -> the appended 0
     labels = scene.raw_ids[material] | (instance << np.uint32(16))
-    remission = scene.remission[material]
-    remission = np.clip(remission + rng.normal(0.0, sensor.remission_noise, remission.shape), 0.0, 0.99)
+    remission = draw_remission(rng, scene.remission_deciles, material)
     return labels, remission
 
 

@@ -37,18 +37,20 @@ class Solids:
 
 
 def hit_box(origin: np.ndarray, direction: np.ndarray, center: np.ndarray, half: np.ndarray, yaw: float) -> np.ndarray:
-    """Ray parameter of the entry into a yawed box (inf on a miss), slab method."""
+    """Ray parameter of the entry into a yawed box (inf on a miss), slab method (a slab the ray
+    runs parallel to gives NaN bounds, which fmax / fmin pass over)."""
     c, s = np.cos(yaw), np.sin(yaw)
     rel = origin - center
-    q = np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
-    dl = np.stack([c * direction[..., 0] + s * direction[..., 1],
-                   -s * direction[..., 0] + c * direction[..., 1], direction[..., 2]], axis=-1)
+    q = (c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], rel[..., 2])
+    dl = (c * direction[..., 0] + s * direction[..., 1], -s * direction[..., 0] + c * direction[..., 1],
+          direction[..., 2])
+    t_near: np.ndarray | float = -np.inf
+    t_far: np.ndarray | float = np.inf
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / dl
-        t1 = (-np.asarray(half) - q) * inv
-        t2 = (np.asarray(half) - q) * inv
-    t_near = np.nanmax(np.minimum(t1, t2), axis=-1)
-    t_far = np.nanmin(np.maximum(t1, t2), axis=-1)
+        for axis in range(3):
+            inv = 1.0 / dl[axis]
+            t1, t2 = (-half[axis] - q[axis]) * inv, (half[axis] - q[axis]) * inv
+            t_near, t_far = np.fmax(t_near, np.minimum(t1, t2)), np.fmin(t_far, np.maximum(t1, t2))
     return np.where((t_far >= t_near) & (t_near > 0), t_near, np.inf)
 
 
