@@ -68,7 +68,7 @@ def test_draw_remission_inverts_the_deciles():
 def test_the_streets_are_near_the_real_scans(kitti_sequence, capsys):
     """``fmvnet simstats`` on 00/0-1 (the training ground truth): the simulated streets hold the
     classes those scans hold, with shares and remission histograms near theirs (docs/simulator.md
-    has the tables: share TV 14.2 %, remission histogram TV 7.4 % over seeds 1000-1019; 21.6 and
+    has the tables: share TV 10.4 %, remission histogram TV 7.1 % over seeds 1000-1019; 21.6 and
     49.9 % before). Streets vary by seed, so the sample is 20 of them."""
     from fmvnet_ros.cli import main as fmvnet
 
@@ -76,7 +76,7 @@ def test_the_streets_are_near_the_real_scans(kitti_sequence, capsys):
     result = json.loads(capsys.readouterr().out)
     real, simulated = result["real"], result["simulated"]
     assert result["gap"]["classes_missing"] == 0
-    assert result["gap"]["share_tv_pct"] < 18
+    assert result["gap"]["share_tv_pct"] < 14
     assert result["gap"]["remission_histogram_tv_pct"] < 12
     for name in ("road", "sidewalk", "building", "vegetation"):
         assert real[name]["share"] / 2 < simulated[name]["share"] < 2 * real[name]["share"], name

@@ -90,7 +90,7 @@ class CrossSection:
         right_lanes = int(rng.random() < 0.25)  # lanes beside the driven one
         verge = tuple(rng.uniform(0.5, 2.5) if rng.random() < 0.3 else 0.0 for _ in range(2))
         narrow = rng.random() < 0.5  # buildings right behind the sidewalk
-        setback = tuple(rng.uniform(0.0, 1.0) if narrow else rng.uniform(1.0, 5.0) for _ in range(2))
+        setback = tuple(rng.uniform(0.0, 1.0) if narrow else rng.uniform(1.0, 4.0) for _ in range(2))
         return cls(
             road_edge=(lane * (0.5 + left_lanes), lane * (0.5 + right_lanes) + rng.uniform(0.0, 0.5)),
             lane_width=lane, parking_width=rng.uniform(2.0, 2.6), verge=(verge[0], verge[1]),
@@ -222,7 +222,7 @@ def lay_out_street(
     n_blocks = int(np.ceil((arc_max - arc_min) / BLOCK_M))
     parking = rng.random((2, n_blocks)) < rng.uniform(0.1, 0.6)  # (left/right, block) has a parking bay
     beyond = np.array([MATERIAL_CODE[name] for name, _ in BEYOND])[_pick(rng, BEYOND, (2, n_blocks))]
-    vehicle_density = rng.uniform(0.15, 0.6)  # share of the bays' length taken by parked vehicles
+    vehicle_density = rng.uniform(0.1, 0.45)  # share of the bays' length taken by parked vehicles
     for side_i, side in enumerate((1.0, -1.0)):
         place = _side_placer(street, section, side)
         _buildings_and_lots(layout, place, side_i)
@@ -256,7 +256,7 @@ def _buildings_and_lots(layout: _Layout, place: Placer, side_i: int) -> None:
     arc = layout.arc_min + rng.uniform(0, 10)
     while arc < layout.arc_max:
         length = rng.uniform(6, 40)
-        if rng.random() < 0.85:
+        if rng.random() < 0.92:
             depth, height = rng.uniform(8, 15), rng.uniform(3, 22)
             setback = layout.section.setback[side_i] + rng.uniform(0, 2)
             layout.box(place(arc + length / 2, back + setback + depth / 2), length, depth, 0.0, height, "building")
@@ -277,10 +277,10 @@ def _vegetation(layout: _Layout, place: Placer, side_i: int) -> None:
             spot = place(arc, rng.uniform(start - section.verge[side_i], start + 1.0))
             trunk_r, trunk_h = rng.uniform(0.1, 0.35), rng.uniform(2.0, 4.5)
             layout.cylinder(spot, trunk_r, 0.0, trunk_h, "trunk")
-            crown, crown_z = rng.uniform(1.2, 4.5), rng.uniform(1.0, 3.0)
+            crown, crown_z = rng.uniform(1.5, 5.0), rng.uniform(1.2, 3.0)
             layout.ellipsoid(spot, (crown, crown, crown_z), trunk_h + 0.7 * crown_z, "vegetation")
         arc += tree_spacing * rng.uniform(0.7, 1.3)
-    hedge_share = rng.uniform(0.2, 0.9)
+    hedge_share = rng.uniform(0.3, 0.95)
     arc = layout.arc_min + rng.uniform(0, 10)
     while arc < layout.arc_max:
         length = rng.uniform(4, 30)
@@ -288,7 +288,7 @@ def _vegetation(layout: _Layout, place: Placer, side_i: int) -> None:
             hedge_h, hedge_w = rng.uniform(0.6, 2.5), rng.uniform(0.5, 1.5)
             layout.box(place(arc + length / 2, back + hedge_w / 2), length, hedge_w, 0.0, hedge_h, "vegetation")
         arc += length + rng.uniform(1, 10)
-    for _ in range(layout.count(rng.uniform(0.1, 0.4))):
+    for _ in range(layout.count(rng.uniform(0.15, 0.5))):
         r = rng.uniform(0.5, 2.5)
         spot = place(rng.uniform(layout.arc_min, layout.arc_max), back + rng.uniform(0.3, 8.0))
         layout.ellipsoid(spot, (r * rng.uniform(0.8, 1.6), r, 0.8 * r), 0.5 * r, "vegetation")
@@ -379,7 +379,7 @@ def _traffic(layout: _Layout, street: Trajectory) -> None:
     """Vehicles and riders standing in the lanes: oncoming ones on the left (riders at its kerb),
     following ones behind the sensor; riders also at the right kerb, clear of the sensor's path."""
     rng, section = layout.rng, layout.section
-    for _ in range(layout.count(rng.uniform(0.01, 0.035))):
+    for _ in range(layout.count(rng.uniform(0.008, 0.025))):
         kind = TRAFFIC[int(_pick(rng, TRAFFIC))][0]
         rider = kind.endswith("ist")
         arc = rng.uniform(layout.arc_min, layout.arc_max)
