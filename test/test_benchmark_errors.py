@@ -40,7 +40,11 @@ def _one_line(main: Callable[[list[str]], int], argv: list[str], capsys: pytest.
     (inference.main, ["--scans", "/nonexistent", "--model", "/nonexistent.onnx"], "/nonexistent.onnx"),
     (soak.main, ["--minutes", "0"], "--minutes must be > 0"),
     (node_stages.main, ["--model", "m.onnx", "--kitti", ".", "--rate", "-1"], "--rate must be >= 0"),
-    (compare_node.main, ["--model", "m.onnx", "--kitti", ".", "--other", ".", "--repeats", "x"], "invalid int value"),
+    (compare_node.main, ["--model", "m.onnx", "--kitti", ".", "--other", ".", "--repeats", "x"], "expected an integer"),
+    (compare_node.main, ["--model", "m.onnx", "--kitti", ".", "--other", ".", "--repeats", "0"],
+     "--repeats: expected an integer >= 1, got 0"),
+    (node_stages.main, ["--kitti", ".", "--repeats", "0"], "--repeats: expected an integer >= 1, got 0"),
+    (node_stages.main, ["--kitti", "/nonexistent"], "node_stages: "),
 ], ids=lambda value: value.__module__.rpartition(".")[2] if callable(value) else None)
 def test_a_bad_option_or_input_is_one_line(main, argv, says, capsys):
     status, line = _one_line(main, argv, capsys)

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from fmvnet_core.benchmarks.compare import import_other
+from fmvnet_core.benchmarks.options import positive
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.support.allocator import retain_freed_memory
@@ -171,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--kitti", type=Path, required=True, metavar="SEQUENCE_DIR")
     parser.add_argument("--other", type=Path, required=True, help="the other checkout (its root folder)")
     parser.add_argument("--scans", default="0-5", metavar="A-B")
-    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--repeats", type=positive, default=20)
     parser.add_argument("--clock", choices=CLOCKS, default="wall",
                         help="wall time (as the node reports) or the thread's CPU time")
     parser.add_argument("--no-ring", action="store_true", help="clouds without a ring field (the node runs RIG)")

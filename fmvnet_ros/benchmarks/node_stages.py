@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from fmvnet_core.benchmarks.options import positive
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
@@ -75,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
                         help=f"ONNX model (default: the node's own, model_path {AUTO_MODEL})")
     parser.add_argument("--kitti", type=Path, required=True, metavar="SEQUENCE_DIR")
     parser.add_argument("--scans", default="0-5", metavar="A-B")
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=positive, default=2)
     parser.add_argument("--no-ring", action="store_true", help="publish without a ring field (node runs RIG)")
     parser.add_argument("--threads", type=int, default=0, help="inference threads of the node (0 = default)")
     parser.add_argument("--precision", choices=PRECISION_CHOICES, default="auto", help="the node's precision")
@@ -151,9 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.rate < 0:
         parser.error(f"--rate must be >= 0, got {args.rate}")
-    clouds = [cloud for _, cloud in kitti_clouds(args.kitti, args.scans, with_ring=not args.no_ring)]
     with tempfile.TemporaryDirectory(prefix="fmvnet-bench-node-") as tmp:
         try:
+            clouds = [cloud for _, cloud in kitti_clouds(args.kitti, args.scans, with_ring=not args.no_ring)]
             result = measure(AUTO_MODEL if args.model is None else args.model.resolve(), clouds, args.repeats, args.rate, args.threads, args.precision,
                              Path(tmp) / "fmvnet_node.log")
         except NoLabelledCloud as err:
