@@ -4,6 +4,7 @@ instruction sets inference depends on."""
 from __future__ import annotations
 
 import os
+import platform
 from pathlib import Path
 
 import pytest
@@ -32,6 +33,42 @@ def test_isa_features_of_known_cpus():
     assert isa_features({"avx2", "avx_vnni"}) == (["AVX2", "VNNI"], ["AVX-512", "AVX512-BF16", "AMX"])  # Alder Lake
 
 
+#: /proc/cpuinfo of a Raspberry Pi 5 (4 Cortex-A76 cores; abridged to two) and of an RK3588
+#: (big.LITTLE: its Cortex-A55 cores listed first).
+PI5_CPU = """processor\t: 0
+BogoMIPS\t: 108.00
+Features\t: fp asimd evtstrm aes pmull sha1 sha2 crc32 atomics fphp asimdhp cpuid asimdrdm lrcpc dcpop asimddp
+CPU implementer\t: 0x41
+CPU architecture: 8
+CPU part\t: 0xd0b
+
+processor\t: 1
+Features\t: fp asimd evtstrm aes pmull sha1 sha2 crc32 atomics fphp asimdhp cpuid asimdrdm lrcpc dcpop asimddp
+CPU implementer\t: 0x41
+CPU part\t: 0xd0b
+"""
+RK3588_CPU = PI5_CPU.replace("0xd0b", "0xd05", 1) + "CPU implementer\t: 0x41\nCPU part\t: 0xd0b\n"
+
+
+def test_an_arm_cpu_is_named_by_its_cores_and_described_by_its_features():
+    assert cpu_name(PI5_CPU, "aarch64") == "Cortex-A76"
+    assert cpu_name(RK3588_CPU, "aarch64") == "Cortex-A55 + Cortex-A76"
+    assert cpu_name(PI5_CPU.replace("0xd0b", "0xd99"), "aarch64") == "ARM part 0x41/0xd99"
+    assert cpu_description(PI5_CPU, "aarch64") == (
+        f"Cortex-A76, {os.cpu_count()} cores (NEON, FP16, DOTPROD; no I8MM, BF16, SVE)")
+    assert isa_features({"asimd", "asimddp", "i8mm", "bf16", "sve"}, "arm64") == (  # Neoverse-V1
+        ["NEON", "DOTPROD", "I8MM", "BF16", "SVE"], ["FP16"])
+
+
+def test_an_arm_machine_under_emulation_does_not_take_the_hosts_cpu_for_its_own():
+    # qemu-user (the ARM64 check, docs/arm64.md) shows the x86-64 host's /proc/cpuinfo.
+    host = "processor\t: 0\nmodel name\t: AMD EPYC 7B13\nflags\t: fpu avx avx2 fma\n"
+    assert cpu_description(host, "aarch64") == f"aarch64 CPU, {os.cpu_count()} cores (no /proc/cpuinfo Features)"
+    assert cpu_description(host, "x86_64") == (
+        f"AMD EPYC 7B13, {os.cpu_count()} cores (AVX2; no AVX-512, VNNI, AVX512-BF16, AMX)")
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="reads an x86-64 CPU's model name and flags")
 def test_this_cpu_is_described_from_proc_cpuinfo():
     cpuinfo = Path("/proc/cpuinfo")
     if not cpuinfo.is_file():

@@ -78,42 +78,75 @@ def scan_timings(labeller_ms: Mapping[str, float], start: float, labelled: float
     return timings
 
 
-def cpu_name() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), for benchmark reports."""
-    value = _cpuinfo("model name")
-    return value or platform.processor() or "unknown CPU"
+def cpu_name(cpuinfo: str | None = None, machine: str | None = None) -> str:
+    """The CPU's name, for benchmark reports: x86's ``model name``; on ARM (whose kernel prints
+    none) its kinds of core named by part number, in the order listed (``Cortex-A76 + Cortex-A55``).
+    ``cpuinfo`` (default: ``/proc/cpuinfo``) and ``machine`` (default: ``platform.machine()``)."""
+    fields, machine = _cpuinfo_fields(cpuinfo), machine or platform.machine()
+    if machine not in ARM_MACHINES:
+        return next(iter(fields.get("model name", ())), "") or platform.processor() or f"{machine} CPU"
+    parts = [(int(implementer, 16), int(part, 16))
+             for implementer, part in zip(fields.get("CPU implementer", ()), fields.get("CPU part", ()), strict=False)]
+    names = [ARM_PARTS.get(p, f"ARM part {p[0]:#x}/{p[1]:#x}") for p in dict.fromkeys(parts)]
+    return " + ".join(names) or f"{machine} CPU"
 
 
 #: The instruction sets that decide which inference kernels run (``/proc/cpuinfo`` flags):
 #: fp32 FMA width, int8 dot products and bf16 / AMX tiles.
 ISA_FLAGS = (("AVX2", ("avx2",)), ("AVX-512", ("avx512f",)), ("VNNI", ("avx512_vnni", "avx_vnni")),
              ("AVX512-BF16", ("avx512_bf16",)), ("AMX", ("amx_bf16", "amx_int8", "amx_tile")))
+#: Their ARM counterparts (``/proc/cpuinfo`` Features): 128-bit SIMD, fp16 arithmetic, int8 dot
+#: products and matrix multiply, bf16, scalable vectors.
+ARM_ISA_FLAGS = (("NEON", ("asimd",)), ("FP16", ("asimdhp",)), ("DOTPROD", ("asimddp",)), ("I8MM", ("i8mm",)),
+                 ("BF16", ("bf16",)), ("SVE", ("sve",)))
+#: ``platform.machine()`` of 64-bit ARM (Linux, macOS).
+ARM_MACHINES = ("aarch64", "arm64")
+#: (CPU implementer, CPU part) of the cores of the robots' boards and ARM servers: Arm Ltd's.
+ARM_PARTS = {(0x41, 0xD03): "Cortex-A53", (0x41, 0xD05): "Cortex-A55", (0x41, 0xD08): "Cortex-A72",
+             (0x41, 0xD0B): "Cortex-A76", (0x41, 0xD0C): "Neoverse-N1", (0x41, 0xD40): "Neoverse-V1",
+             (0x41, 0xD42): "Cortex-A78AE", (0x41, 0xD4F): "Neoverse-V2"}
 
 
-def isa_features(flags: set[str] | None = None) -> tuple[list[str], list[str]]:
-    """(present, absent) of :data:`ISA_FLAGS` among ``flags`` (default: this CPU's)."""
+def isa_features(flags: set[str] | None = None, machine: str | None = None) -> tuple[list[str], list[str]]:
+    """(present, absent) of :data:`ISA_FLAGS` (:data:`ARM_ISA_FLAGS` on an ARM ``machine``,
+    default ``platform.machine()``) among ``flags`` (default: this CPU's)."""
+    arm = (machine or platform.machine()) in ARM_MACHINES
     if flags is None:
-        flags = set(_cpuinfo("flags").split())
-    present = [name for name, names in ISA_FLAGS if flags & set(names)]
-    return present, [name for name, _ in ISA_FLAGS if name not in present]
+        flags = set(" ".join(_cpuinfo_fields(None).get("Features" if arm else "flags", ())).split())
+    table = ARM_ISA_FLAGS if arm else ISA_FLAGS
+    present = [name for name, names in table if flags & set(names)]
+    return present, [name for name, _ in table if name not in present]
 
 
-def cpu_description() -> str:
-    """Model name, cores and the instruction sets that matter, as benchmarks print them:
-    ``AMD EPYC, 2 cores (AVX2; no AVX-512, VNNI, AVX512-BF16, AMX)``."""
-    present, absent = isa_features()
+def cpu_description(cpuinfo: str | None = None, machine: str | None = None) -> str:
+    """Name, cores and the instruction sets that matter, as benchmarks print them:
+    ``AMD EPYC, 2 cores (AVX2; no AVX-512, VNNI, AVX512-BF16, AMX)``,
+    ``Cortex-A76, 4 cores (NEON, FP16, DOTPROD; no I8MM, BF16, SVE)``. ``cpuinfo`` (default:
+    ``/proc/cpuinfo``) and ``machine`` (default: ``platform.machine()``) describe another CPU."""
+    machine = machine or platform.machine()
+    arm = machine in ARM_MACHINES
+    fields = _cpuinfo_fields(cpuinfo)
+    key = "Features" if arm else "flags"
+    if key not in fields:  # qemu-user shows the host's /proc/cpuinfo; containers may hide it
+        return f"{cpu_name(cpuinfo, machine)}, {os.cpu_count()} cores (no /proc/cpuinfo {key})"
+    present, absent = isa_features(set(fields[key][0].split()), machine)
     isa = "; ".join(part for part in (", ".join(present), "no " + ", ".join(absent) if absent else "") if part)
-    return f"{cpu_name()}, {os.cpu_count()} cores ({isa or 'no /proc/cpuinfo flags'})"
+    return f"{cpu_name(cpuinfo, machine)}, {os.cpu_count()} cores ({isa})"
 
 
-def _cpuinfo(key: str) -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.split(":", 1)[0].strip() == key:
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
+def _cpuinfo_fields(text: str | None) -> dict[str, list[str]]:
+    """key -> its values, one per processor, of ``/proc/cpuinfo`` (``text`` instead, where given)."""
+    if text is None:
+        try:
+            text = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            text = ""
+    fields: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        key, colon, value = line.partition(":")
+        if colon:
+            fields.setdefault(key.strip(), []).append(value.strip())
+    return fields
 
 
 def stats(values: list[float]) -> dict[str, float]:
