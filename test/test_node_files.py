@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import ast
 import re
+import runpy
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -72,9 +74,26 @@ def test_parameter_file_documents_every_parameter_with_its_default():
         assert ("Live: takes effect from the next" in comments[spec.name]) == (spec.name in LIVE_PARAMETERS), spec.name
 
 
+def _launch_py() -> tuple[str, ast.Module]:
+    source = (REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.py").read_text()
+    return source, ast.parse(source)
+
+
+def _calls(tree: ast.Module, action: str) -> list[dict[str, ast.expr]]:
+    """The keyword arguments of each call of ``action`` in the launch file."""
+    return [{k.arg: k.value for k in n.keywords if k.arg} for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == action]
+
+
+def _launch_arguments(tree: ast.Module) -> dict[str, ast.expr]:
+    """The launch file's ARGUMENTS: name -> default."""
+    return {ast.literal_eval(e.elts[0]): e.elts[1] for n in ast.walk(tree) if isinstance(n, ast.Assign)
+            and getattr(n.targets[0], "id", None) == "ARGUMENTS" for e in n.value.elts}
+
+
 def test_launch_files_start_the_node_with_the_parameter_file():
     root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
-    plain, managed = root.findall("node")
+    plain, managed = [n for n in root.findall("node") if n.get("pkg") == "fmvnet_ros"]
     assert (plain.get("pkg"), plain.get("exec"), plain.get("name")) == ("fmvnet_ros", "fmvnet_node", NODE_NAME)
     assert (managed.get("pkg"), managed.get("exec"), managed.get("name")) == ("fmvnet_ros", "fmvnet_lifecycle_node",
                                                                             NODE_NAME)
@@ -85,27 +104,72 @@ def test_launch_files_start_the_node_with_the_parameter_file():
     args = {a.get("name"): a.get("default") for a in root.findall("arg")}
     assert args["params_file"].endswith("/config/fmvnet_node.yaml") and args["managed"] == "false"
 
-    source = (REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.py").read_text()
-    tree = ast.parse(source)
+    source, tree = _launch_py()
     functions = [n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)]
     assert "generate_launch_description" in functions
-
-    def keywords(action: str) -> dict:
-        return {k.arg: k.value for n in ast.walk(tree) if isinstance(n, ast.Call)
-                and getattr(n.func, "id", None) == action for k in n.keywords}
-
-    for action, executable in (("Node", "fmvnet_node"), ("LifecycleNode", "fmvnet_lifecycle_node")):
-        given = keywords(action)
-        assert ast.literal_eval(given["executable"]) == executable
+    nodes = {ast.literal_eval(call["executable"]): call for call in _calls(tree, "Node") + _calls(tree, "LifecycleNode")}
+    for executable in ("fmvnet_node", "fmvnet_lifecycle_node"):
+        given = nodes[executable]
         assert ast.literal_eval(given["package"]) == "fmvnet_ros" and ast.literal_eval(given["name"]) == NODE_NAME
-    assert ast.literal_eval(keywords("LifecycleNode")["namespace"]) == ""
+    assert ast.literal_eval(nodes["fmvnet_lifecycle_node"]["namespace"]) == ""
     # autostart: configure, then activate on the configuring -> inactive transition only.
-    handler = keywords("OnStateTransition")
+    (handler,) = _calls(tree, "OnStateTransition")
     assert (ast.literal_eval(handler["start_state"]), ast.literal_eval(handler["goal_state"])) == ("configuring", "inactive")
     assert "TRANSITION_CONFIGURE" in source and "TRANSITION_ACTIVATE" in source
     assert "fmvnet_node.yaml" in source and topics.INPUT in source
-    assert {"managed", "autostart"} <= {ast.literal_eval(e.elts[0]) for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                                        and getattr(n.targets[0], "id", None) == "ARGUMENTS" for e in n.value.elts}
+    assert {"managed", "autostart"} <= set(_launch_arguments(tree))
+
+
+RVIZ_FILE = REPO / "config" / "fmvnet.rviz"
+
+
+def test_rviz_config_shows_the_labelled_cloud_in_its_class_colours_and_the_label_image():
+    config = yaml.safe_load(RVIZ_FILE.read_text())
+    displays = {d["Class"]: d for d in config["Visualization Manager"]["Displays"]}
+    cloud = displays["rviz_default_plugins/PointCloud2"]
+    assert cloud["Topic"]["Value"] == topics.OUTPUT_TOPIC == "/fmvnet_node/output/labels"
+    assert cloud["Color Transformer"] == "RGB8" and cloud["Enabled"] is True
+    image = displays["rviz_default_plugins/Image"]
+    assert image["Topic"]["Value"] == topics.qualified(topics.LABEL_IMAGE)
+    # Best effort hears the node whichever qos.output.reliability it publishes with.
+    assert {cloud["Topic"]["Reliability Policy"], image["Topic"]["Reliability Policy"]} == {"Best Effort"}
+    fixed_frame = config["Visualization Manager"]["Global Options"]["Fixed Frame"]
+    assert fixed_frame == "velodyne"  # what kitti2bag writes, and the launch files' default
+    root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
+    assert {a.get("name"): a.get("default") for a in root.findall("arg")}["fixed_frame"] == fixed_frame
+    _, tree = _launch_py()
+    assert ast.literal_eval(_launch_arguments(tree)["fixed_frame"]) == fixed_frame
+
+
+def test_rviz_config_is_installed_with_the_package(monkeypatch):
+    import setuptools
+
+    given: dict = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kwargs: given.update(kwargs))  # setup.py's arguments, not a build
+    monkeypatch.chdir(REPO)  # its globs are relative
+    runpy.run_path(str(REPO / "setup.py"))
+    installed = {f"{folder}/{Path(file).name}" for folder, files in given["data_files"] for file in files}
+    assert {"share/fmvnet_ros/config/fmvnet.rviz", "share/fmvnet_ros/launch/fmvnet.launch.py",
+            "share/fmvnet_ros/launch/fmvnet.launch.xml"} <= installed
+
+
+def test_launch_files_start_rviz_with_the_shipped_config_when_asked():
+    root = ET.parse(REPO / "fmvnet_ros" / "launch" / "fmvnet.launch.xml").getroot()
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
+    assert args["rviz"] == "false" and args["rviz_config"] == "$(find-pkg-share fmvnet_ros)/config/fmvnet.rviz"
+    (rviz,) = [n for n in root.findall("node") if n.get("exec") == "rviz2"]
+    assert (rviz.get("pkg"), rviz.get("if")) == ("rviz2", "$(var rviz)")
+    assert rviz.get("args") == "-d $(var rviz_config) -f $(var fixed_frame)"
+
+    _, tree = _launch_py()
+    arguments = _launch_arguments(tree)
+    assert ast.literal_eval(arguments["rviz"]) == "false"
+    assert [ast.literal_eval(part) for part in arguments["rviz_config"].args[0].elts[1:]] == ["config", "fmvnet.rviz"]
+    (rviz_node,) = [call for call in _calls(tree, "Node") if ast.literal_eval(call["executable"]) == "rviz2"]
+    assert [a.args[0].value if isinstance(a, ast.Call) else a.value for a in rviz_node["arguments"].elts] == [
+        "-d", "rviz_config", "-f", "fixed_frame"]
+    rviz_function = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "_rviz")
+    assert "'rviz'" in ast.unparse(rviz_function.body[0].test)  # started only with rviz:=true
 
 
 # --- the messages ---------------------------------------------------------------------------------

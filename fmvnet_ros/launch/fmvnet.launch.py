@@ -3,12 +3,15 @@
 ros2 launch fmvnet_ros fmvnet.launch.py input_topic:=/velodyne_points model_path:=/path/model.onnx
 ros2 launch fmvnet_ros fmvnet.launch.py managed:=true              # configured and activated by launch
 ros2 launch fmvnet_ros fmvnet.launch.py managed:=true autostart:=false   # for a lifecycle manager
+ros2 launch fmvnet_ros fmvnet.launch.py rviz:=true fixed_frame:=os_sensor  # and RViz2 showing the labels
 
 ``model_path`` and ``intensity_scale`` reach the node only when given, so that otherwise the
 values in ``params_file`` hold. ``managed:=true`` starts ``fmvnet_lifecycle_node`` (same name,
 topics and parameters) as a launch ``LifecycleNode``; with ``autostart`` (the default) launch
 asks it to configure, and to activate once configure has succeeded; without, it stays
 unconfigured until a lifecycle manager (nav2_lifecycle_manager, ``ros2 lifecycle set``) moves it.
+``rviz:=true`` starts ``rviz2`` with ``rviz_config`` (the shipped ``config/fmvnet.rviz``: the
+labelled cloud in its class colours and the label image) in ``fixed_frame``, the clouds' frame.
 Written with launch_ros's ChangeState events, which Jazzy has (its LifecycleNode has no
 ``autostart`` argument).
 """
@@ -33,6 +36,10 @@ ARGUMENTS = (
     ("use_sim_time", "false", "true when replaying a bag with --clock"),
     ("managed", "false", "true: fmvnet_lifecycle_node, a managed (lifecycle) node"),
     ("autostart", "true", "with managed: launch configures and activates it; false: a lifecycle manager does"),
+    ("rviz", "false", "true: also start rviz2 with rviz_config"),
+    ("rviz_config", PathJoinSubstitution([FindPackageShare("fmvnet_ros"), "config", "fmvnet.rviz"]),
+     "RViz2 config (default: the labelled cloud and the label image of the node)"),
+    ("fixed_frame", "velodyne", "RViz2's fixed frame: the frame_id of the input clouds"),
 )
 #: Arguments passed as node parameters only when not empty, with their parameter types.
 OPTIONAL_PARAMETERS = {"model_path": str, "intensity_scale": float}
@@ -44,6 +51,14 @@ def _true(context: LaunchContext, name: str) -> bool:
 
 def _change_state(node: LifecycleNode, transition_id: int) -> EmitEvent:
     return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition_id))
+
+
+def _rviz(context: LaunchContext) -> list[Action]:
+    if not _true(context, "rviz"):
+        return []
+    return [Node(package="rviz2", executable="rviz2", name="rviz2", output="screen",
+                 arguments=["-d", LaunchConfiguration("rviz_config"), "-f", LaunchConfiguration("fixed_frame")],
+                 parameters=[{"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}])]
 
 
 def _node(context: LaunchContext) -> list[Action]:
@@ -70,4 +85,4 @@ def _node(context: LaunchContext) -> list[Action]:
 def generate_launch_description() -> LaunchDescription:
     arguments = [DeclareLaunchArgument(name, default_value=default, description=text)
                  for name, default, text in ARGUMENTS]
-    return LaunchDescription([*arguments, OpaqueFunction(function=_node)])
+    return LaunchDescription([*arguments, OpaqueFunction(function=_node), OpaqueFunction(function=_rviz)])
