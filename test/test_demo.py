@@ -10,6 +10,7 @@ import pytest
 
 from fmvnet_core.data.bags import bag_topics, read_clouds
 from fmvnet_core.inference.engine import read_metadata
+from fmvnet_core.support.images import PANEL_TOP, panel_left
 from fmvnet_ros.parameters import SHIPPED_MODEL
 from fmvnet_ros.topics import OUTPUT_TOPIC
 
@@ -47,6 +48,8 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
         assert (labelled.cloud["ring"] == source.cloud["ring"]).all()
     for name in ("range", "predicted_labels", "ground_truth"):
         assert png_size(out / f"{name}.png") == (width, 64 * 4)
+    panel_width, panel_height = png_size(out / "comparison.png")  # truth | prediction | errors, then the legend
+    assert panel_width == panel_left(3, width) - (panel_left(1, width) - width) and panel_height > PANEL_TOP + 64 * 4
     assert "mIoU" in (out / "iou.txt").read_text()
     for text in ("labelled bag:", "latency table:", "image:", "end-to-end"):
         assert text in result.stdout

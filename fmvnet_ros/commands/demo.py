@@ -8,7 +8,8 @@
    time (``--lockstep``: CPU inference takes longer than a 10 Hz sweep, and the node would
    otherwise drop scans by design), and records the labelled clouds.
 3. Writes the latency table, the per-class IoU against the ground truth, and PNG range images
-   (range, predicted labels, ground truth) of the first scan.
+   (range, predicted labels, ground truth) of the first scan, and ``comparison.png``: its ground
+   truth | prediction | errors with its accuracy and mIoU and a legend of the classes shown.
 
 Everything goes to ``--out`` (default ``./fmvnet_demo``).
 """
@@ -29,12 +30,13 @@ from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.data.bags import DEFAULT_EPOCH_S, BagScan, read_clouds, stamp_to_ns, write_scan_bag
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.errors import DataError
+from fmvnet_core.evaluation.metrics import ConfusionMatrix
 from fmvnet_core.evaluation.scoring import evaluate_bags
 from fmvnet_core.inference.engine import read_metadata
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.projection.views import range_images
 from fmvnet_core.simulation.simulator import simulate_sequence
-from fmvnet_core.support.images import label_colors, range_colors, write_png
+from fmvnet_core.support.images import comparison_panel, label_colors, range_colors, write_png
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.support.progress import Progress
 from fmvnet_ros.live import LiveReplay, replay_live
@@ -76,23 +78,32 @@ def simulated_scans(num_scans: int, seed: int) -> list[BagScan]:
 
 def write_images(input_bag: Path, labelled_bag: Path, out: Path, model: Path) -> list[Path]:
     """PNGs of the first labelled scan (:func:`~fmvnet_core.projection.views.range_images`): SU++
-    range (with the model's KNNI, if it has one), predicted labels, ground truth."""
+    range (with the model's KNNI, if it has one), predicted labels, and where the input has them,
+    ground truth and the comparison panel (:func:`~fmvnet_core.support.images.comparison_panel`)."""
     metadata = read_metadata(model)
     pipeline = PipelineConfig.from_dict(metadata.pipeline)
+    classes = dataset_config(metadata.dataset).classes
     colors = metadata.colors_array
     cloud = next(iter(read_clouds(labelled_bag, OUTPUT_TOPIC))).cloud
     points = np.stack([cloud[n] for n in ("x", "y", "z", "intensity")], axis=1).astype(np.float32)
     rings = cloud["ring"].astype(np.int32)
     predicted = range_images(points, rings, pipeline, cloud["label"], views=("su", "su_knni"))
-    images = {
-        "range": range_colors(predicted.get("su_knni", predicted["su"])),
-        "predicted_labels": label_colors(predicted["su"], colors),
-    }
+    su, shown = predicted["su"], predicted.get("su_knni", predicted["su"])
+    assert su.labels is not None  # labels were given
+    images = {"range": np.repeat(range_colors(shown.values[0], shown.mask), ROW_SCALE, axis=0),
+              "predicted_labels": np.repeat(label_colors(su.labels, su.mask, colors), ROW_SCALE, axis=0)}
     truth = next(iter(read_clouds(input_bag))).cloud
     if "label" in (truth.dtype.names or ()):
-        truth_ids = dataset_config(metadata.dataset).classes.to_train(truth["label"])
-        images["ground_truth"] = label_colors(range_images(points, rings, pipeline, truth_ids, views=("su",))["su"], colors)
-    return [write_png(out / f"{name}.png", np.repeat(rgb, ROW_SCALE, axis=0)) for name, rgb in images.items()]
+        truth_ids = classes.to_train(truth["label"])
+        truth_labels = range_images(points, rings, pipeline, truth_ids, views=("su",))["su"].labels
+        assert truth_labels is not None
+        images["ground_truth"] = np.repeat(label_colors(truth_labels, su.mask, colors), ROW_SCALE, axis=0)
+        matrix = ConfusionMatrix(classes.num_classes)
+        matrix.update(truth_ids, cloud["label"])
+        images["comparison"] = comparison_panel(truth_labels, su.labels, su.mask, colors, classes.names,
+                                                f"first scan, {model.name}", matrix.accuracy(),
+                                                matrix.miou(present_only=True), ROW_SCALE)
+    return [write_png(out / f"{name}.png", rgb) for name, rgb in images.items()]
 
 
 def run(args: argparse.Namespace) -> int:
