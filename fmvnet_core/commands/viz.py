@@ -23,7 +23,6 @@ import numpy as np
 from ..config import ClassMap, dataset_config
 from ..errors import UsageError
 from ..evaluation.metrics import ConfusionMatrix
-from ..evaluation.scoring import load_model
 from ..projection.pipeline import Pipeline, PipelineConfig
 from ..projection.range_image import RangeImage
 from ..projection.views import range_images
@@ -31,6 +30,7 @@ from ..scan.readers import read_kitti_labels, read_kitti_scan, read_nuscenes_sca
 from ..scan.rings import checked_ring_indices
 from ..support.images import comparison_panel, label_colors, legend, present_classes, range_colors, write_png
 from ..support.outputs import make_folder
+from ..training.evaluate import load_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
