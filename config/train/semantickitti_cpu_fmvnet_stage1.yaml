@@ -9,7 +9,9 @@
 # once an epoch (the simulator streams them). The real scans are listed often enough to be a
 # third of the items; rotation, PolarMix and LaserMix draw their partner from every item, so most
 # mixed samples join a real scan and a simulated one. Scan 2 is held out (val); 07/000964 is
-# never trained on. A smoke-scale recipe, NOT a substitute for the full dataset.
+# never trained on, nor are simulated streets 9000-9007 (the held-out streets of the family's
+# cards; 2000-2007, those of the older cards, lie inside this range). A smoke-scale recipe, NOT a
+# substitute for the full dataset.
 model:
   arch: cpu_fmvnet_r16
   stem: fmvnet
