@@ -77,7 +77,7 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.data.bags import read_clouds, read_transforms
-from fmvnet_ros.topics import OUTPUT_TOPIC
+from fmvnet_core.runtime.topics import OUTPUT_TOPIC
 
 out = Path(sys.argv[1])
 arm, x86 = out / "arm64", out / "x86_64"

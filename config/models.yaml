@@ -1,4 +1,4 @@
-# The shipped CPU family that the node's `model_path: auto` chooses from (fmvnet_ros/model_choice.py),
+# The shipped CPU family that the node's `model_path: auto` chooses from (fmvnet_core/runtime/model_choice.py),
 # most accurate first: the order of their held-out scores (00/000002 and simulated streets
 # 2000-2007; each model's card and docs/cpu_models.md). At start-up the node times each through
 # the whole per-scan path (convert, SU++, KNNI, inference, NLA, the labelled cloud and its message)

@@ -17,7 +17,7 @@ ValueError`` still catches bad values:
   parameter, a model's pipeline metadata) is missing or says something impossible; the message
   names it as ``section.key``, and ``source`` the file it came from where that is known.
   Two kinds of it: ``training.train_config.TrainingConfigError`` (a key of the training config
-  being run, found by the run) and ``fmvnet_ros.parameters.ParameterValueError`` (a node
+  being run, found by the run) and ``fmvnet_core.runtime.parameters.ParameterValueError`` (a node
   parameter).
 * The rest, each where it is raised: ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
   ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),

@@ -1,7 +1,7 @@
 """The one typed loader of settings: a mapping of plain YAML values -> a frozen dataclass.
 
 Every source of settings goes through it: a training YAML (``training.train_config``), the
-node's parameters (``fmvnet_ros.parameters``), the sensor and driver profiles of
+node's parameters (``fmvnet_core.runtime.parameters``), the sensor and driver profiles of
 ``config/`` (``config``) and a model's pipeline metadata (``projection.pipeline``). Each value is
 checked against its field's type (:func:`typed`), then against its range or choices
 (:func:`require` and its two forms, in the dataclass's ``__post_init__`` or the caller); every

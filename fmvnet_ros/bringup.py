@@ -42,18 +42,18 @@ from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
+from fmvnet_core.runtime import health, topics
+from fmvnet_core.runtime.labeller import ScanLabeller, StartupError
+from fmvnet_core.runtime.model_choice import open_labeller
+from fmvnet_core.runtime.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
+from fmvnet_core.runtime.scan_input import ScanRejected
 from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
 from fmvnet_core.scan.pointcloud import CloudBuffer
 from fmvnet_core.scan.stamps import stamp_ns
 from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.timing import scan_timings
-from fmvnet_ros import health, topics
-from fmvnet_ros.labeller import ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, cloud_message, parse_cloud
-from fmvnet_ros.model_choice import open_labeller
 from fmvnet_ros.node_outputs import NodeOutputs, output_filter
-from fmvnet_ros.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
-from fmvnet_ros.scan_input import ScanRejected
 
 _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, health.ERROR: DiagnosticStatus.ERROR}
 #: How long :meth:`Segmentation.pause` waits for the scan in hand to be published.

@@ -13,7 +13,7 @@ Same node name, topics, parameters and per-scan work as ``fmvnet_node`` (both ar
 - cleanup: the model, outputs and counters are freed; shutdown, from any state: the same, and
   the process exits with code 0 once finalized (as it does on SIGINT/SIGTERM, in any state).
 
-The live parameters (:data:`fmvnet_ros.parameters.LIVE_PARAMETERS`) can be set in any state: a
+The live parameters (:data:`fmvnet_core.runtime.parameters.LIVE_PARAMETERS`) can be set in any state: a
 configured node checks them against its model and takes them from the next scan; an
 unconfigured one keeps them for configure, which validates them with the rest.
 
@@ -34,10 +34,10 @@ from rclpy._rclpy_pybind11 import RCLError  # type: ignore[import-not-found]  # 
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
+from fmvnet_core.runtime.labeller import StartupError
+from fmvnet_core.runtime.parameters import NODE_NAME
 from fmvnet_ros.bringup import Segmentation, diagnostic_status, publish_diagnostics, run
-from fmvnet_ros.labeller import StartupError
 from fmvnet_ros.node_parameters import NodeParameters
-from fmvnet_ros.parameters import NODE_NAME
 
 EXECUTABLE = "fmvnet_lifecycle_node"
 

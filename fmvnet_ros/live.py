@@ -4,7 +4,7 @@
 :func:`live_node` starts the node (the installed executable beside ``sys.executable``,
 ``config/fmvnet_node.yaml`` plus reliable QoS overrides) and a :class:`Recorder` that publishes
 raw clouds and records what the node publishes; :func:`replay_live` publishes a bag's clouds
-(:class:`~fmvnet_ros.pacing.PacedSender`) at the recorded rate (``rate`` scales it;
+(:class:`~fmvnet_core.runtime.pacing.PacedSender`) at the recorded rate (``rate`` scales it;
 ``lockstep`` sends each scan once the previous result came back, so a slow CPU drops nothing)
 and reports received / dropped scans and the end-to-end latency (receive time minus publish time of each scan, matched by header stamp).
 rclpy is imported only when a node is started.
@@ -28,14 +28,14 @@ from typing import Any
 
 from fmvnet_core.data import bags
 from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.runtime import health
+from fmvnet_core.runtime.offline import ReplaySummary, input_topic, params_file
+from fmvnet_core.runtime.pacing import PacedSender, as_recorded
+from fmvnet_core.runtime.parameters import NODE_NAME
+from fmvnet_core.runtime.topics import DIAGNOSTICS, INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
 from fmvnet_core.scan.cdr import header_stamp_ns
 from fmvnet_core.support.progress import Progress
 from fmvnet_core.support.timing import SCAN_STAGES
-from fmvnet_ros import health
-from fmvnet_ros.offline import ReplaySummary, input_topic, params_file
-from fmvnet_ros.pacing import PacedSender, as_recorded
-from fmvnet_ros.parameters import NODE_NAME
-from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC, OUTPUT_TOPIC, qualified, stage_time
 
 #: The node must come up (load the model, warm up, match topics) within this many seconds.
 STARTUP_TIMEOUT_S = 120.0

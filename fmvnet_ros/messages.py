@@ -53,7 +53,7 @@ def parse_cloud(raw: bytes) -> RawCloud:
 
 def cloud_message(header: Header, cloud: pc.CloudBuffer) -> PointCloud2:
     """The PointCloud2 of ``cloud`` under ``header``; its buffer goes in as it is (no copy when it
-    is an ``array.array('B')``, as :func:`~fmvnet_ros.scan_io.write_labelled` writes it)."""
+    is an ``array.array('B')``, as :func:`~fmvnet_core.runtime.scan_io.write_labelled` writes it)."""
     # check_fields=True: only a checked message takes an array.array as it is; an unchecked one
     # (the default unless ROS_PYTHON_CHECK_FIELDS=1) copies it into a new array (0.4 ms / 4 MB).
     msg = PointCloud2(

@@ -19,9 +19,9 @@ from typing import Any
 
 from rclpy.node import Node
 
+from fmvnet_core.runtime.parameters import NODE_NAME
 from fmvnet_ros.bringup import Segmentation, diagnostic_status, publish_diagnostics, run
 from fmvnet_ros.node_parameters import NodeParameters
-from fmvnet_ros.parameters import NODE_NAME
 
 EXECUTABLE = "fmvnet_node"
 

@@ -1,8 +1,8 @@
-"""What the node publishes for each scan (:mod:`fmvnet_ros.topics`): the labelled cloud, the
+"""What the node publishes for each scan (:mod:`fmvnet_core.runtime.topics`): the labelled cloud, the
 filtered cloud, the range and label images, and (``debug.publish_timings``) the stage times.
 
 Each output is computed only while it has subscribers; the labelled and filtered clouds are
-written once (:func:`~fmvnet_ros.scan_io.write_labelled`, :func:`~fmvnet_ros.scan_io.write_filtered`)
+written once (:func:`~fmvnet_core.runtime.scan_io.write_labelled`, :func:`~fmvnet_core.runtime.scan_io.write_filtered`)
 into the buffer their message keeps.
 """
 
@@ -19,13 +19,13 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image, PointCloud2
 from std_msgs.msg import Float64, Header
 
+from fmvnet_core.runtime import topics
+from fmvnet_core.runtime.labeller import LabelledScan, ScanLabeller, StartupError
+from fmvnet_core.runtime.parameters import NodeSettings, ParameterValueError, class_ids
+from fmvnet_core.runtime.scan_input import InputScan
+from fmvnet_core.runtime.scan_io import filtered_mask, labelled_layout, write_filtered
 from fmvnet_core.support.timing import SCAN_STAGES
-from fmvnet_ros import topics
-from fmvnet_ros.labeller import LabelledScan, ScanLabeller, StartupError
 from fmvnet_ros.messages import RawCloud, cloud_message
-from fmvnet_ros.parameters import NodeSettings, ParameterValueError, class_ids
-from fmvnet_ros.scan_input import InputScan
-from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered
 
 #: ``debug.publish_timings``: the key of the header-stamp-to-published latency beside SCAN_STAGES.
 LATENCY = "latency"

@@ -15,8 +15,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from fmvnet_ros.labeller import StartupError
-from fmvnet_ros.parameters import PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError, check_value, descriptor_text, is_live
+from fmvnet_core.runtime.labeller import StartupError
+from fmvnet_core.runtime.parameters import PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError, check_value, descriptor_text, is_live
 
 
 class LiveSettings(Protocol):

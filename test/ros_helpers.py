@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig
-from fmvnet_ros.parameters import NODE_NAME  # noqa: F401  # the tests take the node's name from here
-from fmvnet_ros.topics import DIAGNOSTICS, INPUT_TOPIC
+from fmvnet_core.runtime.parameters import NODE_NAME  # noqa: F401  # the tests take the node's name from here
+from fmvnet_core.runtime.topics import DIAGNOSTICS, INPUT_TOPIC
 
 from helpers import structured_cloud
 
@@ -149,7 +149,7 @@ class NodeProcess:
 
 
 class Peer:
-    """Test-side rclpy node: publishes to the node's input (:data:`~fmvnet_ros.topics.INPUT_TOPIC`), records the outputs."""
+    """Test-side rclpy node: publishes to the node's input (:data:`~fmvnet_core.runtime.topics.INPUT_TOPIC`), records the outputs."""
 
     def __init__(self, topics: dict[str, type]) -> None:
         import rclpy

@@ -115,7 +115,7 @@ def test_compare_node_times_the_node_stages_of_two_checkouts_and_checks_their_cl
     other = tmp_path / "other"
     for folder in ("fmvnet_core", "fmvnet_ros", "config"):
         shutil.copytree(REPO / folder, other / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    scan_io = other / "fmvnet_ros" / "scan_io.py"
+    scan_io = other / "fmvnet_core" / "runtime" / "scan_io.py"
     text = scan_io.read_text()
     assert "rgb[i] = packed_colors[label]" in text
     scan_io.write_text(text.replace("rgb[i] = packed_colors[label]", "rgb[i] = packed_colors[label] + 1"))
@@ -123,4 +123,4 @@ def test_compare_node_times_the_node_stages_of_two_checkouts_and_checks_their_cl
     assert changed.returncode == 0, changed.stderr
     assert "labelled clouds: DIFFER" in changed.stdout
     missing = _compare_node(kitti_sequence, model, tmp_path / "nothing")
-    assert missing.returncode == 1 and "no fmvnet_ros/__init__.py" in missing.stderr
+    assert missing.returncode == 1 and "/__init__.py (expected a checkout of this repository)" in missing.stderr

@@ -10,9 +10,9 @@ import pytest
 
 from fmvnet_core.data.bags import bag_topics, read_clouds
 from fmvnet_core.inference.engine import read_metadata
+from fmvnet_core.runtime.parameters import SHIPPED_MODEL
+from fmvnet_core.runtime.topics import OUTPUT_TOPIC
 from fmvnet_core.support.images import PANEL_TOP, panel_left
-from fmvnet_ros.parameters import SHIPPED_MODEL
-from fmvnet_ros.topics import OUTPUT_TOPIC
 
 from bag_helpers import random_model
 from helpers import png_size
@@ -56,7 +56,7 @@ def test_demo_runs_end_to_end(tmp_path_factory, kitti_sequence, tmp_path, which)
 
 
 def test_demo_without_the_shipped_model_says_so(tmp_path, monkeypatch, capsys):
-    from fmvnet_ros import offline
+    from fmvnet_core.runtime import offline
     from fmvnet_ros.cli import main as fmvnet
 
     # An install whose shipped model is missing: point the default at a file nobody has.

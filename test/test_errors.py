@@ -7,11 +7,11 @@ import pytest
 from fmvnet_core.data.bags import BagError
 from fmvnet_core.errors import ConfigError, DataError, FmvnetError, check_odd_window, odd_window_problem
 from fmvnet_core.inference.metadata import ModelError
+from fmvnet_core.runtime.labeller import StartupError
+from fmvnet_core.runtime.parameters import ParameterValueError
+from fmvnet_core.runtime.scan_input import ScanRejected
 from fmvnet_core.scan.pointcloud import CloudError
-from fmvnet_ros.labeller import StartupError
 from fmvnet_ros.live import NodeProcessError
-from fmvnet_ros.parameters import ParameterValueError
-from fmvnet_ros.scan_input import ScanRejected
 
 
 @pytest.mark.parametrize("error, stdlib", [

@@ -26,14 +26,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fmvnet_core.runtime import parameters
+from fmvnet_core.runtime.labeller import ScanLabeller
+from fmvnet_core.runtime.offline import node_parameters
+from fmvnet_core.runtime.scan_input import ScanRejected
+from fmvnet_core.runtime.scan_io import labelled_layout
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.cdr import CdrError
-from fmvnet_ros import parameters
-from fmvnet_ros.labeller import ScanLabeller
 from fmvnet_ros.messages import parse_cloud
-from fmvnet_ros.offline import node_parameters
-from fmvnet_ros.scan_input import ScanRejected
-from fmvnet_ros.scan_io import labelled_layout
 
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / parameters.SHIPPED_MODEL  # the node's default
 FLT_MAX = float(np.finfo(np.float32).max)

@@ -1,4 +1,4 @@
-"""The node's counters and health verdict (fmvnet_ros.health): every scan sent ends in one of
+"""The node's counters and health verdict (fmvnet_core.runtime.health): every scan sent ends in one of
 received (then processed, dropped, rejected or idle) or lost in transit, which is the larger of
 what DDS reported and what the header-stamp gaps show; a step of the stamps no sensor makes
 (back, far ahead, ahead of the node's clock) is a stamp jump, never lost scans. A property test
@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fmvnet_ros import health
+from fmvnet_core.runtime import health
 
 PERIOD_S = 0.1
 PERIOD_NS = 100_000_000

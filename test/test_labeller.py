@@ -15,8 +15,8 @@ import pytest
 from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
 from fmvnet_core.projection.pipeline import Pipeline
-from fmvnet_ros.labeller import ScanLabeller, StartupError
-from fmvnet_ros.offline import node_parameters
+from fmvnet_core.runtime.labeller import ScanLabeller, StartupError
+from fmvnet_core.runtime.offline import node_parameters
 
 from bag_helpers import random_model
 from helpers import cloud_buffer
@@ -31,9 +31,9 @@ from fmvnet_core.data.bags import scan_cloud
 from fmvnet_core.data.bag_scans import kitti_scans
 from fmvnet_core.config import dataset_config
 from fmvnet_core.datasets.semantickitti import SemanticKittiSequence
-from fmvnet_ros import scan_input, scan_io
-from fmvnet_ros.offline import node_parameters
-from fmvnet_ros.labeller import ScanLabeller
+from fmvnet_core.runtime import scan_input, scan_io
+from fmvnet_core.runtime.offline import node_parameters
+from fmvnet_core.runtime.labeller import ScanLabeller
 
 model, sequence_dir = sys.argv[1:]
 kernels = {
@@ -102,8 +102,8 @@ def _kitti_scan(sequence):
 
 def test_a_32_ring_cloud_into_a_64_row_model_is_refused_on_its_first_scan(kitti_sequence, nuscenes_scan,
                                                                           tmp_path_factory):
+    from fmvnet_core.runtime.scan_input import ScanRejected
     from fmvnet_core.scan.readers import read_nuscenes_scan
-    from fmvnet_ros.scan_input import ScanRejected
 
     # No sensor parameters at all: the 32 rings come from the data.
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
@@ -138,7 +138,7 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
     import onnx
     from onnx import numpy_helper
 
-    from fmvnet_ros.scan_input import ScanRejected
+    from fmvnet_core.runtime.scan_input import ScanRejected
 
     points, ring = _kitti_scan(kitti_sequence)
     model = export_random_model(tmp_path / "m.onnx", "semantickitti", 64, 256, [points], [ring])
@@ -159,7 +159,7 @@ def test_a_model_giving_non_finite_outputs_is_never_published_as_labels(kitti_se
 
 
 def test_retune_takes_the_live_input_parameters_from_the_next_scan(kitti_sequence, tmp_path_factory, caplog):
-    from fmvnet_ros.scan_input import ScanRejected
+    from fmvnet_core.runtime.scan_input import ScanRejected
 
     labeller = _kitti_labeller(random_model(tmp_path_factory, kitti_sequence))
     points, ring = _kitti_scan(kitti_sequence)

@@ -42,8 +42,8 @@ def test_no_two_subpackages_of_fmvnet_core_import_each_other():
 
 def test_the_graph_sees_the_commands_and_their_libraries():
     graph = import_graph()
-    assert is_command("fmvnet_ros.commands.replay") and not is_command("fmvnet_ros.offline")
-    assert {"fmvnet_ros.offline", "fmvnet_ros.live"} <= graph["fmvnet_ros.commands.replay"]
+    assert is_command("fmvnet_ros.commands.replay") and not is_command("fmvnet_core.runtime.offline")
+    assert {"fmvnet_core.runtime.offline", "fmvnet_ros.live"} <= graph["fmvnet_ros.commands.replay"]
     assert "fmvnet_ros.benchmarks.offline_stages" in graph["fmvnet_ros.commands.bench"]  # the command is glue over it
     assert "fmvnet_core.data.bag_scans" in graph["fmvnet_ros.commands.demo"]  # function-level and top-level imports alike
 

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.runtime import topics
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import ring_indices
-from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from bag_helpers import random_model

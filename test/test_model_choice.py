@@ -1,5 +1,5 @@
 """``model_path: auto``: the shipped family timed through the whole per-scan path, the most
-accurate model that leaves 15 % of the period free kept (fmvnet_ros/model_choice.py)."""
+accurate model that leaves 15 % of the period free kept (fmvnet_core/runtime/model_choice.py)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 
 from fmvnet_core import config
 from fmvnet_core.errors import ConfigError
-from fmvnet_ros.model_choice import Candidate, choose, open_labeller
-from fmvnet_ros.parameters import AUTO_MODEL, SHIPPED_MODEL, NodeSettings
+from fmvnet_core.runtime.model_choice import Candidate, choose, open_labeller
+from fmvnet_core.runtime.parameters import AUTO_MODEL, SHIPPED_MODEL, NodeSettings
 
 from ros_helpers import REPO, NodeProcess, Peer, kitti_cloud
 
@@ -103,9 +103,9 @@ def test_the_node_by_default_chooses_from_the_family_and_reports_it(tmp_path, ki
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import PointCloud2
 
+    from fmvnet_core.runtime import topics
     from fmvnet_core.scan.readers import read_kitti_scan
     from fmvnet_core.scan.rings import ring_indices
-    from fmvnet_ros import topics
     from fmvnet_ros.messages import array_message
 
     labels_topic = topics.qualified(topics.LABELS)

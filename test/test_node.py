@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.runtime import topics
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan, read_nuscenes_scan
 from fmvnet_core.scan.ring_order import top_first_rows
 from fmvnet_core.scan.rings import ring_indices
-from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from helpers import structured_cloud

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 import yaml
 
+from fmvnet_core.runtime import topics
+from fmvnet_core.runtime.parameters import LIVE_PARAMETERS, PARAMETERS
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan
-from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.parameters import LIVE_PARAMETERS, PARAMETERS
 
 from ros_helpers import NODE_NAME, PARAM_FILE, REPO, kitti_cloud
 

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from fmvnet_ros.pacing import PacedSender, as_recorded, at_rate
+from fmvnet_core.runtime.pacing import PacedSender, as_recorded, at_rate
 
 
 def test_schedules_give_the_offsets_of_a_sensor_and_of_a_recording():

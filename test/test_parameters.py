@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from fmvnet_ros.offline import node_parameters
-from fmvnet_ros.parameters import PARAMETERS, NodeSettings, ParameterValueError
+from fmvnet_core.runtime.offline import node_parameters
+from fmvnet_core.runtime.parameters import PARAMETERS, NodeSettings, ParameterValueError
 
 
 def _settings(**values):
@@ -64,11 +64,11 @@ def test_unknown_names_are_warned_with_the_nearest_parameter_unless_strict():
 
 
 def test_the_shipped_parameter_file_is_the_one_written_from_the_table():
-    from fmvnet_ros.parameter_file import parameter_file_text
+    from fmvnet_core.runtime.parameter_file import parameter_file_text
 
     shipped = Path(__file__).resolve().parent.parent / "config" / "fmvnet_node.yaml"
     assert shipped.read_text() == parameter_file_text(), (
-        "config/fmvnet_node.yaml differs from fmvnet_ros/parameters.py: python -m fmvnet_ros.parameter_file > "
+        "config/fmvnet_node.yaml differs from fmvnet_core/runtime/parameters.py: python -m fmvnet_core.runtime.parameter_file > "
         "config/fmvnet_node.yaml")
 
 
@@ -96,7 +96,7 @@ def test_a_garbage_parameter_file_is_one_error_naming_it(tmp_path, text):
 
 
 def test_every_parameter_is_live_or_says_why_it_is_read_only():
-    from fmvnet_ros.parameters import LIVE_PARAMETERS, READ_ONLY_BECAUSE, SPECS, descriptor_text
+    from fmvnet_core.runtime.parameters import LIVE_PARAMETERS, READ_ONLY_BECAUSE, SPECS, descriptor_text
 
     names = {spec.name for spec in PARAMETERS}
     assert set(LIVE_PARAMETERS) <= names and set(READ_ONLY_BECAUSE) == names - set(LIVE_PARAMETERS)
@@ -113,7 +113,7 @@ def test_every_parameter_is_live_or_says_why_it_is_read_only():
 
 
 def test_filtered_class_names_become_the_models_ids_or_are_refused_by_name():
-    from fmvnet_ros.parameters import class_ids
+    from fmvnet_core.runtime.parameters import class_ids
 
     names = ("unlabeled", "car", "bicycle")
     assert class_ids(("car", "", "unlabeled"), names).tolist() == [1, 0]

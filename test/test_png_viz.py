@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from fmvnet_core.config import dataset_config
+from fmvnet_core.runtime.parameters import SHIPPED_MODEL
 from fmvnet_core.scan.readers import read_kitti_labels
 from fmvnet_core.support.images import (
     CORRECT_COLOR,
@@ -22,7 +23,6 @@ from fmvnet_core.support.images import (
     present_classes,
 )
 from fmvnet_ros.cli import main
-from fmvnet_ros.parameters import SHIPPED_MODEL
 
 from ros_helpers import REPO
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from fmvnet_core.data.bags import cloud_from_message
+from fmvnet_core.runtime import topics
 from fmvnet_core.scan.ring_order import top_first_rows
-from fmvnet_ros import topics
 from fmvnet_ros.messages import array_message
 
 from bag_helpers import TEST_WIDTH

@@ -14,12 +14,12 @@ from fmvnet_core.datasets.simulated import SimulatedSequence
 from fmvnet_core.evaluation.metrics import ConfusionMatrix
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.projection.pipeline import Pipeline
+from fmvnet_core.runtime import health
+from fmvnet_core.runtime.topics import OUTPUT_TOPIC
 from fmvnet_core.scan.pointcloud import pack_rgb
 from fmvnet_core.scan.rings import ring_indices
 from fmvnet_core.training.evaluate import evaluate_sequences
-from fmvnet_ros import health
 from fmvnet_ros.cli import main as fmvnet
-from fmvnet_ros.topics import OUTPUT_TOPIC
 
 from bag_helpers import random_model
 from ros_helpers import domain_id, wait_until
@@ -113,10 +113,10 @@ def test_a_looped_bag_replayed_live_counts_a_stamp_jump_per_restart_and_no_losse
     that go on: every scan received, none lost by stamp gaps, one jump per restart and two per
     stray stamp (away and back)."""
     from fmvnet_core.data import bags
+    from fmvnet_core.runtime.pacing import PacedSender
     from fmvnet_core.scan.cdr import header_stamp_ns
     from fmvnet_ros.live import live_node, record_diagnostics, wait_for_totals
     from fmvnet_ros.messages import array_message
-    from fmvnet_ros.pacing import PacedSender
 
     clouds = list(read_clouds(scan_bag))
     raw = [m for m in bags.read_raw_messages(scan_bag) if m.msgtype == bags.CLOUD_TYPE]

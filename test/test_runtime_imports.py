@@ -2,7 +2,8 @@
 nor the plotting, imaging and progress-bar libraries of the commands. Checked in a fresh
 interpreter, by looking at ``sys.modules``: the one test of the torch ban, on every module of
 ``fmvnet_ros`` but the commands and benchmarks (the node's entry points, the lifecycle node,
-the offline and live replay), with everything they import."""
+the live replay) and on every module of ``fmvnet_core.runtime`` (the labeller, the offline
+replay, ...), with everything they import."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ import sys
 from fmvnet_core.tools.imports import module_files
 
 HEAVY = ("torch", "matplotlib", "PIL", "tqdm")
-#: fmvnet_ros's modules outside its commands, benchmarks and launch files, and the core the node runs.
-RUNTIME_MODULES = tuple(name for name in module_files() if name.startswith("fmvnet_ros.")
-                        and name.split(".")[1] not in ("commands", "benchmarks", "launch")) + (
+#: fmvnet_ros's modules outside its commands, benchmarks and launch files, the per-scan runtime
+#: (fmvnet_core.runtime) and the core the node runs.
+RUNTIME_MODULES = tuple(name for name in module_files() if (name.startswith("fmvnet_ros.")
+                        and name.split(".")[1] not in ("commands", "benchmarks", "launch"))
+                        or name.startswith("fmvnet_core.runtime")) + (
     "fmvnet_core.projection.pipeline", "fmvnet_core.inference.engine")
 
 
@@ -30,7 +33,7 @@ def _loaded_after_importing(modules: tuple[str, ...]) -> list[str]:
 
 
 def test_importing_the_node_loads_no_torch_and_no_command_libraries():
-    assert {"fmvnet_ros.node", "fmvnet_ros.lifecycle_node", "fmvnet_ros.labeller"} <= set(RUNTIME_MODULES)
+    assert {"fmvnet_ros.node", "fmvnet_ros.lifecycle_node", "fmvnet_core.runtime.labeller"} <= set(RUNTIME_MODULES)
     assert _loaded_after_importing(RUNTIME_MODULES) == []
 
 

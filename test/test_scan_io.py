@@ -1,4 +1,4 @@
-"""The node's numpy side (fmvnet_ros.scan_io) on real scans, without ROS."""
+"""The node's numpy side (fmvnet_core.runtime.scan_io) on real scans, without ROS."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from fmvnet_core.runtime.scan_input import InputSettings, ScanRejected, read_scan
+from fmvnet_core.runtime.scan_io import filtered_mask, labelled_layout, write_filtered, write_labelled
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.readers import read_kitti_scan
 from fmvnet_core.scan.rings import azimuth_deg, ring_indices
-from fmvnet_ros.scan_input import InputSettings, ScanRejected, read_scan
-from fmvnet_ros.scan_io import filtered_mask, labelled_layout, write_filtered, write_labelled
 
 from helpers import cloud_buffer, structured_cloud
 
@@ -187,11 +187,12 @@ def test_every_rejection_kind_is_listed_raised_and_documented():
     import ast
     from pathlib import Path
 
-    from fmvnet_ros.scan_input import REJECTIONS
+    from fmvnet_core.runtime.scan_input import REJECTIONS
 
     repo = Path(__file__).resolve().parent.parent
     raised = set()
-    for path in [*(repo / "fmvnet_ros").rglob("*.py"), repo / "fmvnet_core" / "scan" / "pointcloud.py"]:
+    for path in [*(repo / "fmvnet_ros").rglob("*.py"), *(repo / "fmvnet_core" / "runtime").rglob("*.py"),
+                 repo / "fmvnet_core" / "scan" / "pointcloud.py"]:
         for node in ast.walk(ast.parse(path.read_text())):
             if not isinstance(node, ast.Call):
                 continue

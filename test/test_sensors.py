@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from fmvnet_core.config import driver, sensor_profiles
+from fmvnet_core.runtime.labeller import ScanLabeller
+from fmvnet_core.runtime.offline import node_parameters
 from fmvnet_core.simulation.driver_clouds import DriverCloud, driver_cloud
 from fmvnet_core.simulation.simulator import SensorModel, simulate_sequence
 from fmvnet_ros.cli import main as fmvnet
-from fmvnet_ros.labeller import ScanLabeller
-from fmvnet_ros.offline import node_parameters
 
 NUMBERINGS = ("top_first", "bottom_first", "laser_id")
 PROFILES = sorted({profile.name: profile for profile in sensor_profiles().values()}.items())
@@ -74,7 +74,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
     from sensor_msgs.msg import PointCloud2
 
     from fmvnet_core.data.bags import cloud_from_message
-    from fmvnet_ros import topics
+    from fmvnet_core.runtime import topics
     from fmvnet_ros.messages import array_message
 
     from ros_helpers import NodeProcess, Peer, wait_until
@@ -107,7 +107,7 @@ def test_a_model_exported_for_the_vlp32c_labels_its_clouds_in_the_node(tmp_path,
 
 
 def test_a_cloud_whose_ring_field_has_another_name_is_refused_naming_it(dynamic_model):
-    from fmvnet_ros.scan_input import ScanRejected
+    from fmvnet_core.runtime.scan_input import ScanRejected
 
     profile = sensor_profiles()["vlp32c"]
     scan = simulate_sequence(1, seed=13, sensor=SensorModel.from_profile(profile))[0]

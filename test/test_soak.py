@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from fmvnet_ros import health
+from fmvnet_core.runtime import health
 from fmvnet_ros.benchmarks.soak import SoakResult, minute_medians, report, rss_slope
 
 from ros_helpers import domain_id

@@ -46,7 +46,7 @@ OTHER_NUMBA_CACHE = Path(tempfile.gettempdir()) / "fmvnet-other-checkout-numba-c
 
 
 def _other_name(name: str) -> str | None:
-    """``fmvnet_ros.scan_io`` -> ``fmvnet_ros_other.scan_io``; None for other modules."""
+    """``fmvnet_core.runtime.scan_io`` -> ``fmvnet_core_other.runtime.scan_io``; None for other modules."""
     top, dot, rest = name.partition(".")
     return f"{top}{OTHER_SUFFIX}{dot}{rest}" if top in PACKAGES else None
 
@@ -88,8 +88,8 @@ class _OtherFinder(importlib.abc.MetaPathFinder):
 
 
 def import_other(checkout: Path, modules: Sequence[str]) -> dict[str, ModuleType]:
-    """``modules`` of another checkout of this repository (``fmvnet_ros.labeller``, ...), imported
-    as ``fmvnet_ros_other.labeller`` and so on, with that checkout's ``fmvnet_core`` and
+    """``modules`` of another checkout of this repository (``fmvnet_core.runtime.labeller``, ...), imported
+    as ``fmvnet_core_other.runtime.labeller`` and so on, with that checkout's ``fmvnet_core`` and
     ``fmvnet_ros`` behind them; keyed by the names asked for.
 
     Under their own names because numba names each compiled kernel after its module: two

@@ -5,9 +5,9 @@
 
 What ``fmvnet_node`` does to a scan besides inference, stage by stage as it reports them
 (``~/debug/processing_time/<stage>_ms``): ``convert`` (parsing the serialized message and
-:func:`~fmvnet_ros.scan_input.read_scan`), ``project``, ``knni``, ``nla``, ``publish``, and
+:func:`~fmvnet_core.runtime.scan_input.read_scan`), ``project``, ``knni``, ``nla``, ``publish``, and
 ``overhead``: the whole scan minus inference. ``publish`` here is
-:func:`~fmvnet_ros.scan_io.write_labelled`, the message and rclpy's serialization of it (what
+:func:`~fmvnet_core.runtime.scan_io.write_labelled`, the message and rclpy's serialization of it (what
 happens in the process before DDS delivers it; ``node_stages`` times the real one).
 
 Two versions timed minutes apart compare the minutes (the development VMs change speed by up to
@@ -92,12 +92,12 @@ class NodePath:
 
     def __init__(self, modules: dict[str, ModuleType], model: Path,
                  shared: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]) -> None:
-        offline, self._messages = modules["fmvnet_ros.offline"], modules["fmvnet_ros.messages"]
+        offline, self._messages = modules["fmvnet_core.runtime.offline"], modules["fmvnet_ros.messages"]
         from rclpy.serialization import serialize_message  # rclpy's own: the same in both versions
 
         self._serialize = serialize_message
         settings = offline.node_parameters(None, {"model_path": str(model)})
-        self.labeller = modules["fmvnet_ros.labeller"].ScanLabeller(settings, logging.getLogger("compare_node"))
+        self.labeller = modules["fmvnet_core.runtime.labeller"].ScanLabeller(settings, logging.getLogger("compare_node"))
         self.labeller.warm_up()
         self.replay = _Replay(self.labeller.engine, shared)
         self.labeller.engine = self.replay
@@ -141,7 +141,7 @@ def compare(model: Path, sequence_dir: Path, other: Path, scans: str = "0-5", re
             clock: str = "wall", with_ring: bool = True) -> dict[str, Any]:
     """Medians per stage (ms) of this checkout and ``other``, interleaved, and whether the two
     published the same bytes for every scan."""
-    modules = ("fmvnet_ros.offline", "fmvnet_ros.labeller", "fmvnet_ros.messages", "fmvnet_ros.scan_io")
+    modules = ("fmvnet_core.runtime.offline", "fmvnet_core.runtime.labeller", "fmvnet_ros.messages", "fmvnet_core.runtime.scan_io")
     theirs = import_other(other, modules)
     mine = {name: importlib.import_module(name) for name in modules}
     raws = _serialized_clouds(sequence_dir, scans, with_ring)

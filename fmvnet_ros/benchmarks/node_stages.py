@@ -34,12 +34,12 @@ from fmvnet_core.benchmarks.options import positive
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
+from fmvnet_core.runtime.pacing import PacedSender, at_rate
+from fmvnet_core.runtime.parameters import AUTO_MODEL
+from fmvnet_core.runtime.topics import qualified, stage_time
 from fmvnet_core.support.timing import SCAN_STAGES, cpu_description
 from fmvnet_ros.live import STAGE_WAIT_S, Recorder, live_node, record_diagnostics, wait_for_totals
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.pacing import PacedSender, at_rate
-from fmvnet_ros.parameters import AUTO_MODEL
-from fmvnet_ros.topics import qualified, stage_time
 
 #: Seconds to wait for each labelled cloud.
 RESULT_TIMEOUT_S = 120.0

@@ -42,13 +42,13 @@ from fmvnet_core.data.bags import (
 from fmvnet_core.errors import DataError
 from fmvnet_core.inference.metadata import ModelError
 from fmvnet_core.projection.pipeline import PipelineConfig
+
+# The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
+from fmvnet_core.runtime.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
+from fmvnet_core.runtime.scan_input import ScanRejected, valid_returns
 from fmvnet_core.support.allocator import retain_freed_memory
 from fmvnet_core.support.plots import latency_histogram, stage_breakdown
 from fmvnet_core.support.timing import cpu_description, stats
-
-# The node's own per-scan path (numpy + onnxruntime; these modules import no rclpy).
-from fmvnet_ros.offline import OfflineLabeller, input_topic, node_parameters, parse_overrides, resolve_model
-from fmvnet_ros.scan_input import ScanRejected, valid_returns
 
 
 @dataclass(frozen=True)

@@ -38,13 +38,13 @@ import numpy as np
 from fmvnet_core.config import dataset_config
 from fmvnet_core.data.bag_scans import kitti_clouds
 from fmvnet_core.errors import FmvnetError
+from fmvnet_core.runtime import health
+from fmvnet_core.runtime.offline import resolve_model
+from fmvnet_core.runtime.pacing import PacedSender, at_rate
+from fmvnet_core.runtime.topics import INPUT_TOPIC
 from fmvnet_core.support.timing import cpu_description
-from fmvnet_ros import health
 from fmvnet_ros.live import NodeProcessError, Recorder, live_node, record_diagnostics
 from fmvnet_ros.messages import array_message
-from fmvnet_ros.offline import resolve_model
-from fmvnet_ros.pacing import PacedSender, at_rate
-from fmvnet_ros.topics import INPUT_TOPIC
 
 #: Seconds between two samples of the node's resident memory (a tenth of shorter runs, so that
 #: they too have samples to fit after warm-up).

@@ -35,14 +35,14 @@ from fmvnet_core.evaluation.scoring import evaluate_bags
 from fmvnet_core.inference.engine import read_metadata
 from fmvnet_core.projection.pipeline import PipelineConfig
 from fmvnet_core.projection.views import range_images
+from fmvnet_core.runtime.offline import parse_overrides, print_summary, resolve_model
+from fmvnet_core.runtime.parameters import SHIPPED_MODEL
+from fmvnet_core.runtime.topics import OUTPUT_TOPIC
 from fmvnet_core.simulation.simulator import simulate_sequence
 from fmvnet_core.support.images import comparison_panel, label_colors, range_colors, write_png
 from fmvnet_core.support.outputs import make_folder, write_text
 from fmvnet_core.support.progress import Progress
 from fmvnet_ros.live import LiveReplay, replay_live
-from fmvnet_ros.offline import parse_overrides, print_summary, resolve_model
-from fmvnet_ros.parameters import SHIPPED_MODEL
-from fmvnet_ros.topics import OUTPUT_TOPIC
 
 #: Rows are repeated so that a 64-row range image is comfortable to look at.
 ROW_SCALE = 4

@@ -1,9 +1,9 @@
 """``fmvnet replay``: run a bag's clouds through the segmentation, offline or live through the node.
 
-Offline (default, :mod:`fmvnet_ros.offline`): every cloud of the bag goes through the node's
-own per-scan path (:func:`fmvnet_ros.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline`
+Offline (default, :mod:`fmvnet_core.runtime.offline`): every cloud of the bag goes through the node's
+own per-scan path (:func:`fmvnet_core.runtime.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline`
 and :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
-:func:`fmvnet_ros.scan_io.write_labelled`) without any ROS graph.
+:func:`fmvnet_core.runtime.scan_io.write_labelled`) without any ROS graph.
 
 ``--live`` (:mod:`fmvnet_ros.live`): starts ``fmvnet_node`` as its own process (the installed executable beside
 ``sys.executable``, ``config/fmvnet_node.yaml`` plus reliable QoS overrides), publishes the
@@ -27,9 +27,9 @@ import argparse
 from pathlib import Path
 
 from fmvnet_core.data import bags
+from fmvnet_core.runtime.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
+from fmvnet_core.runtime.parameters import SHIPPED_MODEL
 from fmvnet_ros.live import LiveReplay, replay_live
-from fmvnet_ros.offline import NODE_PARAMS_FILE, node_parameters, parse_overrides, print_summary, replay_offline, resolve_model
-from fmvnet_ros.parameters import SHIPPED_MODEL
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

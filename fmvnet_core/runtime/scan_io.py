@@ -3,8 +3,8 @@
 ``write_labelled`` writes the output cloud in its ``LabelledLayout``: the input bytes of every
 point unchanged, followed by ``rgb``, ``confidence`` and ``label``, as one ``CloudBuffer`` whose
 buffer goes into the message (rclpy's or a bag's) as it is; ``write_filtered`` keeps the points
-``~/output/filtered`` publishes. The input side (:func:`~fmvnet_ros.scan_input.read_scan`) is
-:mod:`fmvnet_ros.scan_input`.
+``~/output/filtered`` publishes. The input side (:func:`~fmvnet_core.runtime.scan_input.read_scan`) is
+:mod:`fmvnet_core.runtime.scan_input`.
 
 Nothing here imports ROS: the functions take the message's layout fields as plain values.
 """
@@ -17,9 +17,9 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
+from fmvnet_core.runtime.scan_input import InputScan, ScanRejected
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.support.compiled import kernel
-from fmvnet_ros.scan_input import InputScan, ScanRejected
 
 OUTPUT_FIELDS = ("rgb", "confidence", "label")
 

@@ -8,7 +8,7 @@ the node hears, not these names.
 
 from __future__ import annotations
 
-from fmvnet_ros.parameters import NODE_NAME
+from fmvnet_core.runtime.parameters import NODE_NAME
 
 #: The input clouds (``sensor_msgs/PointCloud2``).
 INPUT = "~/input/points"

@@ -24,13 +24,13 @@ from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.inference.metadata import ModelError, ModelMetadata
 from fmvnet_core.inference.providers import ProviderUnavailable
 from fmvnet_core.projection.pipeline import Pipeline, PipelineConfig, Prepared
+from fmvnet_core.runtime.parameters import ModelSettings, NodeSettings, SensorSettings
+from fmvnet_core.runtime.scan_input import InputScan, ScanRejected, read_scan
+from fmvnet_core.runtime.scan_io import write_labelled
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan import skew as skewing
 from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
 from fmvnet_core.support.timing import labeller_timings
-from fmvnet_ros.parameters import ModelSettings, NodeSettings, SensorSettings
-from fmvnet_ros.scan_input import InputScan, ScanRejected, read_scan
-from fmvnet_ros.scan_io import write_labelled
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
 WARM_UP_RANGE_M = 10.0

@@ -3,10 +3,10 @@
 ``fmvnet bench``).
 
 Every cloud of the bag goes through the node's own per-scan path
-(:func:`fmvnet_ros.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
+(:func:`fmvnet_core.runtime.scan_input.read_scan`, :class:`fmvnet_core.projection.pipeline.Pipeline` and
 :class:`fmvnet_core.inference.engine.InferenceEngine` configured from the model metadata,
-:func:`fmvnet_ros.scan_io.write_labelled`) and is recorded on the node's
-:data:`~fmvnet_ros.topics.OUTPUT_TOPIC`. Imports neither rclpy nor torch.
+:func:`fmvnet_core.runtime.scan_io.write_labelled`) and is recorded on the node's
+:data:`~fmvnet_core.runtime.topics.OUTPUT_TOPIC`. Imports neither rclpy nor torch.
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ from fmvnet_core.config import config_dir
 from fmvnet_core.data import bags
 from fmvnet_core.errors import DataError
 from fmvnet_core.inference.metadata import ModelError
+from fmvnet_core.runtime.labeller import ScanLabeller, StartupError, resolve_model_path
+from fmvnet_core.runtime.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
+from fmvnet_core.runtime.scan_input import ScanRejected
+from fmvnet_core.runtime.topics import OUTPUT_TOPIC
 from fmvnet_core.support.progress import Progress
 from fmvnet_core.support.timing import scan_timings, stats
-from fmvnet_ros.labeller import ScanLabeller, StartupError, resolve_model_path
-from fmvnet_ros.parameters import NODE_NAME, SHIPPED_MODEL, NodeSettings
-from fmvnet_ros.scan_input import ScanRejected
-from fmvnet_ros.topics import OUTPUT_TOPIC
 
 NODE_PARAMS_FILE = "fmvnet_node.yaml"
 _LOG = logging.getLogger("fmvnet")

@@ -2,7 +2,7 @@
 
 The node declares them from this table (with ``ParameterDescriptor`` ranges) and validates the
 values with the settings loader (:mod:`fmvnet_core.settings`); ``config/fmvnet_node.yaml`` is
-written from it (:mod:`fmvnet_ros.parameter_file`; a test keeps the file as written). The
+written from it (:mod:`fmvnet_core.runtime.parameter_file`; a test keeps the file as written). The
 :data:`LIVE_PARAMETERS` may change while the node runs, each new value checked by the same
 :meth:`NodeSettings.from_values` as at start-up; the others are read-only, for the reason in
 :data:`READ_ONLY_BECAUSE`.
@@ -22,13 +22,13 @@ import numpy as np
 from fmvnet_core.config import model_family, sensor_profiles
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
+from fmvnet_core.runtime.scan_input import MISSING_RING_POLICIES, InputSettings
 from fmvnet_core.scan.ring_order import RING_ORDERS
 from fmvnet_core.settings import require_choice, require_range, typed
-from fmvnet_ros.scan_input import MISSING_RING_POLICIES, InputSettings
 
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
-#: ``model_path`` naming the shipped CPU family (config/models.yaml, fmvnet_ros.model_choice).
+#: ``model_path`` naming the shipped CPU family (config/models.yaml, fmvnet_core.runtime.model_choice).
 AUTO_MODEL = "auto"
 #: The offline commands' default model, which keep no rate: the family's most accurate. The
 #: 64x2048 Fast FMVNet (models/fast_fmvnet_semantickitti.onnx) is for robots with a GPU provider.

@@ -4,7 +4,7 @@ The file is the table's defaults, each under its description, range or choices a
 is live, so that it cannot drift from what the node declares; the sensor names come from
 ``config/sensors.yaml``. After changing the table, write it anew::
 
-    python -m fmvnet_ros.parameter_file > config/fmvnet_node.yaml
+    python -m fmvnet_core.runtime.parameter_file > config/fmvnet_node.yaml
 
 (a test checks that the committed file is what this writes).
 """
@@ -15,7 +15,7 @@ import json
 import sys
 import textwrap
 
-from fmvnet_ros.parameters import NODE_NAME, PARAMETERS, ParameterSpec, described, is_live, takes_effect
+from fmvnet_core.runtime.parameters import NODE_NAME, PARAMETERS, ParameterSpec, described, is_live, takes_effect
 
 HEADER = f"""\
 # Parameters of {NODE_NAME} (fmvnet_ros/node.py) and fmvnet_lifecycle_node, every one with its default.
@@ -25,7 +25,7 @@ HEADER = f"""\
 # with a message naming it. The ones marked "Live" can also be set while the node runs
 # (ros2 param set /{NODE_NAME} NAME VALUE): checked the same way, refused with the reason if
 # invalid, taken from the next scan. All others are read-only; `ros2 param describe` says why.
-# Written from fmvnet_ros/parameters.py by `python -m fmvnet_ros.parameter_file`: change the
+# Written from fmvnet_core/runtime/parameters.py by `python -m fmvnet_core.runtime.parameter_file`: change the
 # table there and write this file anew rather than editing it.
 """
 WIDTH = 100  # of a comment line, its indent included

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from functools import partial
 
 from fmvnet_core.config import model_family
+from fmvnet_core.runtime.labeller import Log, ScanLabeller
+from fmvnet_core.runtime.parameters import AUTO_MODEL, NodeSettings
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.support.timing import interleaved_ms
-from fmvnet_ros.labeller import Log, ScanLabeller
-from fmvnet_ros.parameters import AUTO_MODEL, NodeSettings
 
 #: The per-scan work timed for each candidate: the labeller and one cloud in, anything out.
 ScanWork = Callable[[ScanLabeller, pc.CloudBuffer], object]
