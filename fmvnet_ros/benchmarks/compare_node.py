@@ -92,12 +92,12 @@ class NodePath:
 
     def __init__(self, modules: dict[str, ModuleType], model: Path,
                  shared: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]) -> None:
-        offline, self._messages = modules["fmvnet_core.runtime.offline"], modules["fmvnet_ros.messages"]
+        offline, self._messages = modules["offline"], modules["messages"]
         from rclpy.serialization import serialize_message  # rclpy's own: the same in both versions
 
         self._serialize = serialize_message
         settings = offline.node_parameters(None, {"model_path": str(model)})
-        self.labeller = modules["fmvnet_core.runtime.labeller"].ScanLabeller(settings, logging.getLogger("compare_node"))
+        self.labeller = modules["labeller"].ScanLabeller(settings, logging.getLogger("compare_node"))
         self.labeller.warm_up()
         self.replay = _Replay(self.labeller.engine, shared)
         self.labeller.engine = self.replay
@@ -137,13 +137,24 @@ def _serialized_clouds(sequence_dir: Path, scans: str, with_ring: bool) -> list[
     return [serialize_message(array_message(cloud, 1_000_000_000 + i, "velodyne")) for i, cloud in enumerate(clouds)]
 
 
+#: Where a checkout keeps the node's per-scan modules, by role: since issue 25's runtime move
+#: (fmvnet_core/runtime), and before it (fmvnet_ros).
+NODE_MODULES: tuple[dict[str, str], ...] = tuple(
+    {"offline": f"{package}.offline", "labeller": f"{package}.labeller", "messages": "fmvnet_ros.messages",
+     "scan_io": f"{package}.scan_io"}
+    for package in ("fmvnet_core.runtime", "fmvnet_ros")
+)
+
+
 def compare(model: Path, sequence_dir: Path, other: Path, scans: str = "0-5", repeats: int = 20,
             clock: str = "wall", with_ring: bool = True) -> dict[str, Any]:
     """Medians per stage (ms) of this checkout and ``other``, interleaved, and whether the two
     published the same bytes for every scan."""
-    modules = ("fmvnet_core.runtime.offline", "fmvnet_core.runtime.labeller", "fmvnet_ros.messages", "fmvnet_core.runtime.scan_io")
-    theirs = import_other(other, modules)
-    mine = {name: importlib.import_module(name) for name in modules}
+    layout = next((names for names in NODE_MODULES if (other / f"{names['labeller'].replace('.', '/')}.py").is_file()),
+                  NODE_MODULES[0])  # import_other names the checkout that has neither
+    loaded = import_other(other, list(layout.values()))
+    theirs = {role: loaded[name] for role, name in layout.items()}
+    mine = {role: importlib.import_module(name) for role, name in NODE_MODULES[0].items()}
     raws = _serialized_clouds(sequence_dir, scans, with_ring)
     items = list(enumerate(raws))
     shared: dict[int, tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
