@@ -163,6 +163,18 @@ def _device(ep_name: str, vendor: str, vendor_id: int, kind=ort.OrtHardwareDevic
     return SimpleNamespace(ep_name=ep_name, device=SimpleNamespace(type=kind, vendor=vendor, vendor_id=vendor_id))
 
 
+@pytest.mark.parametrize(("machine", "says"), [
+    ("x86_64", "not installed (pip install fmvnet-no-such-plugin)"),
+    ("aarch64", "not available on aarch64 (fmvnet-no-such-plugin is built for x86_64, AMD64 only)"),
+])
+def test_a_missing_plugin_says_whether_it_can_be_installed_on_this_machine(monkeypatch, machine, says):
+    # The OpenVINO plugin publishes x86-64 wheels only: on an ARM robot "pip install" is no remedy.
+    spec = dataclasses.replace(provider("openvino"), name="FmvnetNoSuchExecutionProvider",
+                               install="fmvnet-no-such-plugin", plugin="fmvnet_no_such_plugin")
+    monkeypatch.setattr("platform.machine", lambda: machine)
+    assert provider_problem(spec) == says
+
+
 def test_plugin_device_choice_follows_the_device_list():
     # The device lists ONNX Runtime gives with the OpenVINO plugin registered, as data: on an
     # Intel CPU the plugin adds its own CPU device; on an AMD CPU only ONNX Runtime's own is listed.

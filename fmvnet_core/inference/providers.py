@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import platform
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,8 @@ class Provider:
     them: reduced precisions before fp32 where they are faster, after it where they are not
     (OpenVINO's fp16 on a CPU is emulated and slower than fp32, so auto never picks it there).
     ``plugin`` is the Python package of a plugin execution-provider library (ONNX Runtime's
-    EP-library API: ``register_execution_provider_library`` + ``add_provider_for_devices``).
+    EP-library API: ``register_execution_provider_library`` + ``add_provider_for_devices``),
+    ``machines`` the processors (``platform.machine()``) it publishes wheels for, None for any.
     """
 
     name: str
@@ -37,6 +39,7 @@ class Provider:
     precisions: tuple[str, ...]
     install: str
     plugin: str | None = None
+    machines: tuple[str, ...] | None = None
 
     @property
     def reduced_precisions(self) -> tuple[str, ...]:
@@ -48,7 +51,7 @@ PROVIDERS: tuple[Provider, ...] = (
     Provider("TensorrtExecutionProvider", "tensorrt", ("fp16", "fp32"), "onnxruntime-gpu with TensorRT"),
     Provider("CUDAExecutionProvider", "cuda", ("fp32",), "onnxruntime-gpu"),
     Provider("OpenVINOExecutionProvider", "openvino", ("bf16", "fp32", "fp16"), "onnxruntime-ep-openvino",
-             plugin="onnxruntime_ep_openvino"),
+             plugin="onnxruntime_ep_openvino", machines=("x86_64", "AMD64")),
     Provider("CPUExecutionProvider", "cpu", ("fp32",), "onnxruntime"),
 )
 _BY_NAME = {key: p for p in PROVIDERS for key in (p.name.lower(), p.short)}
@@ -93,6 +96,10 @@ def _register_plugin(spec: Provider) -> None:
     try:
         library = importlib.import_module(str(spec.plugin)).get_library_path()
     except ImportError as err:
+        machine = platform.machine()
+        if spec.machines is not None and machine not in spec.machines:  # an ARM robot: no wheel to install
+            raise ProviderUnavailable(f"not available on {machine} ({spec.install} is built for "
+                                      f"{', '.join(spec.machines)} only)") from err
         raise ProviderUnavailable(f"not installed (pip install {spec.install})") from err
     try:
         ort.register_execution_provider_library(spec.name, library)
