@@ -1,8 +1,8 @@
 """``model_path: auto``: the most accurate model of the shipped family that keeps the sensor's rate.
 
-The family is ``config/models.yaml`` (:func:`fmvnet_core.config.model_family`, most accurate first). Each candidate is opened and warmed
-up as the node's model would be, then every candidate labels the same sensor-sized synthetic
-scan in turn (:func:`fmvnet_core.support.timing.interleaved_ms`: this kind of machine drifts from
+The family is ``config/models.yaml`` (:func:`fmvnet_core.config.model_family`, most accurate
+first). Each candidate is opened and warmed up as the node's model would be, then every
+candidate labels the same sensor-sized synthetic scan in turn (:func:`fmvnet_core.support.timing.interleaved_ms`: this kind of machine drifts from
 minute to minute), through the whole per-scan path the caller gives (the node's includes building
 the output message). The first whose median scan time leaves ``free_share`` of the period free is
 kept; where none does, the fastest, and the choice says so. Nothing here imports rclpy or torch.
