@@ -72,6 +72,7 @@ SLOW = (
     "test/test_models.py::test_every_variant_gives_logits_at_input_resolution",  # 15 for fast_fmvnet, its last quick case
     "test/test_pseudolabels.py::test_unlabelled_scans_get_the_teachers_labels_and_the_rest_is_linked",  # 15
     "test/test_input_limits.py::test_an_intensity_of_flt_max_is_seen_as_the_brightest_trained_one",  # 11
+    "test/test_model_choice.py::test_the_node_by_default_chooses_from_the_family_and_reports_it",  # 18: the node's process
 )
 
 #: Every test collected, before ``-m`` deselects any (for ``test/test_quick_tier.py``).
