@@ -268,8 +268,7 @@ class ScanLabeller:
         """
         start = time.perf_counter()
         settings = self.settings
-        cloud = self._cylinder(max(1, min(self.pipeline.config.width, settings.max_points // self.sensor.num_rings,
-                                          settings.max_ring_points)))
+        cloud = self._cylinder(self.pipeline.config.width)
         names = ("x", "y", "z", settings.intensity_field)
         twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
         try:
@@ -298,15 +297,14 @@ class ScanLabeller:
         """A sensor-sized scan (one point per ring and sensor column, as :meth:`warm_up`'s) to time
         the per-scan path on (inside :meth:`synthetic_scans`): per-point stages cost what a real
         scan of the sensor costs."""
-        settings = self.settings
-        return pc.CloudBuffer.of_array(self._cylinder(
-            max(1, min(self.sensor.width, settings.max_points // self.sensor.num_rings, settings.max_ring_points))))
+        return pc.CloudBuffer.of_array(self._cylinder(self.sensor.width))
 
     def _cylinder(self, columns: int) -> np.ndarray:
-        """``columns`` points per ring on a cylinder of :data:`WARM_UP_RANGE_M`, in the configured
-        field names, ring field included."""
+        """``columns`` points per ring (as many as the scan-size bounds allow) on a cylinder of
+        :data:`WARM_UP_RANGE_M`, in the configured field names, ring field included."""
         settings = self.settings
         rings = self.sensor.num_rings
+        columns = max(1, min(columns, settings.max_points // rings, settings.max_ring_points))
         azimuth = np.tile(np.linspace(0.0, 2.0 * np.pi, columns, endpoint=False), rings)
         elevation = np.repeat(np.radians(np.linspace(self.sensor.fov_up_deg, self.sensor.fov_down_deg, rings)), columns)
         names = ("x", "y", "z", settings.intensity_field)
