@@ -9,8 +9,8 @@ from fmvnet_core.tools.imports import import_graph, is_command, layering_violati
 def subpackage_edges(graph: dict[str, set[str]]) -> dict[tuple[str, str], list[str]]:
     """(importing sub-package, imported sub-package) -> the module imports that make the edge.
     A sub-package is a folder of fmvnet_core (its ``__init__`` included, as ``from ..datasets
-    import Scan`` reads); fmvnet_core's top-level modules (``errors``, ``config``) and fmvnet_ros
-    are no sub-package: every layer may use the former."""
+    import Scan`` reads); fmvnet_core's top-level module ``errors`` and fmvnet_ros are no
+    sub-package: every layer may use the former."""
     packages = {module.split(".")[1] for module in graph if module.startswith("fmvnet_core.") and module.count(".") > 1}
 
     def subpackage(module: str) -> str | None:

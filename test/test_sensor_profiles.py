@@ -7,8 +7,8 @@ import pytest
 
 from fmvnet_core import config
 from fmvnet_core.config import SensorProfile, driver_facts, sensor_profile, sensor_profiles
+from fmvnet_core.config.loader import load
 from fmvnet_core.errors import ConfigError
-from fmvnet_core.settings import load
 from fmvnet_core.simulation.simulator import SensorModel, hdl64e_s2_elevations_deg, simulate_sequence
 
 ISSUE_13_PROFILES = [

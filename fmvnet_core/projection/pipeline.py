@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from ..config import Normalization, SensorProfile, dataset_config, sensor_profile
+from ..config.loader import load, require, require_choice
 from ..errors import DataError, odd_window_problem
 from ..scan.ring_order import RingOrder
 from ..scan.rings import ring_indices
-from ..settings import load, require, require_choice
 from ..support.timing import POSTPROCESS_STAGE, PREPROCESS_STAGES, stage_ms
 from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from .projection import Projection, scan_unfolding, spherical_projection

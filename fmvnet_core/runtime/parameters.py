@@ -1,7 +1,7 @@
 """Every parameter of ``fmvnet_node``: name, default, meaning and allowed range, in one table.
 
 The node declares them from this table (with ``ParameterDescriptor`` ranges) and validates the
-values with the settings loader (:mod:`fmvnet_core.settings`); ``config/fmvnet_node.yaml`` is
+values with the settings loader (:mod:`fmvnet_core.config.loader`); ``config/fmvnet_node.yaml`` is
 written from it (:mod:`fmvnet_core.runtime.parameter_file`; a test keeps the file as written). The
 :data:`LIVE_PARAMETERS` may change while the node runs, each new value checked by the same
 :meth:`NodeSettings.from_values` as at start-up; the others are read-only, for the reason in
@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 
 from fmvnet_core.config import model_family, sensor_profiles
+from fmvnet_core.config.loader import require_choice, require_range, typed
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import PRECISION_CHOICES
 from fmvnet_core.runtime.scan_input import MISSING_RING_POLICIES, InputSettings
 from fmvnet_core.scan.ring_order import RING_ORDERS
-from fmvnet_core.settings import require_choice, require_range, typed
 
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
@@ -227,7 +227,7 @@ def class_ids(names: Iterable[str], class_names: Sequence[str]) -> np.ndarray:
 
 
 def check_value(spec: ParameterSpec, value: Any) -> Any:
-    """``value`` in the spec's type (:func:`fmvnet_core.settings.typed`: an int is a float where a
+    """``value`` in the spec's type (:func:`fmvnet_core.config.loader.typed`: an int is a float where a
     float is due, lists become tuples), or :class:`ParameterValueError` when its type, range or
     choice is wrong."""
     where = f"parameter {spec.name}"

@@ -9,8 +9,8 @@ from functools import cache
 import numpy as np
 
 from ..config import config_dir, dataset_config, load_yaml
+from ..config.loader import load, require
 from ..errors import ConfigError
-from ..settings import load, require
 
 #: The classes the simulated street holds, in the order of their material codes.
 MATERIALS = (

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from typing import Any
 
 from ..config import dataset_config, sensor_profile
+from ..config.loader import load
 from ..errors import ConfigError, DataError
 from ..models import ARCHITECTURES, STEMS
-from ..settings import load
 from .augment import AugmentConfig
 from .losses import LossWeights
 from .setting import parse_setting
@@ -39,7 +39,7 @@ DEVICES = ("auto", "cpu", "cuda")
 
 #: how every error about a key of a training config starts (``fmvnet train`` puts the file before it)
 CONFIG_ERROR_PREFIX = "training config:"
-#: what :func:`fmvnet_core.settings.load` puts before the ``section.key`` it names
+#: what :func:`fmvnet_core.config.loader.load` puts before the ``section.key`` it names
 LABEL = f"{CONFIG_ERROR_PREFIX} "
 
 

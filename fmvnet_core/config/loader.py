@@ -2,7 +2,7 @@
 
 Every source of settings goes through it: a training YAML (``training.train_config``), the
 node's parameters (``fmvnet_core.runtime.parameters``), the sensor and driver profiles of
-``config/`` (``config``) and a model's pipeline metadata (``projection.pipeline``). Each value is
+``config/`` (:mod:`.sensors`) and a model's pipeline metadata (``projection.pipeline``). Each value is
 checked against its field's type (:func:`typed`), then against its range or choices
 (:func:`require` and its two forms, in the dataclass's ``__post_init__`` or the caller); every
 mistake is one :class:`~fmvnet_core.errors.ConfigError` that names the setting as
@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import MISSING, fields, is_dataclass
 from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 Settings = TypeVar("Settings")
 
