@@ -52,8 +52,8 @@ def _one_line(capsys, argv: list[str]) -> str:
 
 # -- mistakes found when the config is read -------------------------------------------------
 READ_MISTAKES = [
-    ("run.amp=maybe", "run.amp must be auto, none, bf16 or fp16, got 'maybe'"),
-    ("run.device=gpu", "run.device must be auto, cpu or cuda, got 'gpu'"),
+    ("run.amp=maybe", "run.amp must be one of auto, none, bf16, fp16, got 'maybe'"),
+    ("run.device=gpu", "run.device must be one of auto, cpu, cuda, got 'gpu'"),
     ("run.log_every=0", "run.log_every must be an integer >= 1, got 0"),
     ("run.workers=-1", "run.workers must be an integer >= 0, got -1"),
     ("run.stop_after=0", "run.stop_after must be an integer >= 1 or null, got 0"),

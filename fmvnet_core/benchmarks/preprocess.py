@@ -29,22 +29,24 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from ..config import dataset_config
 from ..datasets.semantickitti import SemanticKittiSequence
 from ..errors import DataError
-from ..projection.pipeline import Pipeline, PipelineConfig
+from ..projection.pipeline import Pipeline, PipelineConfig, ProjectionKind
 from ..projection.postprocess import nla_pixels
+from ..projection.range_image import KnniVariant
 from ..support.allocator import retain_freed_memory
 from ..support.options import parse_widths
 from ..support.timing import cpu_description
 from .options import positive
 
 #: The three pre-processings of Table XIV, as (projection, KNNI variant).
-PREPROCESSINGS = {"sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
+PREPROCESSINGS: dict[str, tuple[ProjectionKind, Literal[KnniVariant, "none"]]] = {
+    "sp": ("sp", "none"), "su++": ("su++", "none"), "su++_knni": ("su++", "A")}
 #: Stages of the su++_knni pipeline (its own timing names), as the benchmark calls them.
 SU_STAGES = {"rings": "rings", "su_lut": "project", "knni": "knni", "tensor": "tensor"}
 STAGES = (*SU_STAGES, "sp_lut", "nla")

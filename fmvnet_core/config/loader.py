@@ -3,8 +3,10 @@
 Every source of settings goes through it: a training YAML (``training.train_config``), the
 node's parameters (``fmvnet_core.runtime.parameters``), the sensor and driver profiles of
 ``config/`` (:mod:`.sensors`) and a model's pipeline metadata (``projection.pipeline``). Each value is
-checked against its field's type (:func:`typed`), then against its range or choices
-(:func:`require` and its two forms, in the dataclass's ``__post_init__`` or the caller); every
+checked against its field's type (:func:`typed`; a ``Literal`` field's type is its choices), then
+against its range and how the values go together (:func:`require` and its forms, in the
+dataclass's ``__post_init__`` or the caller; :func:`require_literals` checks the choices of an
+instance made in code, which the loader does not see); every
 mistake is one :class:`~fmvnet_core.errors.ConfigError` that names the setting as
 ``section.key`` (``optim.epochs``, ``hdl64e.num_rings``, ``parameter threads``) and says what it
 must be: ``WHERE must be WHAT, got VALUE``. Whoever reads a file adds its name
@@ -18,7 +20,7 @@ import difflib
 import types
 from collections.abc import Iterable, Mapping
 from dataclasses import MISSING, fields, is_dataclass
-from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
 from ..errors import ConfigError
 
@@ -40,6 +42,14 @@ def require_choice(value: object, choices: Iterable[object], where: str) -> None
 def require_range(value: float, low: float, high: float, where: str) -> None:
     """``low <= value <= high``."""
     require(low <= value <= high, where, f"in [{low:g}, {high:g}]", value)
+
+
+def require_literals(settings: object, section: str) -> None:
+    """Every ``Literal`` field of the dataclass instance ``settings`` holds one of its choices, for
+    instances made in code (a constructor, ``dataclasses.replace``), which :func:`load` does not see."""
+    for name, hint in get_type_hints(type(settings)).items():
+        if get_origin(hint) is Literal:
+            require_choice(getattr(settings, name), get_args(hint), f"{section}.{name}")
 
 
 def load(cls: type[Settings], values: object, section: str, label: str = "") -> Settings:
@@ -89,6 +99,9 @@ def typed(value: object, hint: Any, where: str) -> Any:
                 continue
     elif hint is Any:
         return value
+    elif origin is Literal:  # True == 1: a choice matches only a value of its own type
+        if any(value == choice and type(value) is type(choice) for choice in args):
+            return value
     elif isinstance(hint, type) and is_dataclass(hint):  # a nested section
         return value if isinstance(value, hint) else load(hint, value, where)
     elif hint is bool or hint is str:
@@ -131,5 +144,7 @@ def describe(hint: Any) -> str:
         return f"a list of {len(args)} ({', '.join(describe(a) for a in args)})"
     if origin is dict:
         return "a mapping"
+    if origin is Literal:
+        return f"one of {', '.join(str(choice) for choice in args)}"
     names = {type(None): "null", bool: "true or false", int: "an integer", float: "a number", str: "a string"}
     return names.get(hint, str(hint))

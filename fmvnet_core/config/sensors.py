@@ -4,20 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
 from ..errors import ConfigError
 from .files import by_name, config_dir, in_file, load_yaml
-from .loader import load, require, require_choice
+from .loader import load, require, require_literals
 
 #: How a driver numbers rings (config/drivers.yaml ``ring_numbering``).
-RING_NUMBERINGS = ("top_first", "bottom_first", "laser_id")
+RingNumbering = Literal["top_first", "bottom_first", "laser_id"]
+RING_NUMBERINGS: tuple[str, ...] = get_args(RingNumbering)
 #: The intensity types drivers publish (config/drivers.yaml ``intensity_dtype``).
-INTENSITY_DTYPES = ("uint8", "uint16", "float32")
+IntensityDtype = Literal["uint8", "uint16", "float32"]
+INTENSITY_DTYPES: tuple[str, ...] = get_args(IntensityDtype)
 #: What drivers do with a ray that returned nothing (config/drivers.yaml ``missing_returns``).
-MISSING_RETURNS = ("nan", "dropped", "zeros")
+MissingReturns = Literal["nan", "dropped", "zeros"]
+MISSING_RETURNS: tuple[str, ...] = get_args(MissingReturns)
 
 
 @dataclass(frozen=True)
@@ -72,18 +75,16 @@ class DriverFacts:
     package: str
     layout: str
     ring_field: str
-    ring_numbering: str
-    intensity_dtype: str
+    ring_numbering: RingNumbering
+    intensity_dtype: IntensityDtype
     intensity_max: float
     organized: bool
-    missing_returns: str
+    missing_returns: MissingReturns
 
     def __post_init__(self) -> None:  # the types are the loader's (settings.load)
         for key in ("package", "layout", "ring_field"):
             require(bool(getattr(self, key)), f"{self.name}.{key}", "a non-empty string", getattr(self, key))
-        for key, choices in (("ring_numbering", RING_NUMBERINGS), ("intensity_dtype", INTENSITY_DTYPES),
-                             ("missing_returns", MISSING_RETURNS)):
-            require_choice(getattr(self, key), choices, f"{self.name}.{key}")
+        require_literals(self, self.name)
         require(self.intensity_max > 0, f"{self.name}.intensity_max", "a positive number", self.intensity_max)
 
 

@@ -11,22 +11,24 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from ..config import Normalization, SensorProfile, dataset_config, sensor_profile
-from ..config.loader import load, require, require_choice
+from ..config.loader import load, require, require_literals
 from ..errors import DataError, odd_window_problem
 from ..scan.ring_order import RingOrder
 from ..scan.rings import ring_indices
 from ..support.timing import POSTPROCESS_STAGE, PREPROCESS_STAGES, stage_ms
 from .postprocess import knn_vote, lut_pixels, nla_pixels, read_pixels
 from .projection import Projection, scan_unfolding, spherical_projection
-from .range_image import KNNI_VARIANTS, knni_fill, network_input, pixel_labels
+from .range_image import KnniVariant, knni_fill, network_input, pixel_labels
 
-PROJECTIONS = ("su++", "sp")
-POSTPROCESSES = ("nla", "lut", "knn")
+#: "su++" (scan unfolding++, needs rings) or "sp" (spherical projection)
+ProjectionKind = Literal["su++", "sp"]
+#: Labels from range-image pixels back to points: NLA (Sec. III-D), the pixel's own, a KNN vote.
+PostProcess = Literal["nla", "lut", "knn"]
 #: KNN post-processing with the paper's 7x7 window uses CENet's settings (k = search = 7).
 KNN_SIGMA = 1.0
 KNN_CUTOFF = 2.0
@@ -36,21 +38,19 @@ KNN_CUTOFF = 2.0
 class PipelineConfig:
     """How range images are made for one model and how its predictions go back to points."""
 
-    projection: str  # "su++" (scan unfolding++, needs rings) or "sp" (spherical projection)
+    projection: ProjectionKind
     height: int
     width: int
     fov_up_deg: float  # used by "sp" only
     fov_down_deg: float  # used by "sp" only
-    knni_variant: str  # "A", "B", "C" or "none"
+    knni_variant: Literal[KnniVariant, "none"]
     normalization: Normalization
-    postprocess: str = "nla"  # "nla", "lut" or "knn"
+    postprocess: PostProcess = "nla"
     knni_window: int = 3
     nla_window: int = 7  # window of NLA and of the KNN vote
 
     def __post_init__(self) -> None:  # the types are the loader's (from_dict) or the caller's
-        require_choice(self.projection, PROJECTIONS, "pipeline.projection")
-        require_choice(self.knni_variant, (*KNNI_VARIANTS, "none"), "pipeline.knni_variant")
-        require_choice(self.postprocess, POSTPROCESSES, "pipeline.postprocess")
+        require_literals(self, "pipeline")
         for key in ("height", "width"):
             value = getattr(self, key)
             require(isinstance(value, int) and value >= 1, f"pipeline.{key}", "an integer >= 1", value)

@@ -10,6 +10,7 @@ raw 5-channel image for viewing, statistics and tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -20,7 +21,9 @@ from .projection import EMPTY, Projection
 
 #: Channels of :func:`network_input`, in order: those of :attr:`RangeImage.values`, then the mask.
 INPUT_CHANNELS = ("range", "x", "y", "z", "intensity", "mask")
-KNNI_VARIANTS = ("A", "B", "C")
+#: The KNNI variants of Sec. VII-C (A: Alg. 2 as given; :func:`knni_fill` says what B and C change).
+KnniVariant = Literal["A", "B", "C"]
+KNNI_VARIANTS: tuple[str, ...] = get_args(KnniVariant)
 # Variant C as the KNNI kernel sees it (numba compiles module-level ints in as constants).
 _VARIANT_C = KNNI_VARIANTS.index("C")
 

@@ -24,7 +24,7 @@ def warmup_cosine(total_steps: int, warmup_steps: int, min_ratio: float) -> Call
 
 
 def amp_dtype(amp: str, device: torch.device) -> torch.dtype | None:
-    """The autocast type of ``run.amp`` (one of train_config.AMP_MODES, checked when read) on
+    """The autocast type of ``run.amp`` (a train_config.AmpMode, checked when read) on
     ``device``: ``auto`` is bf16 where the GPU supports it, else fp16, and none on CPU."""
     if amp == "none":
         return None

@@ -13,7 +13,7 @@ import numpy as np
 from ..config import dataset_config
 from ..datasets import Scan, ScanSequence
 from ..errors import DataError
-from ..projection.pipeline import PipelineConfig
+from ..projection.pipeline import PipelineConfig, ProjectionKind
 from ..scan.skew import skew_sequence_scan
 
 PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")
@@ -22,7 +22,7 @@ PAPER_SETTINGS = ("sp_dsk", "sp_sk", "su_dsk", "su_sk", "su_sk_knni")
 @dataclass(frozen=True)
 class Setting:
     name: str
-    projection: str  # "sp" | "su++"
+    projection: ProjectionKind
     skewed: bool
     knni: bool
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any
+from typing import Any, Literal
 
 from ..config import dataset_config, sensor_profile
 from ..config.loader import load
@@ -34,8 +34,8 @@ SequenceEntry = str | dict[str, Any]
 ENTRY_KEYS = ("sequence", "split", "simulated", "scans", "repeat", "version")
 SIMULATED_KEYS = ("seeds", "scans", "speed_mps", "yaw_rate")
 #: ``run.amp`` and ``run.device`` values (see optimization.amp_dtype, distributed.init_distributed)
-AMP_MODES = ("auto", "none", "bf16", "fp16")
-DEVICES = ("auto", "cpu", "cuda")
+AmpMode = Literal["auto", "none", "bf16", "fp16"]
+Device = Literal["auto", "cpu", "cuda"]
 
 #: how every error about a key of a training config starts (``fmvnet train`` puts the file before it)
 CONFIG_ERROR_PREFIX = "training config:"
@@ -205,19 +205,17 @@ class RunConfig:
 
     out_dir: str = "runs/train"
     seed: int = 123
-    amp: str = "auto"  # auto, none, bf16 or fp16 (see optimization.amp_dtype)
+    amp: AmpMode = "auto"  # see optimization.amp_dtype
     threads: int | None = None  # torch CPU threads; None or 0: torch's choice
     workers: int = 2  # DataLoader worker processes
     log_every: int = 20  # steps between progress lines when stderr is not a terminal
     checkpoint_every: int | None = 500  # steps between mid-epoch checkpoints; None or 0: at epoch ends only
     eval_every: int | None = 1  # epochs between validations (and the last one); None or 0: never
     stop_after: int | None = None  # stop (and checkpoint) after this many steps, to --resume later
-    device: str = "auto"  # auto (cuda when there is one), cpu or cuda
+    device: Device = "auto"  # auto: cuda when there is one
     channels_last: bool = True
 
     def __post_init__(self) -> None:
-        _check(self.amp in AMP_MODES, "run.amp", " or ".join([", ".join(AMP_MODES[:-1]), AMP_MODES[-1]]), self.amp)
-        _check(self.device in DEVICES, "run.device", "auto, cpu or cuda", self.device)
         _at_least(self.threads, "run.threads", 0, optional=True)
         _at_least(self.workers, "run.workers", 0)
         _at_least(self.log_every, "run.log_every", 1)
