@@ -5,8 +5,8 @@
 # with a message naming it. The ones marked "Live" can also be set while the node runs
 # (ros2 param set /fmvnet_node NAME VALUE): checked the same way, refused with the reason if
 # invalid, taken from the next scan. All others are read-only; `ros2 param describe` says why.
-# Written from fmvnet_core/runtime/parameters.py by `python -m fmvnet_core.runtime.parameter_file`: change the
-# table there and write this file anew rather than editing it.
+# Written from fmvnet_core/runtime/parameters.py by `python -m fmvnet_core.runtime.parameter_file --write`:
+# change the parameter there and write this file anew rather than editing it.
 fmvnet_node:
   ros__parameters:
 

@@ -45,7 +45,7 @@ from std_msgs.msg import Header
 from fmvnet_core.runtime import health, topics
 from fmvnet_core.runtime.labeller import ScanLabeller, StartupError
 from fmvnet_core.runtime.model_choice import open_labeller
-from fmvnet_core.runtime.parameters import NODE_NAME, NodeSettings, QosSettings, class_ids
+from fmvnet_core.runtime.parameters import NODE_NAME, InputQos, NodeSettings, OutputQos, class_ids
 from fmvnet_core.runtime.scan_input import ScanRejected
 from fmvnet_core.scan.cdr import CdrError, header_stamp_ns
 from fmvnet_core.scan.pointcloud import CloudBuffer
@@ -60,7 +60,7 @@ _LEVELS = {health.OK: DiagnosticStatus.OK, health.WARN: DiagnosticStatus.WARN, h
 SCAN_IN_HAND_TIMEOUT_S = 30.0
 
 
-def qos(settings: QosSettings) -> QoSProfile:
+def qos(settings: InputQos | OutputQos) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=settings.depth,

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from fmvnet_core.runtime.labeller import StartupError
-from fmvnet_core.runtime.parameters import PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError, check_value, descriptor_text, is_live
+from fmvnet_core.runtime.parameters import PARAMETERS, SPECS, NodeSettings, ParameterSpec, ParameterValueError, check_value, descriptor_text
 
 
 class LiveSettings(Protocol):
@@ -31,7 +31,7 @@ class LiveSettings(Protocol):
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """The parameter's descriptor: description (live, or read-only and why), range or choices."""
-    result = ParameterDescriptor(description=descriptor_text(spec), read_only=not is_live(spec.name))
+    result = ParameterDescriptor(description=descriptor_text(spec), read_only=not spec.live)
     if spec.choices is not None:
         result.additional_constraints = "one of: " + ", ".join(spec.choices)
     if spec.range is not None and isinstance(spec.default, int) and not isinstance(spec.default, bool):

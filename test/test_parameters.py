@@ -63,13 +63,51 @@ def test_unknown_names_are_warned_with_the_nearest_parameter_unless_strict():
                         "config/fmvnet_node.yaml), ignored; strict_parameters:=true makes this an error"]
 
 
-def test_the_shipped_parameter_file_is_the_one_written_from_the_table():
+REWRITE = "python -m fmvnet_core.runtime.parameter_file --write writes it anew"
+
+
+def test_the_shipped_parameter_file_is_the_one_written_from_the_parameters():
     from fmvnet_core.runtime.parameter_file import parameter_file_text
 
     shipped = Path(__file__).resolve().parent.parent / "config" / "fmvnet_node.yaml"
-    assert shipped.read_text() == parameter_file_text(), (
-        "config/fmvnet_node.yaml differs from fmvnet_core/runtime/parameters.py: python -m fmvnet_core.runtime.parameter_file > "
-        "config/fmvnet_node.yaml")
+    assert shipped.read_text() == parameter_file_text(), f"config/fmvnet_node.yaml differs from the parameters: {REWRITE}"
+
+
+def test_the_readme_parameter_table_is_the_one_written_from_the_parameters():
+    from fmvnet_core.runtime.parameter_file import readme_table, readme_with_table
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    assert readme_with_table(readme) == readme, f"the README's parameter table differs from the parameters: {REWRITE}"
+    table = readme_table().splitlines()
+    assert len(table) == len(PARAMETERS) + 4  # the markers, header and rule, one row each
+    assert "| `intensity_scale` (live) | `1.0` | Multiplies the intensity field" in readme
+    assert "| `ring_order` | `auto` | How ring values map" in readme and "One of: auto, top_first," in readme
+
+
+def test_a_readme_without_the_table_markers_is_an_error_naming_them():
+    from fmvnet_core.errors import DataError
+    from fmvnet_core.runtime.parameter_file import TABLE_BEGIN, readme_with_table
+
+    with pytest.raises(DataError, match="the README has no parameter table between"):
+        readme_with_table(f"# fmvnet\n{TABLE_BEGIN}\n")
+
+
+def test_every_field_of_the_settings_tree_is_a_parameter_or_derived_from_them():
+    import dataclasses
+
+    from fmvnet_core.runtime import parameters as p
+
+    # InputSettings' other fields come from the sensor profile and skewing (for_sensor, from_values)
+    derived = {"time_field", "time_scale", "num_rings", "max_ring_points", "read_rings"}
+    sections = (p.ModelSettings, p.SensorSettings, p.InputSettings, p.FilterSettings, p.SkewSettings,
+                p.InputQos, p.OutputQos, p.DiagnosticsSettings)
+    leaves = [f for cls in sections for f in dataclasses.fields(cls)
+              if not (cls is p.InputSettings and f.name in derived)]
+    leaves += [f for f in dataclasses.fields(p.NodeSettings) if "parameter" in f.metadata]
+    assert sorted(f.metadata["parameter"].name for f in leaves) == sorted(spec.name for spec in PARAMETERS)
+    assert PARAMETERS[0].name == "model_path" and PARAMETERS[-1].name == "strict_parameters"
+    assert p.SPECS["precision"].choices == ("auto", "fp32", "bf16", "fp16")  # from its Literal type
+    assert p.SPECS["filtered_crop_box"].default == [0.0] * 6  # lists, as ROS declares them
 
 
 def test_the_shipped_parameter_file_gives_the_defaults():
@@ -96,10 +134,9 @@ def test_a_garbage_parameter_file_is_one_error_naming_it(tmp_path, text):
 
 
 def test_every_parameter_is_live_or_says_why_it_is_read_only():
-    from fmvnet_core.runtime.parameters import LIVE_PARAMETERS, READ_ONLY_BECAUSE, SPECS, descriptor_text
+    from fmvnet_core.runtime.parameters import LIVE_PARAMETERS, SPECS, descriptor_text
 
-    names = {spec.name for spec in PARAMETERS}
-    assert set(LIVE_PARAMETERS) <= names and set(READ_ONLY_BECAUSE) == names - set(LIVE_PARAMETERS)
+    assert all(bool(spec.live) != bool(spec.read_only) for spec in PARAMETERS)  # live, or read-only and why
     assert {"filtered_classes", "filtered_crop_box", "intensity_scale", "min_points", "max_points",
             "diagnostics.max_processing_ms", "diagnostics.max_drop_ratio"} <= set(LIVE_PARAMETERS)
     for spec in PARAMETERS:

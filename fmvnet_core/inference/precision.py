@@ -5,6 +5,7 @@ precisions whose labels ``fmvnet export`` measured to agree with fp32 (:data:`MI
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -14,8 +15,11 @@ from .metadata import ModelError, ModelMetadata
 from .providers import Provider, ProviderUnavailable, plugin_devices, uses_plugin
 
 #: Precisions a provider can run an fp32 model file in (``precision`` of the node and commands).
-RUNTIME_PRECISIONS = ("fp32", "bf16", "fp16")
-PRECISION_CHOICES = ("auto", *RUNTIME_PRECISIONS)
+RuntimePrecision = Literal["fp32", "bf16", "fp16"]
+RUNTIME_PRECISIONS: tuple[str, ...] = get_args(RuntimePrecision)
+#: What the node's ``precision`` parameter may say: a runtime precision, or auto (time them).
+Precision = Literal["auto", RuntimePrecision]
+PRECISION_CHOICES: tuple[str, ...] = get_args(Precision)
 #: ``precision: auto`` takes a reduced precision only where its labels agreed with fp32 on at
 #: least this share of the valid pixels of real scans (recorded by ``fmvnet export``).
 MIN_RUNTIME_AGREEMENT = 0.99

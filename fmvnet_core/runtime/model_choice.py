@@ -92,7 +92,7 @@ def open_labeller(settings: NodeSettings, log: Log, work: ScanWork = label_and_w
         labeller = ScanLabeller(settings.with_model(path), log)
         log.info(f"{path}: warmed up in {labeller.warm_up():.2f} s")
         labellers.append(labeller)
-    period_s = 1.0 / settings.scan_rate_hz if settings.scan_rate_hz else labellers[0].sensor.scan_period_s
+    period_s = 1.0 / settings.model.scan_rate_hz if settings.model.scan_rate_hz else labellers[0].sensor.scan_period_s
     cloud = labellers[0].timing_cloud()
     with ExitStack() as synthetic:
         for labeller in labellers:

@@ -9,7 +9,6 @@ message's layout fields as plain values.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -17,14 +16,12 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from fmvnet_core.config import SensorProfile, driver_facts
+from fmvnet_core.config import driver_facts
 from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.runtime.parameters import InputSettings
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan.rings import checked_ring_indices
 from fmvnet_core.support.compiled import kernel
-
-MISSING_RING_POLICIES = ("rig", "sp", "reject")
-
 
 #: Every reason the node skips a scan: the ``kind`` it is logged with once and then counted under
 #: in ``/diagnostics`` (``malformed: <kind>``); the README lists them (a test keeps the two equal).
@@ -50,33 +47,6 @@ class ScanRejected(FmvnetError):
     def __init__(self, kind: Rejection, reason: str) -> None:
         super().__init__(reason)
         self.kind = kind
-
-
-@dataclass(frozen=True)
-class InputSettings:
-    """How the node reads the fields of its input clouds: its input parameters
-    (``NodeSettings.input``), then what the sensor adds (:meth:`for_sensor`) before
-    :func:`read_scan` takes them."""
-
-    ring_field: str
-    intensity_field: str
-    intensity_scale: float
-    missing_ring: str  # one of MISSING_RING_POLICIES
-    min_points: int
-    max_points: int  # 0 (the parameter's default) = twice the points the sensor can give
-    time_field: str  # "" = no per-point time field is used
-    time_scale: float  # multiplies the time field to give seconds
-    num_rings: int = 0  # the sensor's (for_sensor)
-    max_ring_points: int = 0  # RIG validation rule (Alg. 1), the sensor's (for_sensor)
-    read_rings: bool = True  # False for models on spherical projection, which need no rings
-
-    def for_sensor(self, sensor: SensorProfile, read_rings: bool) -> InputSettings:
-        """These settings for ``sensor``: its rings and RIG bound, ``max_points`` 0 made twice
-        the points the sensor can give."""
-        return dataclasses.replace(
-            self, num_rings=sensor.num_rings, max_ring_points=sensor.max_ring_points, read_rings=read_rings,
-            max_points=self.max_points or 2 * sensor.num_rings * sensor.max_ring_points,
-        )
 
 
 @dataclass(frozen=True)

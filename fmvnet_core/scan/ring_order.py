@@ -10,6 +10,7 @@ its elevation says: top beam in row 0, whatever the numbering.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -18,7 +19,8 @@ from ..support.compiled import kernel
 from .angles import atan_octant
 
 #: How ring values become range-image rows (the node's ``ring_order`` parameter).
-RING_ORDERS = ("auto", "top_first", "bottom_first", "by_elevation")
+RingOrderMode = Literal["auto", "top_first", "bottom_first", "by_elevation"]
+RING_ORDERS: tuple[str, ...] = get_args(RingOrderMode)
 
 #: Fewest rings with points, as a fraction of the rings, that a learned order is trusted on.
 MIN_POPULATED_FRACTION = 0.5
