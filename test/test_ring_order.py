@@ -124,7 +124,7 @@ def test_renumbered_kitti_scan_gives_the_same_range_image(kitti_scan, numbering)
         assert order.kind == numbering
         np.testing.assert_array_equal(order.rows(renumbered), rings)
         assert order.consistent(points, renumbered)
-        prepared = pipeline.preprocess(points, renumbered, ring_order=order)
+        prepared = pipeline.preprocess(points, order.rows(renumbered))
         assert prepared.tensor.tobytes() == original.tensor.tobytes()
         np.testing.assert_array_equal(prepared.projection.v, original.projection.v)
     # The ring value as the row, unchanged, is the upside-down or shuffled image the issue saw.
@@ -207,7 +207,7 @@ def test_export_for_vlp32c_labels_a_simulated_32_ring_cloud(tmp_path, capsys):
     bottom_first = 31 - sweep.ring_index
     order = learn_ring_order(sweep.deskewed_points, bottom_first, config.height)
     pipeline = Pipeline(config)
-    prepared = pipeline.preprocess(sweep.deskewed_points, bottom_first, ring_order=order)
+    prepared = pipeline.preprocess(sweep.deskewed_points, order.rows(bottom_first))
     labels, confidence = pipeline.postprocess(prepared, *engine.run(prepared.tensor))
     assert labels.shape == (len(sweep.deskewed_points),) and int(labels.max()) < meta.num_classes
     assert confidence is not None and np.all((confidence > 0) & (confidence <= 1))

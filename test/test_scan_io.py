@@ -24,8 +24,8 @@ def _layout(names, formats, offsets, itemsize):
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": itemsize})
 
 
-def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1):
-    return read_scan(cloud_buffer(cloud, height), settings)
+def _read(cloud: np.ndarray, settings: InputSettings = SETTINGS, height: int = 1, ring_order: str = "auto"):
+    return read_scan(cloud_buffer(cloud, height), settings, ring_order)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_ring_field_cloud_gives_points_and_rings_unchanged(kitti):
     scan = _read(cloud)
     assert scan.valid is None and scan.ring_source == "field" and scan.rel_time is None
     np.testing.assert_array_equal(scan.points, points)
-    np.testing.assert_array_equal(scan.ring_index, ring)
+    np.testing.assert_array_equal(scan.rows, ring)
 
 
 @pytest.mark.parametrize(("policy", "source"), [("rig", "rig"), ("sp", "none")])
@@ -53,10 +53,10 @@ def test_cloud_without_rings_follows_missing_ring(kitti, policy, source):
     scan = _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring=policy))
     assert scan.ring_source == source
     if policy == "rig":
-        np.testing.assert_array_equal(scan.ring_index, ring)
+        np.testing.assert_array_equal(scan.rows, ring)
         np.testing.assert_array_equal(scan.azimuth, azimuth_deg(points))  # for SU++ to reuse
     else:
-        assert scan.ring_index is None and scan.azimuth is None
+        assert scan.rows is None and scan.azimuth is None
     with pytest.raises(ScanRejected) as err:
         _read(cloud, dataclasses.replace(SETTINGS, intensity_field="i", missing_ring="reject"))
     assert err.value.kind == "missing_ring"
@@ -71,7 +71,7 @@ def test_rings_are_not_read_for_models_on_spherical_projection(kitti):
     cloud = structured_cloud(points, dtype)
     cloud["ring"] = 99  # out of range for 64 rings: would be rejected if the rings were read
     scan = _read(cloud, dataclasses.replace(SETTINGS, read_rings=False))
-    assert scan.ring_index is None and scan.ring_source == "none"
+    assert scan.rows is None and scan.ring_source == "none"
     with pytest.raises(ScanRejected) as err:
         _read(cloud)
     assert err.value.kind == "ring_range"
@@ -102,11 +102,11 @@ def test_organised_cloud_rows_are_rings_and_missing_returns_are_left_out(kitti):
     cloud[["x", "y", "z"]][::3] = (0.0, 0.0, 0.0)  # Ouster: missing return = zeros
     cloud["x"][1::3], cloud["y"][1::3], cloud["z"][1::3] = np.nan, np.nan, np.nan  # others: NaN
     settings = dataclasses.replace(SETTINGS, intensity_scale=1 / 255, time_field="t", time_scale=1e-9)
-    scan = _read(cloud, settings, height)
+    scan = _read(cloud, settings, height, "top_first")  # KITTI's first points in rows: no elevation order to learn
     expected_valid = np.arange(height * width) % 3 == 2
     np.testing.assert_array_equal(scan.valid, expected_valid)
     assert scan.ring_source == "row"
-    np.testing.assert_array_equal(scan.ring_index, (np.arange(height * width) // width)[expected_valid])
+    np.testing.assert_array_equal(scan.rows, (np.arange(height * width) // width)[expected_valid])
     np.testing.assert_allclose(scan.points[:, 3], (np.arange(height * width) % 256)[expected_valid] / 255, rtol=1e-6)
     np.testing.assert_allclose(scan.rel_time, (np.arange(height * width)[expected_valid] - 2) * 1e-6)
     with pytest.raises(ScanRejected, match="organised cloud has 32 rows") as err:
@@ -182,8 +182,8 @@ def test_filtered_mask_removes_classes_missing_returns_and_the_crop_box(kitti):
 
 
 def test_every_rejection_kind_is_listed_raised_and_documented():
-    """The kinds raised (ScanRejected, the node's _reject, CloudError's) are exactly the listed
-    ones, and the README names each."""
+    """The kinds raised (ScanRejected, the node's _reject, CloudError's, RingRejected's) are exactly
+    the listed ones, and the README names each."""
     import ast
     from pathlib import Path
 
@@ -192,12 +192,12 @@ def test_every_rejection_kind_is_listed_raised_and_documented():
     repo = Path(__file__).resolve().parent.parent
     raised = set()
     for path in [*(repo / "fmvnet_ros").rglob("*.py"), *(repo / "fmvnet_core" / "runtime").rglob("*.py"),
-                 repo / "fmvnet_core" / "scan" / "pointcloud.py"]:
+                 repo / "fmvnet_core" / "scan" / "pointcloud.py", repo / "fmvnet_core" / "scan" / "ring_source.py"]:
         for node in ast.walk(ast.parse(path.read_text())):
             if not isinstance(node, ast.Call):
                 continue
             name = getattr(node.func, "id", getattr(node.func, "attr", None))
-            position = {"ScanRejected": 0, "_reject": 1, "CloudError": 1}.get(name)
+            position = {"ScanRejected": 0, "_reject": 1, "CloudError": 1, "RingRejected": 0}.get(name)
             if position is None:
                 continue
             if name == "CloudError" and len(node.args) == 1:

@@ -18,8 +18,8 @@ from typing import Protocol
 import numpy as np
 from numpy.lib.recfunctions import repack_fields
 
-from fmvnet_core.config import SensorProfile, sensor_profile, sensor_profiles, share_candidates
-from fmvnet_core.errors import ConfigError, DataError, FmvnetError
+from fmvnet_core.config import SensorProfile, sensor_profile, share_candidates
+from fmvnet_core.errors import ConfigError, FmvnetError
 from fmvnet_core.inference.engine import InferenceEngine
 from fmvnet_core.inference.metadata import ModelError, ModelMetadata
 from fmvnet_core.inference.providers import ProviderUnavailable
@@ -29,7 +29,7 @@ from fmvnet_core.runtime.scan_input import InputScan, ScanRejected, read_scan
 from fmvnet_core.runtime.scan_io import write_labelled
 from fmvnet_core.scan import pointcloud as pc
 from fmvnet_core.scan import skew as skewing
-from fmvnet_core.scan.ring_order import RingOrder, learn_ring_order
+from fmvnet_core.scan.ring_order import RingOrder
 from fmvnet_core.support.timing import labeller_timings
 
 #: Range (m) of the synthetic scan that :meth:`ScanLabeller.warm_up` labels.
@@ -243,17 +243,16 @@ class ScanLabeller:
         """:meth:`label` up to the network input: (scan, its pipeline, prepared, convert ms)."""
         start = time.perf_counter()
         settings = self.settings  # one scan, one set of live parameters (retune swaps them whole)
-        scan = read_scan(cloud, settings)
-        self._check_ring_count(scan, cloud.height)
+        scan = read_scan(cloud, settings, self._ring_mode, self._ring_order, self.model_path.name)
+        self._keep_ring_order(scan.ring_order)
         self._check_intensity(scan, settings.intensity_scale)
         points = scan.points if twist is None else self._skewed(scan, twist)
-        convert_ms = (time.perf_counter() - start) * 1e3
-        pipeline = self.pipeline if scan.ring_index is not None else self.sp_pipeline
-        # RIG numbers rings top-first by construction; a field's or a row's numbering is the driver's.
-        order = self._rows_by_elevation(scan) if scan.ring_source in ("field", "row") else None
+        # read_scan resolved the rows (RIG, or the ring order): the pipeline's rings stage, not convert.
+        convert_ms = (time.perf_counter() - start) * 1e3 - scan.rings_ms
+        pipeline = self.pipeline if scan.rows is not None else self.sp_pipeline
         # RIG's azimuths are those of the points as received, not of skewed ones.
-        prepared = pipeline.preprocess(points, scan.ring_index, azimuth=scan.azimuth if twist is None else None,
-                                       ring_order=order)
+        prepared = pipeline.preprocess(points, scan.rows, azimuth=scan.azimuth if twist is None else None)
+        prepared.timings_ms["rings"] += scan.rings_ms
         return scan, pipeline, prepared, convert_ms
 
     def warm_up(self) -> float:
@@ -262,7 +261,7 @@ class ScanLabeller:
 
         The scan: one ring per sensor ring, one point per image column, on a cylinder, in the
         configured field names; skewed by a small twist when skewing is on; its ring order is
-        learned and checked as a sensor's would be. Unless ring-less
+        learned, then checked on it again, as a sensor's would be. Unless ring-less
         clouds are rejected, the same scan without its ring field is then made ready for the
         model too, down the path such clouds take (RIG or SP). Returns the seconds it took.
         """
@@ -273,10 +272,8 @@ class ScanLabeller:
         twist = (np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.0, 0.0])) if self._skewing_on else None
         try:
             with self.synthetic_scans():
-                result = self.label(pc.CloudBuffer.of_array(cloud), twist)
-                self.labelled_cloud(result)
-                if self._ring_order is not None and result.scan.ring_index is not None:
-                    self._ring_order.consistent(result.scan.points, result.scan.ring_index)  # as on every later scan
+                self.labelled_cloud(self.label(pc.CloudBuffer.of_array(cloud), twist))
+                self._prepare(pc.CloudBuffer.of_array(cloud), twist)  # with the order learned, as every later scan
                 if settings.missing_ring != "reject":
                     self._prepare(pc.CloudBuffer.of_array(repack_fields(cloud[list(names)])), twist)
         except (ScanRejected, ModelError) as err:  # a graph whose size disagrees with its metadata, NaN weights
@@ -315,53 +312,20 @@ class ScanLabeller:
         cloud[settings.ring_field] = np.repeat(np.arange(rings), columns)
         return cloud
 
-    def _rows_by_elevation(self, scan: InputScan) -> RingOrder | None:
-        """The ring order of ``ring_order``: learned on the first scan and re-checked on each
-        (auto), learned on every scan (by_elevation), or pinned; logged when it is (re)learned."""
-        if scan.ring_index is None or self.pipeline.config.projection != "su++":
-            return None
+    def _keep_ring_order(self, order: RingOrder | None) -> None:
+        """Keep the ring order a scan's rows were put in for the next scan (RIG's and ring-less
+        scans have none and leave it); log it when it was learned, and under ``auto`` when it
+        was relearned differently, unless the scan is synthetic."""
         previous = self._ring_order
-        pinned = self._ring_mode in ("top_first", "bottom_first")
-        if previous is not None and (pinned or (self._ring_mode == "auto"
-                                                and previous.consistent(scan.points, scan.ring_index))):
-            return previous
-        try:
-            order = learn_ring_order(scan.points, scan.ring_index, self.pipeline.config.height, self._ring_mode,
-                                     f"'{self.settings.ring_field}'" if scan.ring_source == "field" else "rows")
-        except DataError as err:
-            raise ScanRejected("ring_order", str(err)) from err
+        if order is None or order is previous:
+            return
         self._ring_order = order
         if self._warming:
-            return order
+            return
         if previous is None:
             self._log.info(f"{order.describe()} (ring_order: {self._ring_mode})")
         elif not np.array_equal(previous.lut, order.lut) and self._ring_mode == "auto":
             self._log.warning(f"the rings' elevations changed: now {order.describe()}")
-        return order
-
-    def _check_ring_count(self, scan: InputScan, rows: int) -> None:
-        """Refuse a cloud whose ring count disagrees with the model's height, whatever the
-        parameters say: one row per ring is SU++'s premise (Sec. III-B), and a 32-ring cloud in a
-        64-row image fills half of it."""
-        if scan.ring_index is None or scan.ring_index.size == 0:
-            return
-        height = self.pipeline.config.height
-        rings = rows if scan.ring_source == "row" else int(scan.ring_index.max()) + 1
-        if rings == height:
-            return
-        # Beams into an open sky return nothing, so with the top beam numbered last the highest
-        # ring value seen falls short of the sensor's; a quarter of them empty is allowed.
-        if scan.ring_source == "field" and 4 * rings >= 3 * height:
-            return
-        how = {"row": f"{rows} rows", "rig": "found by RIG"}.get(
-            scan.ring_source, f"'{self.settings.ring_field}' values 0..{rings - 1}")
-        matching = [name for name, profile in sensor_profiles().items() if profile.num_rings == rings]
-        raise ScanRejected(
-            "ring_count",
-            f"the cloud has {rings} rings ({how}) but {self.model_path.name} needs {height} (one range-image "
-            f"row per ring): export a model for this sensor (fmvnet export --sensor "
-            f"{'|'.join(matching) or 'NAME'} ...) and pass it as model_path",
-        )
 
     def _check_intensity(self, scan: InputScan, scale: float) -> None:
         """Warn once (again after a new intensity_scale) when the scaled intensities lie far

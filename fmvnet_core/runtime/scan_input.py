@@ -10,17 +10,18 @@ message's layout fields as plain values.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
 from typing import Literal, get_args
 
 import numpy as np
 
-from fmvnet_core.config import SensorProfile, driver_facts
-from fmvnet_core.errors import DataError, FmvnetError
+from fmvnet_core.config import SensorProfile
+from fmvnet_core.errors import FmvnetError
 from fmvnet_core.scan import pointcloud as pc
-from fmvnet_core.scan.rings import checked_ring_indices
+from fmvnet_core.scan.ring_order import RingOrder
+from fmvnet_core.scan.ring_source import RingRejected, RingRules, Rings, RingSource, resolve_rings
 from fmvnet_core.support.compiled import kernel
 
 MISSING_RING_POLICIES = ("rig", "sp", "reject")
@@ -34,7 +35,7 @@ Rejection = Literal[
     "big_endian", "size", "datatype", "fields", "missing_xyz", "missing_intensity",
     # its points (read_scan)
     "empty", "too_many_points", "too_few_points", "non_finite", "no_valid_points", "non_finite_time",
-    # its rings (read_scan, labeller)
+    # its rings (read_scan: fmvnet_core.scan.ring_source.RingRejected's kinds)
     "ring_range", "organised_rows", "missing_ring", "rig_failed", "ring_order", "ring_count",
     # the labelled output (labelled_layout, labeller)
     "field_clash", "non_finite_output",
@@ -87,9 +88,11 @@ class InputScan:
     fields: tuple[pc.Field, ...]
     valid: np.ndarray | None  # (N,) bool, the points given to the pipeline; None = all
     points: np.ndarray  # (M,) valid points as (M, 4) float32 x, y, z, scaled intensity
-    ring_index: np.ndarray | None  # (M,) int32; None = no rings, project spherically
-    ring_source: str  # "field", "row", "rig" or "none"
+    rows: np.ndarray | None  # (M,) int32 range-image row of each point, top beam in row 0; None = project spherically
+    ring_source: RingSource
+    ring_order: RingOrder | None  # the order that mapped a ring field's or organised rows' numbering to ``rows``
     azimuth: np.ndarray | None  # (M,) azimuth_deg of the points when RIG computed it, else None
+    rings_ms: float  # what resolving the rows took: the pipeline's ``rings`` stage (RIG, or the ring order)
     rel_time: np.ndarray | None  # (M,) float64 seconds since the first point, from the time field
     peak_intensity: float  # largest (scaled) intensity of the valid points
 
@@ -162,14 +165,22 @@ def valid_returns(points: np.ndarray) -> np.ndarray:
     return _returns(np.ascontiguousarray(points, dtype=np.float32))[0]
 
 
-def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
+def read_scan(
+    buffer: pc.CloudBuffer,
+    settings: InputSettings,
+    ring_order: str = "auto",
+    known_order: RingOrder | None = None,
+    model_name: str = "the model",
+) -> InputScan:
     """Check one PointCloud2 and extract what the pipeline needs, or raise :class:`ScanRejected`.
 
     Missing returns — all of x, y, z NaN, or all exactly 0 (Ouster) — are normal: they are left
     out of the pipeline and later labelled 0. Any other non-finite coordinate or intensity of a
-    point means a corrupt scan. Rings come from the ring field, else from the row of an
-    organised cloud, else per ``missing_ring``: RIG (Alg. 1, for clouds in sensor order),
-    spherical projection, or rejection.
+    point means a corrupt scan. The rows come from :func:`~fmvnet_core.scan.ring_source.resolve_rings`:
+    the ring field, else the row of an organised cloud, else per ``missing_ring`` (RIG, Alg. 1,
+    for clouds in sensor order; spherical projection; rejection), checked against the sensor's
+    rings and put in ``ring_order`` (``known_order``: the previous scan's, :attr:`InputScan.ring_order`);
+    ``model_name`` is the model named when the ring count does not fit it.
     """
     _check_size(buffer, settings)
     cloud = _structured(buffer, settings.intensity_field)
@@ -180,18 +191,29 @@ def read_scan(buffer: pc.CloudBuffer, settings: InputSettings) -> InputScan:
     def select(values: np.ndarray) -> np.ndarray:
         return values if all_valid else values[valid]
 
-    ring, azimuth, source = (
-        _rings(cloud, buffer.height, buffer.width, valid_points, select, settings)
-        if settings.read_rings else (None, None, "none")
-    )
+    rings_start = time.perf_counter()
+    rings = Rings(None, RingSource.NONE, None, None)
+    if settings.read_rings:
+        names = cloud.dtype.names or ()
+        rules = RingRules(settings.ring_field, settings.num_rings, settings.max_ring_points, settings.missing_ring,
+                          ring_order, model_name)
+        field = select(_coordinate(cloud, settings.ring_field)) if settings.ring_field in names else None
+        try:
+            rings = resolve_rings(field, buffer.height, buffer.width, None if all_valid else valid, valid_points,
+                                  names, rules, known_order)
+        except RingRejected as err:
+            raise ScanRejected(err.kind, str(err)) from err
+    rings_ms = (time.perf_counter() - rings_start) * 1e3
     return InputScan(
         cloud=cloud,
         fields=buffer.fields,
         valid=None if all_valid else valid,
         points=valid_points,
-        ring_index=ring,
-        ring_source=source,
-        azimuth=azimuth,
+        rows=rings.rows,
+        ring_source=rings.source,
+        ring_order=rings.order,
+        azimuth=rings.azimuth,
+        rings_ms=rings_ms,
         rel_time=_relative_time(cloud, select, settings.time_field, settings.time_scale),
         peak_intensity=peak_intensity,
     )
@@ -271,70 +293,3 @@ def _relative_time(
         )
     rel_time: np.ndarray = (stamps - stamps.min()) * time_scale
     return rel_time
-
-
-def _rings(
-    cloud: np.ndarray,
-    height: int,
-    width: int,
-    valid_points: np.ndarray,
-    select: Callable[[np.ndarray], np.ndarray],
-    settings: InputSettings,
-) -> tuple[np.ndarray | None, np.ndarray | None, str]:
-    """(ring index, RIG's azimuths or None, where the rings came from)."""
-    rings = settings.num_rings
-    names = cloud.dtype.names or ()
-    if settings.ring_field in names:
-        ring = select(_coordinate(cloud, settings.ring_field)).astype(np.int32)
-        if ring.min() < 0 or ring.max() >= rings:
-            bad = (ring < 0) | (ring >= rings)
-            first = int(np.flatnonzero(bad)[0])
-            raise ScanRejected(
-                "ring_range",
-                f"{int(bad.sum())} points have '{settings.ring_field}' outside 0..{rings - 1} "
-                f"(first value {int(ring[first])}); the sensor profile has {rings} rings",
-            )
-        return ring, None, "field"
-    if height > 1:
-        if height != rings:
-            raise ScanRejected(
-                "organised_rows",
-                f"organised cloud has {height} rows and no '{settings.ring_field}' field, but the "
-                f"sensor profile has {rings} rings",
-            )
-        row = np.repeat(np.arange(height, dtype=np.int32), width)
-        return select(row), None, "row"
-    if settings.missing_ring == "reject":
-        raise ScanRejected(
-            "missing_ring",
-            f"no ring field '{settings.ring_field}' (parameter ring_field) and missing_ring is reject"
-            + _ring_field_hint(names),
-        )
-    if settings.missing_ring == "sp":
-        return None, None, "none"
-    try:
-        report = checked_ring_indices(valid_points, rings, settings.max_ring_points, "no ring field (missing_ring: rig)")
-    except DataError as err:
-        raise ScanRejected("rig_failed", f"{err}{_ring_field_hint(names)}") from err
-    return report.ring_index, report.azimuth, "rig"
-
-
-@cache
-def _driver_ring_fields() -> dict[str, tuple[str, ...]]:
-    """Ring field name -> the drivers (config/drivers.yaml) that publish it; read once, since a
-    stream of rejected scans asks for it on every scan."""
-    fields: dict[str, tuple[str, ...]] = {}
-    for name, facts in driver_facts().items():
-        fields[facts.ring_field] = (*fields.get(facts.ring_field, ()), name)
-    return fields
-
-
-def _ring_field_hint(names: tuple[str, ...]) -> str:
-    """'; the cloud has ... set ring_field:=channel' when a field of a known driver's ring name
-    is there under another name than ring_field, else ''."""
-    known = _driver_ring_fields()
-    present = [field for field in known if field in names]
-    if not present:
-        return ""
-    return (f"; the cloud has a field '{present[0]}', the ring field of {', '.join(known[present[0]])}: "
-            f"set ring_field:={present[0]}")
