@@ -21,6 +21,7 @@ ValueError`` still catches bad values:
   parameter).
 * The rest, each where it is raised: ``fmvnet_core.data.bags.BagError`` (``ValueError``: a bag),
   ``fmvnet_core.scan.pointcloud.CloudError`` (``ValueError``: a PointCloud2 layout),
+  ``fmvnet_core.scan.ring_source.RingRejected`` (a ``DataError``: a cloud's rings),
   ``fmvnet_core.inference.metadata.ModelError`` (``RuntimeError``: a model file),
   ``fmvnet_core.inference.export.ExportError`` (``RuntimeError``: an export), and in ``fmvnet_ros``
   ``cdr.CdrError``, ``scan_input.ScanRejected``, ``labeller.StartupError`` and ``live.NodeProcessError``

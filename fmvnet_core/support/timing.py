@@ -18,7 +18,7 @@ PREPROCESS_STAGES = ("rings", "project", "knni", "tensor")
 #: What ``Pipeline.postprocess`` adds to ``Prepared.timings_ms`` (NLA, or KNN voting, Sec. III-D).
 POSTPROCESS_STAGE = "postprocess"
 #: What the labeller times per scan: convert (message -> points), project (the pipeline's
-#: :data:`PROJECTING_STAGES`), knni, inference, nla.
+#: :data:`PROJECTING_STAGES`, its rings those the labeller's ``read_scan`` resolved), knni, inference, nla.
 LABELLER_STAGES = ("convert", "project", "knni", "inference", "nla")
 #: The stages of ``Pipeline.preprocess`` that the labeller's ``project`` adds up.
 PROJECTING_STAGES = ("rings", "project", "tensor")

@@ -5,7 +5,8 @@
 
 What ``fmvnet_node`` does to a scan besides inference, stage by stage as it reports them
 (``~/debug/processing_time/<stage>_ms``): ``convert`` (parsing the serialized message and
-:func:`~fmvnet_core.runtime.scan_input.read_scan`), ``project``, ``knni``, ``nla``, ``publish``, and
+:func:`~fmvnet_core.runtime.scan_input.read_scan` but for its rings), ``project`` (the rings: RIG,
+or the ring order, then SU++), ``knni``, ``nla``, ``publish``, and
 ``overhead``: the whole scan minus inference. ``publish`` here is
 :func:`~fmvnet_core.runtime.scan_io.write_labelled`, the message and rclpy's serialization of it (what
 happens in the process before DDS delivers it; ``node_stages`` times the real one).
