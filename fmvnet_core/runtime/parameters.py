@@ -27,6 +27,7 @@ from fmvnet_core.config.loader import require_range, typed
 from fmvnet_core.errors import ConfigError
 from fmvnet_core.inference.precision import Precision
 from fmvnet_core.scan.ring_order import RingOrderMode
+from fmvnet_core.scan.ring_source import MissingRing
 
 #: The node's name, hence its topics' namespace (``/fmvnet_node/...``).
 NODE_NAME = "fmvnet_node"
@@ -35,8 +36,6 @@ AUTO_MODEL = "auto"
 #: The offline commands' default model, which keep no rate: the family's most accurate. The
 #: 64x2048 Fast FMVNet (models/fast_fmvnet_semantickitti.onnx) is for robots with a GPU provider.
 SHIPPED_MODEL = model_family().candidates[0]
-#: What to do with an unorganised cloud without a ring field (``missing_ring``).
-MissingRing = Literal["rig", "sp", "reject"]
 Reliability = Literal["best_effort", "reliable"]
 COORDINATES = ("x", "y", "z")
 
