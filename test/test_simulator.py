@@ -94,14 +94,16 @@ def test_labels_are_semantickitti_classes(turning):
     things = np.isin(train, [CLASSES.names.index(n) for n in THINGS])
     instance = scan.labels_raw >> 16
     assert (instance[things] > 0).all() and (instance[~things] == 0).all()
-    # Ground classes lie on the ground plane, 1.73 m below the level sensor, in both frames; the
-    # sidewalk on its kerb (0.08-0.2 m higher), or on the kerb's face below it.
-    height = SensorModel().height_m
+    # Ground classes lie on the cambered road, at most its cross fall (<= 3 % over a half
+    # carriageway of < 10 m) below its datum 1.73 m under the level sensor, in both frames; the
+    # sidewalk on its kerb (0.08-0.2 m above the datum), or on the kerb's face below it.
+    height, fall = SensorModel().height_m, 0.3
     ground = np.isin(train, [CLASSES.names.index(n) for n in ("road", "parking", "other-ground", "terrain")])
     sidewalk = train == CLASSES.names.index("sidewalk")
     for points in (scan.raw_points, scan.deskewed_points):
-        np.testing.assert_allclose(points[ground, 2], -height, atol=0.03)
-        assert (points[sidewalk, 2] > -height - 0.03).all() and (points[sidewalk, 2] < -height + 0.23).all()
+        assert (points[ground, 2] < -height + 0.03).all() and (points[ground, 2] > -height - fall - 0.03).all()
+        assert np.ptp(points[ground, 2]) > 0.03  # not a flat plane
+        assert (points[sidewalk, 2] > -height - fall - 0.03).all() and (points[sidewalk, 2] < -height + 0.23).all()
         assert np.median(points[sidewalk, 2]) > -height + 0.07
 
 
