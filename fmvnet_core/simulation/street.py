@@ -346,7 +346,7 @@ def _vegetation(layout: _Layout, place: Placer, side_i: int, open_spans: list[tu
         arc += length + rng.uniform(1, 10)
     spans = np.array(open_spans).reshape(-1, 2)
     front_yard = section.setback[side_i]
-    for _ in range(layout.count(rng.uniform(0.3, 0.9))):
+    for _ in range(layout.count(rng.uniform(0.15, 0.45))):
         arc = rng.uniform(layout.arc_min, layout.arc_max)
         in_the_open = bool(np.any((spans[:, 0] <= arc) & (arc < spans[:, 1])))
         if not in_the_open and front_yard < 1.0:
@@ -355,8 +355,8 @@ def _vegetation(layout: _Layout, place: Placer, side_i: int, open_spans: list[tu
         if in_the_open and rng.random() < 0.2:
             _tree(layout, spot)
         else:
-            r = rng.uniform(0.5, 2.0)  # a garden shrub, mostly below a person's height
-            layout.ellipsoid(spot, (r * rng.uniform(0.8, 1.6), r, 0.8 * r), 0.5 * r, "vegetation")
+            r = rng.uniform(0.5, 2.0)  # a garden's shrubs, mostly below a person's height, a row of them
+            layout.ellipsoid(spot, (r * rng.uniform(1.0, 2.5), r, 0.8 * r), 0.5 * r, "vegetation")
 
 
 def _tree(layout: _Layout, spot: tuple[float, float, float]) -> None:
