@@ -11,6 +11,7 @@ from fmvnet_core.config import dataset_config
 from fmvnet_core.evaluation.class_stats import DECILES, PointFeatures, class_statistics, scan_features
 from fmvnet_core.simulation.materials import MATERIALS, draw_remission, remission_deciles, simulator_facts
 from fmvnet_core.simulation.simulator import simulate_sequence
+from fmvnet_core.simulation.street import BLOCK_M, Trajectory, lay_out_street
 
 CLASSES = dataset_config("semantickitti").classes
 SEEDS = range(1000, 1012)
@@ -68,8 +69,9 @@ def test_draw_remission_inverts_the_deciles():
 def test_the_streets_are_near_the_real_scans(kitti_sequence, capsys):
     """``fmvnet simstats`` on 00/0-1 (the training ground truth): the simulated streets hold the
     classes those scans hold, with shares and remission histograms near theirs (docs/simulator.md
-    has the tables: share TV 10.4 %, remission histogram TV 7.1 % over seeds 1000-1019; 21.6 and
-    49.9 % before). Streets vary by seed, so the sample is 20 of them."""
+    has the tables: share TV 8.1 %, remission histogram TV 7.1 % over seeds 1000-1019; 10.4 and
+    7.1 % before the residential layout, 21.6 and 49.9 % before the measured remission). Streets
+    vary by seed, so the sample is 20 of them."""
     from fmvnet_ros.cli import main as fmvnet
 
     assert fmvnet(["simstats", str(kitti_sequence), "--scans", "0-1", "--seeds", "1000-1019", "--json"]) == 0
@@ -80,3 +82,29 @@ def test_the_streets_are_near_the_real_scans(kitti_sequence, capsys):
     assert result["gap"]["remission_histogram_tv_pct"] < 12
     for name in ("road", "sidewalk", "building", "vegetation"):
         assert real[name]["share"] / 2 < simulated[name]["share"] < 2 * real[name]["share"], name
+
+
+def test_shares_of_buildings_and_vehicles_are_those_of_a_residential_street(streets):
+    """00/000000-000001: buildings 15.6 % of the points, cars 3.6 %, no trucks nor buses. The
+    streets' facades hold their share, cars come near theirs and trucks and buses are rare (they
+    were 2 % before, walls on wheels a model took buildings for)."""
+    _, stats = streets
+    assert 10 < stats["building"]["share"] < 22
+    assert 2 < stats["car"]["share"] < 6
+    assert stats["truck"]["share"] + stats["other-vehicle"]["share"] < 1
+
+
+def test_facades_are_rows_of_segments_with_their_own_setbacks():
+    """A house is not one flat box: along each block of a side, the facade segments stand at
+    several setbacks (recessed entrances, bays, a little in and out), within a few metres."""
+    scene = lay_out_street(np.random.default_rng(3), Trajectory(8.0, 0.0), -100.0, 100.0, -1.73)
+    building = np.array(scene.solids.material) == "building"
+    x, y = scene.centers[building, 0], scene.centers[building, 1]  # straight street: y is lateral
+    front = np.abs(y) - scene.sizes[building, 1]
+    per_block = []
+    for side in (y > 0, y < 0):
+        for block in np.unique(x[side] // BLOCK_M):
+            fronts = front[side & (x // BLOCK_M == block)]
+            per_block.append(len(np.unique(np.round(fronts, 1))))
+            assert np.ptp(fronts) < 6, fronts
+    assert np.median(per_block) >= 3, per_block
