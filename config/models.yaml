@@ -9,6 +9,6 @@
 family:
   candidates:
     - models/cpu_fmvnet_r20_semantickitti_64x512.onnx  # 63.0
-    - models/cpu_fmvnet_r16_semantickitti_64x512.onnx  # 60.4
+    - models/cpu_fmvnet_r16_semantickitti_64x512.onnx  # 62.8
   free_share: 0.15
   rounds: 5          # timed rounds per candidate, interleaved, after one untimed round
