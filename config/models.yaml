@@ -8,7 +8,7 @@
 # no rate to keep: their default is the first.
 family:
   candidates:
-    - models/cpu_fmvnet_r24_semantickitti_64x512.onnx  # 63.4
+    - models/cpu_fmvnet_r24_semantickitti_64x512.onnx  # 65.6
     - models/cpu_fmvnet_r20_semantickitti_64x512.onnx  # 63.0
     - models/cpu_fmvnet_r16_semantickitti_64x512.onnx  # 62.8
   free_share: 0.15
